@@ -1,0 +1,74 @@
+"""TOML configuration -> validated pydantic models, with one error formatter for every study.
+
+Every study config is a TOML file with a top-level ``study = "<name>"`` key. Validation errors are
+turned into :class:`drivetrain.errors.InputError` naming the dotted field path, so the CLI can print
+``error: <field>: <message>`` and exit 2.
+"""
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any, TypeVar
+
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from .errors import InputError
+
+M = TypeVar("M", bound=BaseModel)
+
+
+class StrictModel(BaseModel):
+    """Base of all config models: unknown keys are errors (a typo must not be silently ignored)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file, turning I/O and syntax problems into :class:`InputError`."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError("config", f"file '{p}' does not exist")
+    try:
+        with p.open("rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError("config", f"'{p}' is not valid TOML: {exc}") from None
+
+
+def _loc_to_field(loc: tuple[Any, ...]) -> str:
+    parts: list[str] = []
+    for item in loc:
+        if isinstance(item, int):
+            parts[-1:] = [f"{parts[-1]}[{item}]"] if parts else [f"[{item}]"]
+        else:
+            parts.append(str(item))
+    return ".".join(parts) or "config"
+
+
+def format_validation_error(exc: ValidationError) -> InputError:
+    """First error of a pydantic ValidationError as an InputError(field, message)."""
+    err = exc.errors(include_url=False)[0]
+    loc = tuple(x for x in err.get("loc", ()) if not (isinstance(x, str) and x.startswith("function-")))
+    msg = str(err.get("msg", "invalid value"))
+    # pydantic prefixes messages of custom validators with "Value error, "
+    for prefix in ("Value error, ", "Assertion failed, "):
+        if msg.startswith(prefix):
+            msg = msg[len(prefix):]
+    if err.get("type") == "extra_forbidden":
+        msg = "unknown field (check the spelling)"
+    if err.get("type") == "missing":
+        msg = "required field is missing"
+    return InputError(_loc_to_field(loc), msg)
+
+
+def validate(model: type[M], data: dict[str, Any]) -> M:
+    """Validate a mapping against a model; raise InputError with the dotted field path on failure."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        raise format_validation_error(exc) from None
+
+
+def load_config(path: str | Path, model: type[M]) -> M:
+    """Read and validate a TOML config file."""
+    return validate(model, read_toml(path))

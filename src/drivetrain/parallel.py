@@ -1,0 +1,107 @@
+"""Run independent tasks: a local process pool by default, a dask.distributed cluster on request.
+
+``map(fn, tasks)`` returns ``[fn(t) for t in tasks]`` in task order, with a rich progress bar. With
+``scheduler="tcp://HOST:PORT"`` the same tasks are submitted to a running dask.distributed scheduler
+(``pip install drivetrain[dist]``); results are identical because every task is a pure function of
+its arguments (random tasks carry their own seed).
+"""
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any, TypeVar
+
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from .errors import InputError
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+def default_workers() -> int:
+    """Worker processes of the local pool: ``DRIVETRAIN_WORKERS`` or the number of usable cores."""
+    env = os.environ.get("DRIVETRAIN_WORKERS")
+    if env:
+        try:
+            n = int(env)
+        except ValueError:
+            raise InputError("DRIVETRAIN_WORKERS", f"must be a positive integer, got '{env}'") from None
+        if n < 1:
+            raise InputError("DRIVETRAIN_WORKERS", f"must be a positive integer, got {n}")
+        return n
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+
+
+def progress_bar(disable: bool = False) -> Progress:
+    """The shared progress-bar layout for long loops (written to stderr)."""
+    return Progress(
+        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+        TimeElapsedColumn(), TimeRemainingColumn(), transient=False, disable=disable,
+        redirect_stdout=False, redirect_stderr=False,
+    )
+
+
+def _check_scheduler(address: str) -> None:
+    if not address.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
+        raise InputError("scheduler", f"expected an address like tcp://HOST:PORT, got '{address}'")
+
+
+def map(fn: Callable[[T], R], tasks: Iterable[T], *, scheduler: str | None = None,
+        workers: int | None = None, description: str = "tasks", progress: bool = True) -> list[R]:
+    """Evaluate ``fn`` on every task; results in task order.
+
+    scheduler: None for the local pool, or the address of a dask.distributed scheduler.
+    workers: local pool size (default :func:`default_workers`); 1 runs in this process.
+    """
+    tasks = list(tasks)
+    if not tasks:
+        return []
+    if scheduler:
+        _check_scheduler(scheduler)
+        return _map_dask(fn, tasks, scheduler, description, progress)
+    n = default_workers() if workers is None else workers
+    if n < 1:
+        raise InputError("workers", f"must be >= 1, got {n}")
+    n = min(n, len(tasks))
+    results: list[Any] = [None] * len(tasks)
+    with progress_bar(disable=not progress) as bar:
+        tid = bar.add_task(description, total=len(tasks))
+        if n == 1:
+            for i, t in enumerate(tasks):
+                results[i] = fn(t)
+                bar.advance(tid)
+            return results
+        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+        with ProcessPoolExecutor(max_workers=n, mp_context=ctx) as pool:
+            futures = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
+            for fut in as_completed(futures):
+                results[futures[fut]] = fut.result()
+                bar.advance(tid)
+    return results
+
+
+def _map_dask(fn: Callable[[T], R], tasks: Sequence[T], address: str, description: str,
+              progress: bool) -> list[R]:
+    try:
+        from distributed import Client, as_completed as dask_as_completed
+    except ImportError:
+        raise InputError("scheduler", "dask.distributed is not installed: pip install 'drivetrain[dist]'") from None
+    try:
+        client = Client(address, timeout="10s", set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise InputError("scheduler", f"cannot connect to '{address}': {exc}") from None
+    try:
+        futures = client.map(fn, tasks, pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        results: list[Any] = [None] * len(tasks)
+        with progress_bar(disable=not progress) as bar:
+            tid = bar.add_task(f"{description} (dask)", total=len(tasks))
+            for fut in dask_as_completed(futures):
+                results[index[fut.key]] = fut.result()
+                bar.advance(tid)
+        return results
+    finally:
+        client.close()
