@@ -49,6 +49,10 @@ def format_validation_error(exc: ValidationError) -> InputError:
     """First error of a pydantic ValidationError as an InputError(field, message)."""
     err = exc.errors(include_url=False)[0]
     loc = tuple(x for x in err.get("loc", ()) if not (isinstance(x, str) and x.startswith("function-")))
+    inner = (err.get("ctx") or {}).get("error")
+    if isinstance(inner, InputError):  # raised by a model validator: it already names its field
+        field = inner.field if not loc else f"{_loc_to_field(loc)}.{inner.field}"
+        return InputError(field, inner.message)
     msg = str(err.get("msg", "invalid value"))
     # pydantic prefixes messages of custom validators with "Value error, "
     for prefix in ("Value error, ", "Assertion failed, "):

@@ -170,6 +170,19 @@ def _blocks(n: int):
 
 
 # ------------------------------------------------------------------ rectangle post-processing
+def convert_box(box: CInterval, omega, kind: str) -> CInterval:
+    """Receptance box -> mobility (x i w: a quarter turn) or inertance (x -w^2), exactly."""
+    w = np.asarray(omega, float)
+    if kind == "receptance":
+        return box
+    if kind == "mobility":
+        return CInterval(-w * box.im_hi, -w * box.im_lo, w * box.re_lo, w * box.re_hi)
+    if kind == "inertance":
+        w2 = w * w
+        return CInterval(-w2 * box.re_hi, -w2 * box.re_lo, -w2 * box.im_hi, -w2 * box.im_lo)
+    raise ValueError(f"unknown FRF kind '{kind}'")
+
+
 def modulus_bounds_eq231(re_lo, re_hi, im_lo, im_hi):
     """Eq. (2.31)-(2.32): min/max |alpha| from the real and imaginary bounds (the lower one may
     exclude the nominal when a bound straddles zero, as the thesis notes)."""
@@ -183,6 +196,11 @@ def modulus_bounds_eq231(re_lo, re_hi, im_lo, im_hi):
 def modulus_lower_enclosing(re_lo, re_hi, im_lo, im_hi):
     """Lower modulus bound of the MATLAB snippet of §2.2.4: a part whose bounds straddle zero
     contributes 0 (|Re_max - Re_min| > ||Re_max| - |Re_min|| iff the bounds have opposite signs)."""
+    with np.errstate(invalid="ignore"):
+        return _modulus_lower_enclosing(re_lo, re_hi, im_lo, im_hi)
+
+
+def _modulus_lower_enclosing(re_lo, re_hi, im_lo, im_hi):
     straddle_re = np.abs(re_hi - re_lo) > np.abs(np.abs(re_hi) - np.abs(re_lo))
     straddle_im = np.abs(im_hi - im_lo) > np.abs(np.abs(im_hi) - np.abs(im_lo))
     mre = np.where(straddle_re, 0.0, np.minimum(np.abs(re_lo), np.abs(re_hi)))
@@ -193,8 +211,9 @@ def modulus_lower_enclosing(re_lo, re_hi, im_lo, im_hi):
 def phase_bounds(re_lo, re_hi, im_lo, im_hi, nominal, nominal_phase):
     """Phase range of a rectangle, unwrapped around the nominal phase (rad). The extreme arguments of
     a rectangle that excludes the origin are at its corners; one containing it spans [-pi, pi]."""
-    corners = np.stack([re_lo + 1j * im_lo, re_lo + 1j * im_hi, re_hi + 1j * im_lo, re_hi + 1j * im_hi])
-    rel = np.angle(corners * np.conj(nominal))
+    with np.errstate(invalid="ignore"):
+        corners = np.stack([re_lo + 1j * im_lo, re_lo + 1j * im_hi, re_hi + 1j * im_lo, re_hi + 1j * im_hi])
+        rel = np.angle(corners * np.conj(nominal))
     lo = nominal_phase + rel.min(axis=0)
     hi = nominal_phase + rel.max(axis=0)
     inside = (re_lo <= 0) & (re_hi >= 0) & (im_lo <= 0) & (im_hi >= 0)

@@ -22,8 +22,10 @@ def _up(x):
 
 # ------------------------------------------------------------------ real intervals (lo, hi) pairs
 def rmul(alo, ahi, blo, bhi):
-    """[a] * [b] = [min, max] of the four end-point products."""
-    p = (alo * blo, alo * bhi, ahi * blo, ahi * bhi)
+    """[a] * [b] = [min, max] of the four end-point products (0 * inf = 0, the interval convention)."""
+    with np.errstate(invalid="ignore"):
+        p = tuple(np.nan_to_num(x, nan=0.0, posinf=_INF, neginf=-_INF)
+                  for x in (alo * blo, alo * bhi, ahi * blo, ahi * bhi))
     lo = np.minimum(np.minimum(p[0], p[1]), np.minimum(p[2], p[3]))
     hi = np.maximum(np.maximum(p[0], p[1]), np.maximum(p[2], p[3]))
     return _down(lo), _up(hi)

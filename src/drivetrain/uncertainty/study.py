@@ -159,7 +159,6 @@ def _level_task(task: dict) -> dict:
         phs = np.full((len(task["methods"]), 2, F), np.nan)
         smod = np.full((len(task["methods"]), 2, F), np.nan)
         valid = np.ones((len(task["methods"]), F), bool)
-        factor = frf.convert(np.ones(F, complex), omega, kind)
         for i, m in enumerate(task["methods"]):
             if m in ENCLOSURES:
                 if m == "interval_explicit":
@@ -171,7 +170,7 @@ def _level_task(task: dict) -> dict:
                 else:
                     af, valid[i] = bounds.affine_solve(model, omega, j, k, radii)
                     box = af.to_interval()
-                box = box * factor  # receptance -> mobility/inertance: exact for a point factor
+                box = bounds.convert_box(box, omega, kind)
                 r = _rect(box)
                 valid[i] &= np.all(np.isfinite(np.stack(r)), axis=0)
             else:
@@ -245,7 +244,7 @@ def _assemble(cfg, model, omega, zooms, modes, methods, outs, S0) -> xr.Dataset:
     levels = np.array(cfg.uncertainty.levels_percent)
     coords = {
         "level": ("level", levels, {"units": "%", "long_name": "parameter uncertainty +-u"}),
-        "method": ("method", np.array(methods)),
+        "technique": ("technique", np.array(methods), {"long_name": "bounding or sampling technique"}),
         "mode": ("mode", np.arange(1, model.n + 1), {"units": "1"}),
         "sample": ("sample", np.arange(cfg.uncertainty.samples), {"units": "1"}),
         "omega": ("omega", omega, {"units": "rad/s", "long_name": "angular frequency"}),
@@ -257,12 +256,12 @@ def _assemble(cfg, model, omega, zooms, modes, methods, outs, S0) -> xr.Dataset:
         return tuple(np.stack([r[key] for r in res]) for key in ("rect", "mods", "phs", "smod", "valid")) + \
             (res[0]["nominal"],)
 
-    data.update(_frf_vars("", ("level", "method", "omega"), *grid_arrays("g0"), unit))
+    data.update(_frf_vars("", ("level", "technique", "omega"), *grid_arrays("g0"), unit))
     # zoom grids stacked on a (zoom_mode, zoom) pair of dims
     if zooms:
         parts = [grid_arrays(f"g{g + 1}") for g in range(len(zooms))]
         stacked = [np.stack([p[i] for p in parts], axis=-2) for i in range(5)]
-        data.update(_frf_vars("zoom_", ("level", "method", "zoom_mode", "zoom"), *stacked,
+        data.update(_frf_vars("zoom_", ("level", "technique", "zoom_mode", "zoom"), *stacked,
                               np.stack([p[5] for p in parts]), unit))
         coords["zoom_mode"] = ("zoom_mode", np.array(modes), {"units": "1"})
         coords["zoom"] = ("zoom", np.arange(len(zooms[0])), {"units": "1"})
@@ -324,5 +323,5 @@ def summary_uncertainty(ds: xr.Dataset) -> dict:
         "seed": int(ds.attrs["seed"]),
     }
     valid = ds["enclosure_valid"]
-    out["certified_fraction"] = {m: float(valid.sel(method=m).mean()) for m in ds.method.values if m in ENCLOSURES}
+    out["certified_fraction"] = {m: float(valid.sel(technique=m).mean()) for m in ds.technique.values if m in ENCLOSURES}
     return out

@@ -1,0 +1,74 @@
+"""Command line: ``drivetrain <study> CONFIG.toml [--out DIR] [--scheduler ADDR]`` and ``drivetrain demo``.
+
+Bad input never shows a traceback: it prints ``error: <field>: <message>`` and exits with status 2.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+
+from . import __version__
+from .errors import DrivetrainError, SolverError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="drivetrain: power-transmission design and analysis studies.")
+err = Console(stderr=True)
+out_console = Console()
+
+ConfigArg = typer.Argument(..., help="Study configuration (TOML).", show_default=False)
+SchedulerOpt = typer.Option(None, "--scheduler", help="dask.distributed scheduler address, e.g. tcp://127.0.0.1:8786 "
+                            "(default: a local process pool).")
+
+
+def _print_summary(run) -> None:
+    out_console.print(f"[bold]{run.name}[/bold]: wrote {run.dataset}, {len(run.figures)} figures and "
+                      f"{run.out / 'summary.json'} in {run.wall_time_s:.1f} s")
+
+
+@app.command()
+def uncertainty(config: Path = ConfigArg,
+                out: Path = typer.Option(Path("out/uncertainty"), "--out", help="Output folder."),
+                scheduler: Optional[str] = SchedulerOpt) -> None:
+    """Uncertain MDOF dynamics (thesis ch. 2): FRF bounds, sampling envelopes, pole statistics."""
+    from .studies import run_to_files
+
+    _print_summary(run_to_files(config, out, expect="uncertainty", scheduler=scheduler))
+
+
+@app.command()
+def demo(out: Path = typer.Option(Path("demo"), "--out", help="Output folder for the report."),
+         examples: Optional[Path] = typer.Option(None, "--examples", help="Folder of example configs "
+                                                 "(default: the shipped examples)."),
+         scheduler: Optional[str] = SchedulerOpt) -> None:
+    """Run every shipped example study and write their figures and an index.html report."""
+    from .report import build_demo
+
+    index = build_demo(out, examples, scheduler=scheduler)
+    out_console.print(f"report: {index}")
+
+
+@app.command()
+def version() -> None:
+    """Print the drivetrain version."""
+    out_console.print(__version__)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point: run the Typer app, turning DrivetrainError into a one-line error and exit 2."""
+    try:
+        app(args=argv)
+    except DrivetrainError as exc:
+        kind = "solver error" if isinstance(exc, SolverError) else "error"
+        err.print(f"{kind}: {exc}", markup=False, highlight=False, soft_wrap=True)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        err.print("interrupted: results written before the interruption are intact", markup=False)
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

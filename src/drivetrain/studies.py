@@ -1,0 +1,79 @@
+"""Registry of the studies the CLI and the report can run, and the one way to run a study to files.
+
+Each entry names the config model, ``run_<study>``, ``plot_<study>`` and ``summary_<study>``; they are
+imported lazily so ``drivetrain --help`` stays fast and a study's heavy imports load only when used.
+"""
+from __future__ import annotations
+
+import importlib
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from . import results
+from .config import read_toml, validate
+from .errors import InputError
+
+
+@dataclass(frozen=True)
+class Study:
+    name: str
+    module: str          # module with the config model, run_, summary_
+    config: str          # name of the pydantic model in that module
+    plots: str           # module with plot_<name>
+
+    def load(self):
+        mod = importlib.import_module(self.module)
+        return (getattr(mod, self.config), getattr(mod, f"run_{self.name}"), getattr(mod, f"summary_{self.name}"),
+                getattr(importlib.import_module(self.plots), f"plot_{self.name}"))
+
+
+STUDIES: dict[str, Study] = {
+    "uncertainty": Study("uncertainty", "drivetrain.uncertainty.study", "UncertaintyStudy",
+                         "drivetrain.uncertainty.plots"),
+}
+
+
+def study_of(data: dict[str, Any]) -> Study:
+    name = data.get("study")
+    if name not in STUDIES:
+        raise InputError("study", f"expected one of {', '.join(STUDIES)}, got {name!r}")
+    return STUDIES[name]
+
+
+@dataclass
+class StudyRun:
+    name: str
+    config_path: Path
+    out: Path
+    dataset: Path
+    figures: list[Path]
+    summary: dict[str, Any]
+    title: str
+    wall_time_s: float
+
+
+def run_to_files(config_path: str | Path, out: str | Path, *, expect: str | None = None,
+                 scheduler: str | None = None, progress: bool = True) -> StudyRun:
+    """Validate a config, run its study, and write ``<study>.nc``, the figures and ``summary.json``.
+
+    Everything is validated before any output is written, and every file is written atomically, so a
+    failed or interrupted run never damages results already in ``out``."""
+    t0 = time.perf_counter()
+    data = read_toml(config_path)
+    if expect is not None and data.get("study", expect) != expect:
+        raise InputError("study", f"this command runs '{expect}' configs, the file says {data.get('study')!r}")
+    data.setdefault("study", expect)
+    study = study_of(data)
+    Model, run, summarise, plot = study.load()
+    cfg = validate(Model, data)
+    ds = run(cfg, scheduler=scheduler, progress=progress)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    nc = results.save(ds, out / f"{study.name}.nc")
+    figures = plot(ds, out)
+    summary = summarise(ds)
+    results.write_summary(summary, out / "summary.json")
+    return StudyRun(study.name, Path(config_path), out, nc, figures, summary,
+                    getattr(cfg, "title", "") or study.name, time.perf_counter() - t0)
