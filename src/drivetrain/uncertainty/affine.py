@@ -142,20 +142,19 @@ class CAffine:
     def reciprocal(self) -> "CAffine":
         """1/x = 1/x0 - dx/x0^2 + dx^2/(x0^2 x): linear part plus a new symbol bounding the rest.
 
-        The remainder is bounded by rho^2 / (|x0|^2 m), rho = max|dx| over the box and m = min |x|
-        over the box; a box that contains 0 gives an unbounded (infinite) error."""
+        The remainder is enclosed in complex interval arithmetic, [dx]^2 (1/x0^2) / [x] with [dx] and
+        [x] the boxes of the deviation and of x, so that its real and imaginary parts are bounded
+        apart (a small imaginary part is not swamped by the real spread). A box [x] containing 0
+        gives an unbounded (infinite) error."""
         rr, ri = self.rad_re(), self.rad_im()
-        rho2 = rr * rr + ri * ri
         c2 = self.c * self.c
-        # distance from the origin to the rectangle centred at c with half-widths (rr, ri)
-        dx = np.maximum(np.abs(self.c.real) - rr, 0.0)
-        dy = np.maximum(np.abs(self.c.imag) - ri, 0.0)
-        m = np.hypot(dx, dy)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            delta = np.where(m > 0, rho2 / (np.abs(c2) * m), np.inf)
+        dev = CInterval.from_mid_rad(0.0, rr, ri)
+        rem = dev.sqr() * (1.0 / c2) / CInterval.from_mid_rad(self.c, rr, ri)
+        rem_re = np.maximum(np.abs(rem.re_lo), np.abs(rem.re_hi))
+        rem_im = np.maximum(np.abs(rem.im_lo), np.abs(rem.im_hi))
         lin = -1.0 / c2
         er, ei = _scale_err(lin, self.er, self.ei)
-        return CAffine(1.0 / self.c, self.a * lin, er + delta, ei + delta)
+        return CAffine(1.0 / self.c, self._lift(self.a, self.c.ndim) * lin, er + rem_re, ei + rem_im)
 
     def __truediv__(self, y) -> "CAffine":
         if not isinstance(y, CAffine):

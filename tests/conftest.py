@@ -1,0 +1,52 @@
+"""Shared fixtures: the Table 2.1 system, the 10-DOF chain example, small study configs."""
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drivetrain.config import read_toml, validate
+from drivetrain.mechanics.lumped import Element, LumpedModel
+from drivetrain.uncertainty.study import UncertaintyStudy, build_model
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+
+
+def table21() -> LumpedModel:
+    """Thesis Table 2.1 / Fig. 2.1."""
+    els = [Element("m1", "mass", ("x1",), 1.0), Element("m2", "mass", ("x2",), 2.0),
+           Element("k1", "spring", ("x1",), 1e4), Element("k2", "spring", ("x1", "x2"), 2e4),
+           Element("k3", "spring", ("x2",), 3e4), Element("c1", "damper", ("x1",), 10.0),
+           Element("c2", "damper", ("x1", "x2"), 20.0), Element("c3", "damper", ("x2",), 30.0)]
+    return LumpedModel(["x1", "x2"], els)
+
+
+@pytest.fixture
+def model2() -> LumpedModel:
+    return table21()
+
+
+@pytest.fixture
+def chain10() -> LumpedModel:
+    return build_model(validate(UncertaintyStudy, read_toml(EXAMPLES / "uncertain_chain10.toml")))
+
+
+def example_data(name: str) -> dict:
+    return copy.deepcopy(read_toml(EXAMPLES / name))
+
+
+def small_study(name: str = "uncertain_2dof.toml", **uncertainty) -> dict:
+    """An example config cut down for fast tests (fewer points and samples)."""
+    d = example_data(name)
+    d["frequency"]["points"] = 300
+    d["frequency"]["zoom_points"] = 60
+    d["uncertainty"].update({"samples": 200, **uncertainty})
+    return d
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(12345)
