@@ -90,10 +90,10 @@ def _map_dask(fn: Callable[[T], R], tasks: Sequence[T], address: str, descriptio
     except ImportError:
         raise InputError("scheduler", "dask.distributed is not installed: pip install 'drivetrain[dist]'") from None
     try:
-        client = Client(address, timeout="10s", set_as_default=False)
+        client = Client(address, timeout=f"{float(os.environ.get('DRIVETRAIN_DASK_TIMEOUT', '10'))}s")
     except (OSError, TimeoutError) as exc:
         raise InputError("scheduler", f"cannot connect to '{address}': {exc}") from None
-    try:
+    with client:
         futures = client.map(fn, tasks, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
         results: list[Any] = [None] * len(tasks)
@@ -103,5 +103,3 @@ def _map_dask(fn: Callable[[T], R], tasks: Sequence[T], address: str, descriptio
                 results[index[fut.key]] = fut.result()
                 bar.advance(tid)
         return results
-    finally:
-        client.close()

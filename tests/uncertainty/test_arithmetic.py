@@ -44,9 +44,9 @@ def test_complex_interval_inclusion(xr, xi, yr, yi, a, b, c, d, op):
     if op == "div" and np.hypot(max(abs(yr) - c, 0.0), max(abs(yi) - d, 0.0)) < 1e-3:
         return  # a divisor box at (or next to) the origin: covered by test_division_by_zero_box
     x, y = _points(X, rng), _points(Y, rng)
-    ops = {"add": (X + Y, x + y), "sub": (X - Y, x - y), "mul": (X * Y, x * y),
-           "div": (X / Y, x / y), "sqr": (X.sqr(), x * x)}
-    res, exact = ops[op]
+    ops = {"add": lambda: (X + Y, x + y), "sub": lambda: (X - Y, x - y), "mul": lambda: (X * Y, x * y),
+           "div": lambda: (X / Y, x / y), "sqr": lambda: (X.sqr(), x * x)}
+    res, exact = ops[op]()
     assert np.all(res.contains(exact))
 
 

@@ -64,13 +64,23 @@ def receptance_2dof(model: LumpedModel, omega, j: int, k: int, values=None) -> n
         raise InputError("model.dofs", "the explicit formulas of Eq. (2.5) need exactly 2 DOFs")
     w = check_grid(omega)
     v = model.values if values is None else np.asarray(values, float)
-    coef = model.element_coefficients(w)          # (F, ne)
+    return _cramer_2dof(model, v, w, j, k)
+
+
+def _cramer_2dof(model: LumpedModel, v: np.ndarray, w: np.ndarray, j: int, k: int) -> np.ndarray:
+    """Eq. (2.5) for parameter samples v (..., ne) on w (F,), shape (..., F).
+
+    Each entry z_ab(w) = sum_e W_ae W_be v_e z_e(w) is one complex matrix product (S, ne) x (ne, F):
+    BLAS does it several times faster than the equivalent broadcast arithmetic."""
+    coef_T = model.element_coefficients(w).T                   # (ne, F)
     W = model.W
-    # z_ab = sum_e W_ae W_be v_e coef_e(w): as (..., F) arrays via a small matmul over elements
+
     def entry(a, b):
-        return (v * (W[a] * W[b])).astype(complex) @ coef.T
+        return (v * (W[a] * W[b])).astype(complex) @ coef_T
+
     z11, z12, z22 = entry(0, 0), entry(0, 1), entry(1, 1)
-    D = z11 * z22 - z12 * z12
+    D = z11 * z22
+    D -= z12 * z12
     num = {(0, 0): z22, (1, 1): z11}.get((j, k))
     num = -z12 if num is None else num
     return num / D
@@ -130,12 +140,16 @@ def receptance_modal_real(model: LumpedModel, omega, j: int, k: int) -> np.ndarr
     return (R[None, :] / (wr ** 2 + 2j * zeta * wr * w[:, None] - w[:, None] ** 2)).sum(-1)
 
 
-def receptance_samples(model: LumpedModel, omega, j: int, k: int, values: np.ndarray,
-                       modal: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
-    """alpha_jk for a batch of parameter samples (S, ne) -> (S, F): closed form for 2 DOFs,
-    complex-mode superposition otherwise (O(S F n) instead of S F dense solves). ``modal`` passes
-    precomputed (poles, residues) so that blocks of frequencies reuse one eigen-solve."""
+def sample_evaluator(model: LumpedModel, j: int, k: int, values: np.ndarray):
+    """``f(omega) -> alpha_jk`` of shape (S, F) for parameter samples (S, ne), with the per-sample
+    work (matrices, or the eigen-solve of the complex modes) done once: closed form (Eq. 2.5) for
+    2 DOFs, complex-mode superposition otherwise (O(S F n) instead of S F dense solves)."""
     if model.n == 2:
-        return receptance_2dof(model, omega, j, k, values)
-    S, R = modal if modal is not None else modal_residues(model, j, k, values)
-    return modal_sum(S, R, np.asarray(omega, float))
+        return lambda omega: _cramer_2dof(model, values, np.asarray(omega, float), j, k)
+    S, R = modal_residues(model, j, k, values)
+    return lambda omega: modal_sum(S, R, np.asarray(omega, float))
+
+
+def receptance_samples(model: LumpedModel, omega, j: int, k: int, values: np.ndarray) -> np.ndarray:
+    """alpha_jk for a batch of parameter samples (S, ne) -> (S, F)."""
+    return sample_evaluator(model, j, k, values)(check_grid(omega))

@@ -40,7 +40,7 @@ def rsqr(alo, ahi):
 
 def rdiv(alo, ahi, blo, bhi):
     """[a] / [b]; an interval [b] containing 0 gives (-inf, inf)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         lo, hi = rmul(alo, ahi, 1.0 / bhi, 1.0 / blo)
     bad = (blo <= 0) & (bhi >= 0)
     return np.where(bad, -_INF, _down(lo)), np.where(bad, _INF, _up(hi))

@@ -9,14 +9,18 @@ Unit samples xi in [-1, 1] scale the parameters as v_e (1 + u xi_e):
 from __future__ import annotations
 
 import itertools
+import multiprocessing as mp
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import Literal
 
 import numpy as np
 from scipy.stats import norm, qmc
+from threadpoolctl import threadpool_limits
 
 from ..errors import InputError
 from ..mechanics.lumped import LumpedModel
-from .frf import FrfKind, convert, modal_residues, receptance_samples
+from .frf import FrfKind, convert, receptance_direct, sample_evaluator
 
 Method = Literal["montecarlo", "lhs", "factorial"]
 Distribution = Literal["uniform", "normal"]
@@ -74,20 +78,36 @@ def envelope(H: np.ndarray, nominal: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
+def _default_threads() -> int:
+    """All usable cores in the main process; 1 inside a worker process (the pool is parallel already)."""
+    if mp.parent_process() is not None:
+        return 1
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+
+
 def sampled_envelope(model: LumpedModel, omega: np.ndarray, j: int, k: int, values: np.ndarray,
                      kind: FrfKind = "receptance", nominal: np.ndarray | None = None,
-                     block: int | None = None) -> dict[str, np.ndarray]:
+                     block: int | None = None, threads: int | None = None) -> dict[str, np.ndarray]:
     """FRF envelope of parameter samples ``values`` (S, ne) on ``omega`` (F,), in blocks of
-    frequencies sized to stay in cache (a loop over blocks, not over frequencies or samples)."""
+    frequencies sized to stay in cache (a loop over blocks, not over frequencies or samples). Blocks
+    run on ``threads`` threads: NumPy releases the GIL inside its array operations."""
     omega = np.asarray(omega, float)
     if nominal is None:
-        nominal = convert(receptance_samples(model, omega, j, k, model.values[None, :])[0], omega, kind)
+        nominal = convert(receptance_direct(model, omega, j, k), omega, kind)
     S = values.shape[0]
-    modal = None if model.n == 2 else modal_residues(model, j, k, values)
+    evaluate = sample_evaluator(model, j, k, values)
     block = block or max(16, int(2 ** 17 // max(S * max(1, model.n // 2), 1)))
-    parts = []
-    for start in range(0, len(omega), block):
-        sl = slice(start, start + block)
-        H = convert(receptance_samples(model, omega[sl], j, k, values, modal), omega[sl], kind)
-        parts.append(envelope(H, nominal[sl]))
+    slices = [slice(start, start + block) for start in range(0, len(omega), block)]
+
+    def one(sl: slice) -> dict[str, np.ndarray]:
+        H = convert(evaluate(omega[sl]), omega[sl], kind)
+        return envelope(H, nominal[sl])
+
+    n_threads = min(len(slices), threads or _default_threads())
+    if n_threads > 1:
+        # one BLAS thread per worker thread: nested BLAS threads would oversubscribe the cores
+        with threadpool_limits(1, user_api="blas"), ThreadPoolExecutor(n_threads) as pool:
+            parts = list(pool.map(one, slices))
+    else:
+        parts = [one(sl) for sl in slices]
     return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}

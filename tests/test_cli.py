@@ -1,0 +1,111 @@
+"""Done-when (e): the CLI run and `drivetrain demo` produce their files; bad input is one line, exit 2."""
+import json
+import subprocess
+import sys
+import tomllib
+
+import numpy as np
+import pytest
+
+from drivetrain import results
+from drivetrain.cli import main
+
+from conftest import EXAMPLES, small_study
+
+
+def _write_toml(path, data):
+    def val(v):
+        if isinstance(v, str):
+            return json.dumps(v)
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, list):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        return repr(v)
+
+    lines = []
+
+    def table(prefix, d):
+        scalars = {k: v for k, v in d.items() if not isinstance(v, dict) and not (isinstance(v, list) and v and isinstance(v[0], dict))}
+        if prefix:
+            lines.append(f"[{prefix}]")
+        lines.extend(f"{k} = {val(v)}" for k, v in scalars.items())
+        for k, v in d.items():
+            name = f"{prefix}.{k}" if prefix else k
+            if isinstance(v, dict):
+                table(name, v)
+            elif isinstance(v, list) and v and isinstance(v[0], dict):
+                for item in v:
+                    lines.append(f"[[{name}]]")
+                    lines.extend(f"{kk} = {val(vv)}" for kk, vv in item.items())
+
+    table("", data)
+    path.write_text("\n".join(lines) + "\n")
+    assert tomllib.loads(path.read_text()) == data
+    return path
+
+
+def test_cli_uncertainty_writes_files(tmp_path):
+    cfg = _write_toml(tmp_path / "u.toml", small_study(samples=200))
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exc:
+        main(["uncertainty", str(cfg), "--out", str(out)])
+    assert exc.value.code in (0, None)
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("natural_frequency_rad_s", "damping_ratio", "pole_variance_real", "pole_variance_imag",
+                "samples", "seed"):
+        assert key in summary
+    ds = results.load(out / "uncertainty.nc")
+    np.testing.assert_allclose(summary["natural_frequency_rad_s"], ds["natural_frequency"].values)
+    np.testing.assert_allclose(summary["pole_variance_imag"]["1.0"], ds["pole_variance_imag"].sel(level=1.0).values)
+    assert summary["samples"] == 200 and summary["seed"] == ds.attrs["seed"]
+    pngs = sorted(p.name for p in out.glob("*.png"))
+    assert "frf_mode1_u0.5.png" in pngs and "omega_plane.png" in pngs and "poles_mode2.png" in pngs
+    assert all((out / p).stat().st_size > 10_000 for p in pngs)
+
+
+@pytest.mark.parametrize("edit, expected", [
+    (lambda d: d["model"]["elements"][0].update(value=0.0), "error: model.elements[0].value: mass must be > 0"),
+    (lambda d: d["uncertainty"].update(levels_percent=[60.0]), "error: uncertainty.levels_percent:"),
+    (lambda d: d["frequency"].update(omega_rad_s=[3.0, 2.0, 1.0]), "error: frequency.omega_rad_s: frequency grid must be strictly increasing"),
+])
+def test_cli_bad_input_one_line_exit_2(tmp_path, edit, expected):
+    d = small_study()
+    edit(d)
+    cfg = _write_toml(tmp_path / "bad.toml", d)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").write_text("earlier result")
+    p = subprocess.run([sys.executable, "-m", "drivetrain", "uncertainty", str(cfg), "--out", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr
+    lines = [l for l in p.stderr.splitlines() if l.strip()]
+    assert len(lines) == 1 and lines[0].startswith(expected), p.stderr
+    assert (out / "summary.json").read_text() == "earlier result"      # nothing saved is lost
+
+
+def test_cli_missing_file_and_wrong_study(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["uncertainty", str(tmp_path / "nope.toml")])
+    assert exc.value.code == 2 and "does not exist" in capsys.readouterr().err
+    other = tmp_path / "other.toml"
+    other.write_text('study = "dct"\n')
+    with pytest.raises(SystemExit) as exc:
+        main(["uncertainty", str(other)])
+    assert exc.value.code == 2 and "error: study:" in capsys.readouterr().err
+
+
+def test_demo_builds_report(tmp_path):
+    out = tmp_path / "demo"
+    with pytest.raises(SystemExit) as exc:
+        main(["demo", "--out", str(out)])
+    assert exc.value.code in (0, None)
+    index = (out / "index.html").read_text()
+    for cfg in EXAMPLES.glob("*.toml"):
+        assert (out / cfg.stem / "summary.json").is_file()
+        assert (out / cfg.stem / "uncertainty.nc").is_file()
+        figs = list((out / cfg.stem).glob("*.png"))
+        assert figs
+        for f in figs:
+            assert f"{cfg.stem}/{f.name}" in index

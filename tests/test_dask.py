@@ -1,0 +1,35 @@
+"""Done-when (f): the Dask path gives the same result as the local pool (a real LocalCluster on loopback)."""
+import numpy as np
+import pytest
+
+distributed = pytest.importorskip("distributed")
+
+from drivetrain import parallel  # noqa: E402
+from drivetrain.config import validate  # noqa: E402
+from drivetrain.uncertainty.study import UncertaintyStudy, run_uncertainty  # noqa: E402
+
+from conftest import small_study  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None, protocol="tcp") as c:
+        yield c
+
+
+def _cube(x):
+    return x ** 3
+
+
+def test_dask_map_order(cluster):
+    assert parallel.map(_cube, range(10), scheduler=cluster.scheduler_address, progress=False) == \
+        [x ** 3 for x in range(10)]
+
+
+def test_dask_study_equals_local_pool(cluster):
+    cfg = validate(UncertaintyStudy, small_study("uncertain_chain10.toml", samples=100))
+    local = run_uncertainty(cfg, workers=2, progress=False)
+    remote = run_uncertainty(cfg, scheduler=cluster.scheduler_address, progress=False)
+    for name in local.data_vars:
+        np.testing.assert_array_equal(local[name].values, remote[name].values, err_msg=name)
