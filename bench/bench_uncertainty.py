@@ -8,21 +8,22 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from drivetrain.mechanics.lumped import Element, LumpedModel, chain
+from drivetrain.config import load_config
+from drivetrain.mechanics.lumped import LumpedModel, chain
+from drivetrain.uncertainty.study import UncertaintyStudy, build_model
 from drivetrain.uncertainty import bounds, sampling
 
 
 def table21() -> LumpedModel:
-    els = [Element("m1", "mass", ("x1",), 1.0), Element("m2", "mass", ("x2",), 2.0),
-           Element("k1", "spring", ("x1",), 1e4), Element("k2", "spring", ("x1", "x2"), 2e4),
-           Element("k3", "spring", ("x2",), 3e4), Element("c1", "damper", ("x1",), 10.0),
-           Element("c2", "damper", ("x1", "x2"), 20.0), Element("c3", "damper", ("x2",), 30.0)]
-    return LumpedModel(["x1", "x2"], els)
+    """Thesis Table 2.1, from the shipped example."""
+    cfg = load_config(Path(__file__).resolve().parents[1] / "examples" / "uncertain_2dof.toml", UncertaintyStudy)
+    return build_model(cfg)
 
 
 def best(fn, repeat: int) -> float:

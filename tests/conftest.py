@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from drivetrain.config import read_toml, validate
-from drivetrain.mechanics.lumped import Element, LumpedModel
+from drivetrain.mechanics.lumped import LumpedModel
 from drivetrain.uncertainty.study import UncertaintyStudy, build_model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -16,12 +16,8 @@ EXAMPLES = ROOT / "examples"
 
 
 def table21() -> LumpedModel:
-    """Thesis Table 2.1 / Fig. 2.1."""
-    els = [Element("m1", "mass", ("x1",), 1.0), Element("m2", "mass", ("x2",), 2.0),
-           Element("k1", "spring", ("x1",), 1e4), Element("k2", "spring", ("x1", "x2"), 2e4),
-           Element("k3", "spring", ("x2",), 3e4), Element("c1", "damper", ("x1",), 10.0),
-           Element("c2", "damper", ("x1", "x2"), 20.0), Element("c3", "damper", ("x2",), 30.0)]
-    return LumpedModel(["x1", "x2"], els)
+    """Thesis Table 2.1 / Fig. 2.1, as shipped in examples/uncertain_2dof.toml."""
+    return build_model(validate(UncertaintyStudy, read_toml(EXAMPLES / "uncertain_2dof.toml")))
 
 
 @pytest.fixture

@@ -103,3 +103,18 @@ def test_bad_input_names_the_field(edit, field):
         cfg = validate(UncertaintyStudy, d)
         run_uncertainty(cfg, workers=1, progress=False)
     assert exc.value.field == field, str(exc.value)
+
+
+def test_inertance_study_units_and_values():
+    d = small_study(samples=50, levels_percent=[1.0])
+    d["frf"].update(kind="inertance", response="x2", excitation="x1")
+    ds = run_uncertainty(validate(UncertaintyStudy, d), workers=1, progress=False)
+    assert ds["nominal"].attrs["units"] == "m/(N s^2)"
+    from drivetrain.uncertainty import frf
+    from drivetrain.uncertainty.study import build_model
+    w = ds.omega.values
+    alpha = frf.receptance_direct(build_model(validate(UncertaintyStudy, d)), w, 1, 0)
+    np.testing.assert_allclose(ds["nominal"].values, -(w ** 2) * alpha, rtol=1e-12)
+    s = ds.sel(level=1.0, technique="affine")
+    mc = ds.sel(level=1.0, technique="montecarlo")
+    assert np.all(s.re_lower <= mc.re_lower) and np.all(s.re_upper >= mc.re_upper)

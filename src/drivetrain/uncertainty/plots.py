@@ -163,7 +163,7 @@ def plot_uncertainty(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
             ax.loglog(levels, ds[f"pole_variance_{part}"].sel(mode=r), "o", color=c, label=f"S_{r} MC")
             ax.loglog(levels, ds[f"pole_variance_{part}_first_order"].sel(mode=r), "-", color=c, lw=0.8)
         ax.set_xlabel("uncertainty u [%]"), ax.set_ylabel(f"var {part[:2].capitalize()}(S) [rad²/s²]")
-        ax.set_title(f"{part} part (markers: Eq. 2.54 over MC; lines: first order)")
+        ax.set_title(f"{part[:2].capitalize()} S: MC, Eq. 2.54 (dots) vs first order (lines)")
     axes[0].legend(ncols=2)
     paths.append(save(fig, out / "pole_variance.png"))
     return paths
