@@ -40,6 +40,16 @@ def uncertainty(config: Path = ConfigArg,
 
 
 @app.command()
+def mgbox(config: Path = ConfigArg,
+          out: Path = typer.Option(Path("out/mgbox"), "--out", help="Output folder."),
+          scheduler: Optional[str] = SchedulerOpt) -> None:
+    """Magnetic gearbox driveline (thesis §5.3, ch. 7): PMG driveline, analytic upshift, gearshift tests."""
+    from .studies import run_to_files
+
+    _print_summary(run_to_files(config, out, expect="mgbox", scheduler=scheduler))
+
+
+@app.command()
 def demo(out: Path = typer.Option(Path("demo"), "--out", help="Output folder for the report."),
          examples: Optional[Path] = typer.Option(None, "--examples", help="Folder of example configs "
                                                  "(default: the shipped examples)."),

@@ -32,6 +32,7 @@ class Study:
 STUDIES: dict[str, Study] = {
     "uncertainty": Study("uncertainty", "drivetrain.uncertainty.study", "UncertaintyStudy",
                          "drivetrain.uncertainty.plots"),
+    "mgbox": Study("mgbox", "drivetrain.mgbox.study", "MgboxStudy", "drivetrain.mgbox.plots"),
 }
 
 

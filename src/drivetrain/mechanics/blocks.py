@@ -1,0 +1,225 @@
+"""Reusable driveline blocks (the Simulink blocks of thesis Fig. 5.26 and 7.18), in SI units.
+
+Each block is a small pure object: given speeds (and for couplings, angles) it returns torques, and
+it says which part of its power is input work or dissipation, so the integrator can keep an energy
+account. Signs: a torque is positive when it drives its shaft in the positive direction.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.interpolate import RegularGridInterpolator
+
+from ..errors import InputError
+
+RPM = 2.0 * np.pi / 60.0
+
+
+def smooth_sign(w, w_eps: float):
+    """tanh(w / w_eps): a Coulomb sign regularised over +-w_eps rad/s (no chattering at rest)."""
+    if isinstance(w, float):
+        return math.tanh(w / w_eps)
+    return np.tanh(np.asarray(w) / w_eps)
+
+
+@dataclass(frozen=True)
+class EngineMap:
+    """Engine torque T(n, TVO) (Eq. 5.15), bilinear in a table of speed (rpm) x throttle opening.
+
+    The default map is a representative 1.5 l gasoline engine built to the 2004 Prius data of
+    Table 4.3 (115 N m at 4200 rpm, 57 kW at 5000 rpm): full-load torque through those points, a
+    motoring (closed-throttle) torque of -(6 + 2.5e-3 n) N m from friction and pumping, and part load
+    interpolated linearly in TVO between the two. It replaces the thesis' experimental map."""
+
+    speed_rpm: tuple[float, ...] = (600.0, 1000.0, 1500.0, 2000.0, 3000.0, 4200.0, 5000.0, 5600.0)
+    tvo: tuple[float, ...] = (0.0, 1.0)
+    torque: tuple[tuple[float, ...], ...] | None = None   # (n_speed, n_tvo) N m
+
+    def table(self) -> np.ndarray:
+        if self.torque is not None:
+            return np.asarray(self.torque, float)
+        n = np.asarray(self.speed_rpm)
+        full = np.interp(n, [600, 1000, 1500, 2000, 3000, 4200, 5000, 5600],
+                         [78.0, 90.0, 98.0, 104.0, 110.0, 115.0, 57e3 / (5000 * RPM), 90.0])
+        motoring = -(6.0 + 2.5e-3 * n)
+        t = np.asarray(self.tvo)
+        return motoring[:, None] + (full - motoring)[:, None] * t[None, :]
+
+    def __post_init__(self):
+        if len(self.speed_rpm) < 2 or np.any(np.diff(self.speed_rpm) <= 0):
+            raise InputError("engine.speed_rpm", "must be at least 2 strictly increasing speeds")
+        if len(self.tvo) < 2 or np.any(np.diff(self.tvo) <= 0) or self.tvo[0] < 0 or self.tvo[-1] > 1:
+            raise InputError("engine.tvo", "must be strictly increasing values within [0, 1]")
+        if self.torque is not None and np.shape(self.torque) != (len(self.speed_rpm), len(self.tvo)):
+            raise InputError("engine.torque", f"expected a {len(self.speed_rpm)} x {len(self.tvo)} table")
+
+    def __call__(self, omega, tvo):
+        """Torque (N m) at shaft speed omega (rad/s, clipped to the map) and throttle tvo in [0, 1]:
+        linear in speed along each throttle column, then linear across the throttle columns."""
+        table = _table_cache(self)
+        n = np.clip(np.asarray(omega, float) / RPM, self.speed_rpm[0], self.speed_rpm[-1])
+        x = np.clip(np.asarray(tvo, float), 0.0, 1.0)
+        cols = np.stack([np.interp(n, self.speed_rpm, table[:, j]) for j in range(len(self.tvo))], -1)
+        g = np.asarray(self.tvo)
+        j = np.clip(np.searchsorted(g, x, side="right") - 1, 0, len(g) - 2)
+        w = (x - g[j]) / (g[j + 1] - g[j])
+        lo = np.take_along_axis(cols, np.asarray(j)[..., None], -1)[..., 0]
+        hi = np.take_along_axis(cols, np.asarray(j + 1)[..., None], -1)[..., 0]
+        out = lo + w * (hi - lo)
+        return float(out) if out.ndim == 0 else out
+
+
+_TABLES: dict[int, np.ndarray] = {}
+
+
+def _table_cache(m: EngineMap) -> np.ndarray:
+    key = id(m)
+    if key not in _TABLES:
+        _TABLES[key] = m.table()
+    return _TABLES[key]
+
+
+@dataclass(frozen=True)
+class ElectricMotor:
+    """Linear motor characteristic scaled by the throttle: T = TVO (T_M0 - k_M w) (Eq. 7.5), never
+    negative (the drive does not brake); the bearing term T_BM of Eq. 7.5 is a separate BearingLoss."""
+
+    T0: float          # N m, torque at standstill
+    k: float           # N m s/rad, slope of the characteristic
+
+    def available(self, omega):
+        """Full-throttle torque T_M0 - k_M w (N m), floored at zero."""
+        if isinstance(omega, float):
+            return max(self.T0 - self.k * omega, 0.0)
+        return np.maximum(self.T0 - self.k * np.asarray(omega), 0.0)
+
+    def __call__(self, omega, tvo):
+        if isinstance(omega, float) and isinstance(tvo, float):
+            return min(max(tvo, 0.0), 1.0) * self.available(omega)
+        return np.clip(tvo, 0.0, 1.0) * self.available(omega)
+
+
+@dataclass(frozen=True)
+class BearingLoss:
+    """Dissipative torque -T_c sign(w) - c w (N m); T_B of Eq. 7.5/7.6, sign regularised."""
+
+    coulomb: float = 0.0     # N m
+    viscous: float = 0.0     # N m s/rad
+    w_eps: float = 0.05      # rad/s
+
+    def __call__(self, omega):
+        return -self.coulomb * smooth_sign(omega, self.w_eps) - self.viscous * omega
+
+
+@dataclass(frozen=True)
+class VehicleLoad:
+    """Road load at the wheel shaft T_R = f0 + f2 w^2 + T_BR (Eq. 5.16, 7.6), opposing motion:
+    returns -(f0 + T_BR) sign(w) - f2 w |w| (N m). f2 = 0.5 rho C_d A_f R^3."""
+
+    f0: float = 0.0
+    f2: float = 0.0
+    bearing: float = 0.0
+    w_eps: float = 0.05
+
+    def __call__(self, omega):
+        w = omega if isinstance(omega, float) else np.asarray(omega)
+        return -(self.f0 + self.bearing) * smooth_sign(w, self.w_eps) - self.f2 * w * abs(w)
+
+
+@dataclass(frozen=True)
+class TorqueMap:
+    """A PMG torque map T_s(theta_s, theta_r), T_r(theta_s, theta_r) at a fixed carrier, periodic in
+    both angles (e.g. written by the magnetic-gear FEM). Angles in rad; bilinear interpolation."""
+
+    theta_s: np.ndarray
+    theta_r: np.ndarray
+    torque_sun: np.ndarray
+    torque_ring: np.ndarray
+    period_s: float = field(default=2 * np.pi)
+    period_r: float = field(default=2 * np.pi)
+
+    @classmethod
+    def from_netcdf(cls, path, field_name: str = "coupling.map") -> "TorqueMap":
+        import xarray as xr
+
+        try:
+            ds = xr.load_dataset(path, engine="h5netcdf")
+        except (OSError, ValueError) as exc:
+            raise InputError(field_name, f"cannot read torque map '{path}': {exc}") from None
+        for v in ("torque_sun", "torque_ring"):
+            if v not in ds or ds[v].dims != ("theta_s", "theta_r"):
+                raise InputError(field_name, f"'{path}' needs {v}(theta_s, theta_r) in N m")
+        return cls(ds.theta_s.values, ds.theta_r.values, ds.torque_sun.values, ds.torque_ring.values,
+                   float(ds.attrs.get("period_s", 2 * np.pi)), float(ds.attrs.get("period_r", 2 * np.pi)))
+
+    def __post_init__(self):
+        # append the first row/column one period on, so that interpolation wraps around
+        gs = np.append(self.theta_s, self.theta_s[0] + self.period_s)
+        gr = np.append(self.theta_r, self.theta_r[0] + self.period_r)
+        interps = tuple(RegularGridInterpolator((gs, gr), np.pad(T, ((0, 1), (0, 1)), mode="wrap"))
+                        for T in (self.torque_sun, self.torque_ring))
+        object.__setattr__(self, "_interps", interps)
+
+    def __call__(self, th_s, th_r):
+        s = self.theta_s[0] + np.mod(np.asarray(th_s) - self.theta_s[0], self.period_s)
+        r = self.theta_r[0] + np.mod(np.asarray(th_r) - self.theta_r[0], self.period_r)
+        pts = np.stack(np.broadcast_arrays(s, r), -1)
+        return self._interps[0](pts), self._interps[1](pts)
+
+
+@dataclass(frozen=True)
+class PMGCoupling:
+    """Magnetic coupling of a coaxial PMG (Eq. 5.11-5.12), carrier angle included.
+
+    With the load angle psi = n_s th_s + n_r th_r - q th_c + phi and the coupling energy
+    U = -c E cos(psi), E = T_max/n_s, the magnetic torques are
+        on the sun     -T_MG,sc = -c T_max sin(psi)
+        on the ring    -T_MG,cr = -c (n_r/n_s) T_max sin(psi)
+        on the carrier  T_MG,sc + T_MG,cr = c (q/n_s) T_max sin(psi)
+    (Eq. 5.11), summing to zero when q = n_s + n_r, steady only when n_s w_s + n_r w_r = q w_c, i.e.
+    at the ratio of Eq. 4.6. T_max is the sun pull-out torque; past it the gear slips poles, which is
+    its torque-limiter function. c in [0, 1] is the engagement coefficient of an axially moving
+    carrier (Fig. 7.22, 7.30). A Rayleigh damping D psi'^2/2 distributes -D psi' the same way."""
+
+    n_s: int
+    n_r: int
+    q: int
+    T_max: float
+    phi: float = 0.0
+    damping: float = 0.0          # D, N m s/rad per unit of psi'
+    map: TorqueMap | None = None  # replaces the sine law when given
+
+    @property
+    def energy(self) -> float:
+        return self.T_max / self.n_s
+
+    def psi(self, th_s, th_c, th_r):
+        return self.n_s * th_s + self.n_r * th_r - self.q * th_c + self.phi
+
+    def torques(self, th_s, th_c, th_r, w_s, w_c, w_r, c=1.0):
+        """(T_sun, T_carrier, T_ring, dissipated power) acting on the three rotors."""
+        psi_dot = self.n_s * w_s + self.n_r * w_r - self.q * w_c
+        if self.map is None:
+            psi = self.psi(th_s, th_c, th_r)
+            s = c * self.T_max * (math.sin(psi) if isinstance(psi, float) else np.sin(psi))
+            T_s, T_r = -s, -(self.n_r / self.n_s) * s
+        else:
+            ms, mr = self.map(th_s - th_c, th_r - th_c)
+            T_s, T_r = c * ms, c * mr
+        d = c * self.damping * psi_dot
+        T_s, T_r = T_s - self.n_s * d, T_r - self.n_r * d
+        T_c = -(T_s + T_r)
+        return T_s, T_c, T_r, c * self.damping * psi_dot ** 2
+
+    def potential(self, th_s, th_c, th_r, c=1.0):
+        """U = -c E cos(psi) (J), the stored coupling energy of the sine law."""
+        return -c * self.energy * np.cos(self.psi(th_s, th_c, th_r))
+
+    def equilibrium_angle(self, T_sun: float) -> float:
+        """Load angle psi in (-pi/2, pi/2) at which the coupling holds a sun torque T_sun (N m)."""
+        if abs(T_sun) > self.T_max:
+            raise InputError("coupling.T_max", f"the PMG cannot hold {T_sun:.1f} N m: its pull-out "
+                             f"torque is {self.T_max:.1f} N m")
+        return float(np.arcsin(T_sun / self.T_max))

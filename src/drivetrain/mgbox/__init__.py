@@ -1,0 +1,1 @@
+"""Magnetic gearbox driveline dynamics and controlled gearshift (thesis §5.3, ch. 7)."""

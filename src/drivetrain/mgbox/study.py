@@ -1,0 +1,317 @@
+"""The ``mgbox`` study: PMG driveline simulations (§5.3), the analytic upshift (§7.2) and the
+magnetic gearbox gearshift tests #1-#3 (§7.4) with P, PI and PID control.
+
+run_mgbox(config) -> xarray.Dataset; summary_mgbox(ds) -> headline scalars. Controller variants
+of a gearshift test run as independent tasks through :func:`drivetrain.parallel.map`.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Literal
+
+import numpy as np
+import xarray as xr
+from pydantic import Field, field_validator, model_validator
+
+from .. import parallel, planetary, results
+from ..config import StrictModel
+from ..errors import InputError
+from ..mechanics.blocks import BearingLoss, ElectricMotor, EngineMap, PMGCoupling, TorqueMap, VehicleLoad
+from . import analytic
+from .control import PID, ShiftSchedule, speed_loop_poles, warn_if_unstable
+from .simulate import E_IN, E_LOSS, E_MOD, W_IN, W_OUT, Driveline, energy_balance_error, shift_metrics, simulate
+
+
+# ------------------------------------------------------------------ configuration
+class MotorConfig(StrictModel):
+    kind: Literal["electric", "engine"] = "electric"
+    T0: float = Field(300.0, gt=0, description="N m at standstill (electric, Eq. 7.5)")
+    k: float = Field(0.398, ge=0, description="N m s/rad (Table 7.1)")
+    bearing_torque: float = Field(15.0, ge=0, description="T_BM, N m (Table 7.1)")
+    inertia: float = Field(0.025, gt=0, description="J_M, kg m^2 (Table 5.4, 7.1)")
+
+
+class LoadConfig(StrictModel):
+    inertia: float = Field(130.0, gt=0, description="J_R = M R^2, kg m^2")
+    f0: float = Field(10.0, ge=0, description="N m")
+    f2: float = Field(0.0123, ge=0, description="N m s^2/rad^2")
+    bearing_torque: float = Field(5.0, ge=0, description="T_BR, N m")
+    wheel_radius: float = Field(0.3, gt=0, description="m, for vehicle speed and jerk")
+
+
+class GearConfig(StrictModel):
+    n_s: int = Field(gt=0)
+    n_r: int = Field(gt=0)
+    q: int = Field(gt=0)
+    T_max: float = Field(gt=0, description="sun pull-out torque, N m")
+    phase_deg: float = 0.0
+    damping_ratio: float = Field(0.05, ge=0, lt=1, description="of the coupling mode on the sun side")
+    map: str | None = Field(None, description="NetCDF torque map torque_sun/ring(theta_s, theta_r)")
+
+    @model_validator(mode="after")
+    def _poles(self):
+        if self.q != self.n_s + self.n_r:
+            raise InputError("q", f"q = {self.q} must equal n_s + n_r = {self.n_s + self.n_r} (Eq. 4.5)")
+        return self
+
+
+class DriverConfig(StrictModel):
+    tvo: list[tuple[float, float]] = Field(default_factory=lambda: [(0.0, 1.0)],
+                                           description="(time s, TVO) points, linear in between")
+
+    @field_validator("tvo")
+    @classmethod
+    def _tvo(cls, v):
+        if not v:
+            raise ValueError("at least one (time, TVO) point is required")
+        t = [p[0] for p in v]
+        if any(b <= a for a, b in zip(t, t[1:])):
+            raise ValueError("times must be strictly increasing")
+        for tt, x in v:
+            if not 0.0 <= x <= 1.0:
+                raise ValueError(f"TVO {x} at t = {tt} s is outside [0, 1]")
+        return v
+
+    def profile(self):
+        t = np.array([p[0] for p in self.tvo])
+        x = np.array([p[1] for p in self.tvo])
+        if len(t) == 1:
+            return lambda _t: float(x[0])
+        return lambda _t: float(np.interp(_t, t, x))
+
+
+class ShiftConfig(StrictModel):
+    start: float = 15.0
+    disengage: float = 0.5
+    neutral: float = 0.2
+    control: float = 0.8
+    engage: float = 0.5
+    overlap_control_with_neutral: bool = False
+    tvo_modulation: Literal["linear", "tanh"] = "linear"
+    carrier_profile: Literal["linear", "tanh"] = "linear"
+
+    def schedule(self) -> ShiftSchedule:
+        return ShiftSchedule(self.start, self.disengage, self.neutral, self.control, self.engage,
+                             self.overlap_control_with_neutral, self.tvo_modulation, self.carrier_profile)
+
+
+class ControllerConfig(StrictModel):
+    base_gain: float | Literal["eq_7_23"] = "eq_7_23"
+    variants: dict[str, tuple[float, float, float]] = Field(
+        default_factory=lambda: {"P": (1.0, 0.0, 0.0), "PI": (5.0, 2.0, 0.0)},
+        description="name -> multipliers of the base gain for (Kp, Ki, Kd) as in §7.4")
+    derivative_filter: float = Field(0.01, gt=0, description="s")
+
+
+class SimulationConfig(StrictModel):
+    t_end: float = Field(20.0, gt=0)
+    initial_motor_speed: float = Field(350.0, description="rad/s at the sun")
+    dt_out: float = Field(2e-3, gt=0)
+    rtol: float = Field(1e-6, gt=0, lt=1)
+
+
+class MgboxStudy(StrictModel):
+    study: Literal["mgbox"] = "mgbox"
+    title: str = ""
+    case: Literal["gearshift", "analytic_upshift", "pmg_driveline"]
+    motor: MotorConfig = MotorConfig()
+    load: LoadConfig = LoadConfig()
+    gears: list[GearConfig] = Field(default_factory=list)
+    driver: DriverConfig = DriverConfig()
+    shift: ShiftConfig = ShiftConfig()
+    controller: ControllerConfig = ControllerConfig()
+    simulation: SimulationConfig = SimulationConfig()
+    analytic: dict = Field(default_factory=dict, description="UpshiftParameters overrides (§7.2)")
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.case == "gearshift":
+            if len(self.gears) != 2:
+                raise InputError("gears", "a gearshift test needs exactly two gears")
+            self.shift.schedule()
+            if self.shift.schedule().times["done"] >= self.simulation.t_end:
+                raise InputError("shift", "the gearshift must end before simulation.t_end")
+        if self.case == "pmg_driveline" and len(self.gears) != 1:
+            raise InputError("gears", "a PMG driveline simulation takes exactly one gear")
+        if self.case == "analytic_upshift":
+            unknown = set(self.analytic) - set(analytic.UpshiftParameters.__dataclass_fields__)
+            if unknown:
+                raise InputError(f"analytic.{sorted(unknown)[0]}", "unknown field (check the spelling)")
+            analytic.UpshiftParameters(**self.analytic)
+        return self
+
+
+# ------------------------------------------------------------------ building the model
+def coupling(g: GearConfig, J_sun: float) -> PMGCoupling:
+    """PMG block; the Rayleigh damping D gives the coupling mode (stiffness n_s T_max on the sun
+    side, inertia J_sun) the configured damping ratio: D = 2 zeta sqrt(n_s T_max J_sun) / n_s^2."""
+    D = 2 * g.damping_ratio * math.sqrt(g.n_s * g.T_max * J_sun) / g.n_s ** 2
+    tmap = TorqueMap.from_netcdf(g.map, "gears.map") if g.map else None
+    return PMGCoupling(g.n_s, g.n_r, g.q, g.T_max, math.radians(g.phase_deg), D, tmap)
+
+
+def base_gain(cfg: MgboxStudy, model: Driveline) -> float:
+    """Eq. (7.23): Kp = T_M(w_sync,2) / (w_M - w_sync,2), at the start of the shift, estimated from
+    the gear-1 steady state of the same motor and load (Fig. 7.8 intersection)."""
+    if cfg.controller.base_gain != "eq_7_23":
+        return float(cfg.controller.base_gain)
+    g1, g2 = cfg.gears
+    p = analytic.UpshiftParameters(J_M=cfg.motor.inertia, J_R=cfg.load.inertia, T_BM=cfg.motor.bearing_torque,
+                                   T_BR=cfg.load.bearing_torque, f0=cfg.load.f0, f2=cfg.load.f2,
+                                   tau1=g1.n_r / g1.n_s, tau2=g2.n_r / g2.n_s, k_M=cfg.motor.k, T_M0=cfg.motor.T0,
+                                   eta=1.0)
+    w1 = analytic.steady_speed(p, p.tau1)
+    w_sync = w1 * p.tau2 / p.tau1
+    return float(p.motor_torque(w_sync) / (w1 - w_sync))
+
+
+def build(cfg: MgboxStudy, pid: PID | None = None) -> Driveline:
+    J_M = cfg.motor.inertia
+    source = ElectricMotor(cfg.motor.T0, cfg.motor.k) if cfg.motor.kind == "electric" else EngineMap()
+    return Driveline(
+        J_in=J_M, J_out=cfg.load.inertia, source=source, bearing_in=BearingLoss(cfg.motor.bearing_torque),
+        load=VehicleLoad(cfg.load.f0, cfg.load.f2, cfg.load.bearing_torque), gears=[coupling(g, J_M) for g in cfg.gears],
+        driver_tvo=cfg.driver.profile(), schedule=cfg.shift.schedule() if cfg.case == "gearshift" else None,
+        pid=pid, wheel_radius=cfg.load.wheel_radius)
+
+
+# ------------------------------------------------------------------ runs
+_SIGNALS = {  # name -> (units, long name)
+    "tvo": ("1", "throttle command"), "tvo_driver": ("1", "driver throttle"), "u": ("N m", "controller output"),
+    "T_source": ("N m", "motor/engine torque"), "T_mag_sun": ("N m", "magnetic torque on the sun"),
+    "T_mag_ring": ("N m", "magnetic torque on the ring"), "T_mag_carrier": ("N m", "carrier reaction torque"),
+    "T_load": ("N m", "road load on the ring shaft"), "c1": ("1", "PMG 1 modulation coefficient"),
+    "c2": ("1", "PMG 2 modulation coefficient"), "alpha_out": ("rad/s^2", "ring acceleration"),
+}
+
+
+def _run_variant(task: dict) -> dict:
+    cfg: MgboxStudy = task["cfg"]
+    pid = task["pid"]
+    model = build(cfg, pid)
+    run = simulate(model, cfg.simulation.t_end, cfg.simulation.initial_motor_speed,
+                   dt_out=cfg.simulation.dt_out, rtol=cfg.simulation.rtol)
+    out = dict(t=run.t, omega_in=run.y[W_IN], omega_out=run.y[W_OUT],
+               energy=np.stack([run.y[E_IN], run.y[E_LOSS], run.y[E_MOD], run.signals["kinetic_energy"],
+                                run.signals["coupling_energy"]]),
+               signals={k: run.signals[k] for k in _SIGNALS}, psi=np.stack([run.signals[f"psi{i + 1}"]
+                                                                           for i in range(len(model.gears))]),
+               energy_error=energy_balance_error(run), nfev=run.nfev)
+    if model.schedule is not None:
+        out["metrics"] = shift_metrics(run)
+        out["sync2"] = model.sync_speed(run.y[W_OUT], 1)
+        out["carrier_position"] = np.array([model.schedule.carrier_position(t) for t in run.t])
+    out["sync1"] = model.sync_speed(run.y[W_OUT], 0)
+    return out
+
+
+def run_mgbox(cfg: MgboxStudy, scheduler: str | None = None, workers: int | None = None,
+              progress: bool = True) -> xr.Dataset:
+    if cfg.case == "analytic_upshift":
+        return _run_analytic(cfg)
+    variants: dict[str, PID | None] = {"open_loop": None}
+    K0 = None
+    if cfg.case == "gearshift":
+        model = build(cfg)
+        K0 = base_gain(cfg, model)
+        variants = {}
+        for name, (a, b, c) in cfg.controller.variants.items():
+            pid = PID(a * K0, b * K0, c * K0, tf=cfg.controller.derivative_filter)
+            poles = speed_loop_poles(cfg.motor.inertia, 0.0, pid)
+            warn_if_unstable(poles, f"controller.variants.{name}")
+            variants[name] = pid
+    tasks = [dict(cfg=cfg, pid=p) for p in variants.values()]
+    outs = parallel.map(_run_variant, tasks, scheduler=scheduler, workers=workers,
+                        description="mgbox runs", progress=progress)
+    return _assemble(cfg, list(variants), list(variants.values()), outs, K0)
+
+
+def _assemble(cfg, names, pids, outs, K0) -> xr.Dataset:
+    t = outs[0]["t"]
+    dims = ("controller", "time")
+    st = lambda key: np.stack([o[key] for o in outs])  # noqa: E731
+    data = {
+        "omega_in": (dims, st("omega_in"), {"units": "rad/s", "long_name": "sun-shaft (motor) speed"}),
+        "omega_out": (dims, st("omega_out"), {"units": "rad/s", "long_name": "ring-shaft (vehicle) speed"}),
+        "omega_sync1": (dims, st("sync1"), {"units": "rad/s", "long_name": "ring speed reported to the sun, gear 1"}),
+        "vehicle_speed": (dims, np.abs(st("omega_out")) * cfg.load.wheel_radius * 3.6, {"units": "km/h"}),
+        "load_angle": (("controller", "gear", "time"), st("psi"), {"units": "rad", "long_name": "PMG load angle psi"}),
+        "energy_balance_error": (("controller",), np.array([o["energy_error"] for o in outs]), {"units": "%"}),
+    }
+    for k, (u, ln) in _SIGNALS.items():
+        data[k] = (dims, np.stack([o["signals"][k] for o in outs]), {"units": u, "long_name": ln})
+    en = st("energy")
+    for i, k in enumerate(("work_in", "work_lost", "work_carrier", "kinetic_energy", "coupling_energy")):
+        data[k] = (dims, en[:, i], {"units": "J"})
+    coords = {"controller": ("controller", np.array(names)), "time": ("time", t, {"units": "s"}),
+              "gear": ("gear", np.arange(1, len(cfg.gears) + 1), {"units": "1"})}
+    if cfg.case == "gearshift":
+        data["omega_sync2"] = (dims, st("sync2"), {"units": "rad/s", "long_name": "ring speed reported to the sun, gear 2"})
+        data["carrier_position"] = (("time",), outs[0]["carrier_position"], {"units": "1", "long_name": "+1 gear 1, 0 neutral, -1 gear 2"})
+        for key in outs[0]["metrics"]:
+            vals = np.array([o["metrics"][key] for o in outs])
+            unit = {"peak_jerk": "m/s^3", "pole_slip": "1", "pole_slips": "1"}.get(key, "s" if key.endswith("_s") else "rad/s")
+            data[key] = (("controller",), vals.astype(float) if vals.dtype == bool else vals, {"units": unit})
+        data["kp"] = (("controller",), np.array([p.kp for p in pids]), {"units": "N m s/rad"})
+        data["ki"] = (("controller",), np.array([p.ki for p in pids]), {"units": "N m/rad"})
+        data["kd"] = (("controller",), np.array([p.kd for p in pids]), {"units": "N m s^2/rad"})
+    ds = xr.Dataset({k: xr.Variable(*v) for k, v in data.items()},
+                    coords={k: xr.Variable(*v) for k, v in coords.items()})
+    ds.attrs.update(title=cfg.title, case=cfg.case)
+    if K0 is not None:
+        ds.attrs["base_gain_eq_7_23"] = K0
+        ds.attrs["shift_times"] = str(cfg.shift.schedule().times)
+    return results.stamp(ds, study="mgbox", inputs=cfg.model_dump(mode="json"))
+
+
+def _run_analytic(cfg: MgboxStudy) -> xr.Dataset:
+    p = analytic.UpshiftParameters(**cfg.analytic)
+    r = analytic.upshift(p)
+    w1, w2 = analytic.steady_speed(p, p.tau1), analytic.steady_speed(p, p.tau2)
+    wgrid = np.linspace(0.0, p.T_M0 / p.k_M, 400)
+    ds = xr.Dataset(
+        {"omega_motor": ("time", r["omega_motor"], {"units": "rad/s"}),
+         "omega_ring": ("time", r["omega_ring"], {"units": "rad/s"}),
+         "omega_ring_at_motor_gear1": ("time", r["omega_ring"] * p.tau1, {"units": "rad/s"}),
+         "omega_ring_at_motor_gear2": ("time", r["omega_ring"] * p.tau2, {"units": "rad/s"}),
+         "motor_torque": ("time", r["motor_torque"], {"units": "N m"}),
+         "phase": ("time", r["phase"], {"units": "1"}),
+         "characteristic_motor": ("omega", p.motor_torque(wgrid) - p.T_BM, {"units": "N m"}),
+         "characteristic_load_gear1": ("omega", p.resistive_torque(wgrid, p.tau1), {"units": "N m"}),
+         "characteristic_load_gear2": ("omega", p.resistive_torque(wgrid, p.tau2), {"units": "N m"})},
+        coords={"time": ("time", r["t"], {"units": "s"}), "omega": ("omega", wgrid, {"units": "rad/s"})})
+    ds.attrs.update(title=cfg.title, case=cfg.case, phase_times=str({k: float(v) for k, v in r["times"].items()}),
+                    steady_speed_gear1_rad_s=r["steady_gear1"], steady_speed_gear2_rad_s=r["steady_gear2"],
+                    intersection_gear1_rad_s=w1, intersection_gear2_rad_s=w2,
+                    shift_duration_s=float(r["times"]["t4"] - r["times"]["t1"]))
+    return results.stamp(ds, study="mgbox", inputs=cfg.model_dump(mode="json"))
+
+
+def summary_mgbox(ds: xr.Dataset) -> dict:
+    """Headline scalars; for a gearshift test the first controller variant, all variants in ``by_controller``."""
+    case = ds.attrs["case"]
+    if case == "analytic_upshift":
+        a = ds.attrs
+        return dict(shift_duration_s=float(a["shift_duration_s"]), speed_error_at_engagement_rad_s=0.0,
+                    speed_oscillation_pp_rad_s=0.0, peak_jerk=0.0, pole_slip=False,
+                    steady_speed_gear1_rad_s=float(a["steady_speed_gear1_rad_s"]),
+                    steady_speed_gear2_rad_s=float(a["steady_speed_gear2_rad_s"]),
+                    intersection_gear1_rad_s=float(a["intersection_gear1_rad_s"]),
+                    intersection_gear2_rad_s=float(a["intersection_gear2_rad_s"]))
+    if case == "pmg_driveline":
+        s = ds.isel(controller=0)
+        ratio = float(np.median((s.omega_in / s.omega_out).values[len(s.time) // 2:]))
+        return dict(final_motor_speed_rad_s=float(s.omega_in[-1]), final_vehicle_speed_kmh=float(s.vehicle_speed[-1]),
+                    ratio_sun_over_ring=ratio, max_load_angle_deg=float(np.degrees(np.abs(s.load_angle).max())),
+                    energy_balance_error_percent=float(s.energy_balance_error))
+    keys = ("shift_duration_s", "speed_error_at_engagement_rad_s", "speed_oscillation_pp_rad_s", "peak_jerk",
+            "pole_slip", "steady_speed_gear1_rad_s", "steady_speed_gear2_rad_s")
+    by = {}
+    for c in ds.controller.values:
+        s = ds.sel(controller=c)
+        by[str(c)] = {k: (bool(s[k]) if k == "pole_slip" else float(s[k])) for k in keys}
+        by[str(c)]["energy_balance_error_percent"] = float(s.energy_balance_error)
+    first = by[str(ds.controller.values[0])]
+    return {**first, "controller": str(ds.controller.values[0]), "base_gain_eq_7_23": float(ds.attrs["base_gain_eq_7_23"]),
+            "by_controller": by}
