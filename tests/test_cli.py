@@ -96,6 +96,27 @@ def test_cli_missing_file_and_wrong_study(tmp_path, capsys):
     assert exc.value.code == 2 and "error: study:" in capsys.readouterr().err
 
 
+def test_cli_mgbox_writes_files_and_warns(tmp_path):
+    d = tomllib.loads((EXAMPLES / "mgbox_test2.toml").read_text())
+    d["shift"]["start"] = 2.0
+    d["simulation"]["t_end"] = 4.5
+    d["controller"]["variants"] = {"P": [1.0, 0.0, 0.0], "unstable": [-1.0, 0.0, 0.0]}
+    cfg = _write_toml(tmp_path / "m.toml", d)
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, "-m", "drivetrain", "mgbox", str(cfg), "--out", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "warning: controller.variants.unstable: the closed loop is unstable, poles" in p.stderr
+    s = json.loads((out / "summary.json").read_text())
+    for key in ("shift_duration_s", "speed_error_at_engagement_rad_s", "speed_oscillation_pp_rad_s", "peak_jerk",
+                "pole_slip", "steady_speed_gear1_rad_s", "steady_speed_gear2_rad_s"):
+        assert key in s
+    assert s["shift_duration_s"] == pytest.approx(0.5 + 0.0 + 0.8 + 0.5)      # Table 7.4 timing
+    ds = results.load(out / "mgbox.nc")
+    assert float(ds.speed_error_at_engagement_rad_s.sel(controller="P")) == pytest.approx(s["speed_error_at_engagement_rad_s"])
+    assert {"speeds_shift.png", "torque_tvo.png", "modulation.png"} <= {f.name for f in out.glob("*.png")}
+
+
 def test_demo_builds_report(tmp_path):
     out = tmp_path / "demo"
     with pytest.raises(SystemExit) as exc:
@@ -103,8 +124,9 @@ def test_demo_builds_report(tmp_path):
     assert exc.value.code in (0, None)
     index = (out / "index.html").read_text()
     for cfg in EXAMPLES.glob("*.toml"):
+        study = tomllib.loads(cfg.read_text())["study"]
         assert (out / cfg.stem / "summary.json").is_file()
-        assert (out / cfg.stem / "uncertainty.nc").is_file()
+        assert (out / cfg.stem / f"{study}.nc").is_file()
         figs = list((out / cfg.stem).glob("*.png"))
         assert figs
         for f in figs:

@@ -5,6 +5,7 @@ Bad input never shows a traceback: it prints ``error: <field>: <message>`` and e
 from __future__ import annotations
 
 import sys
+import warnings
 from pathlib import Path
 from typing import Optional
 
@@ -67,8 +68,14 @@ def version() -> None:
     out_console.print(__version__)
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    err.print(f"warning: {message}", markup=False, highlight=False, soft_wrap=True)
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Entry point: run the Typer app, turning DrivetrainError into a one-line error and exit 2."""
+    """Entry point: run the Typer app, turning DrivetrainError into a one-line error and exit 2;
+    warnings are printed as ``warning: <message>`` lines."""
+    warnings.showwarning = _show_warning
     try:
         app(args=argv)
     except DrivetrainError as exc:
