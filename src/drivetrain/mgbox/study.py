@@ -6,8 +6,8 @@ of a gearshift test run as independent tasks through :func:`drivetrain.parallel.
 """
 from __future__ import annotations
 
+import ast
 import math
-import warnings
 from typing import Literal
 
 import numpy as np
@@ -293,8 +293,18 @@ def summary_mgbox(ds: xr.Dataset) -> dict:
     case = ds.attrs["case"]
     if case == "analytic_upshift":
         a = ds.attrs
-        return dict(shift_duration_s=float(a["shift_duration_s"]), speed_error_at_engagement_rad_s=0.0,
-                    speed_oscillation_pp_rad_s=0.0, peak_jerk=0.0, pole_slip=False,
+        T = ast.literal_eval(a["phase_times"])
+        t = ds.time.values
+        err = (ds.omega_motor - ds.omega_ring_at_motor_gear2).values
+        eng = (t >= T["t3"]) & (t <= T["t4"] + 1.0)
+        R = float(results.inputs_of(ds).get("load", {}).get("wheel_radius", 0.3))
+        jerk = R * np.gradient(np.gradient(ds.omega_ring.values, t), t)
+        shift = (t >= T["t1"]) & (t <= T["t4"] + 1.0)
+        # the rigid model of §7.2 keeps the ratio by construction: no slip is possible
+        return dict(shift_duration_s=float(a["shift_duration_s"]),
+                    speed_error_at_engagement_rad_s=float(np.interp(T["t3"], t, err)),
+                    speed_oscillation_pp_rad_s=float(np.ptp(err[eng])), peak_jerk=float(np.max(np.abs(jerk[shift]))),
+                    pole_slip=False,
                     steady_speed_gear1_rad_s=float(a["steady_speed_gear1_rad_s"]),
                     steady_speed_gear2_rad_s=float(a["steady_speed_gear2_rad_s"]),
                     intersection_gear1_rad_s=float(a["intersection_gear1_rad_s"]),
