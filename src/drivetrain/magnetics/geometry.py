@@ -1,0 +1,199 @@
+"""Parametric geometry of a coaxial planetary magnetic gear (thesis Tables 5.1, 6.1, 6.5, 7.7).
+
+Radial stack from the bore outwards (ARCHITECTURE.md): sun yoke, sun PMs, inner air gap, steel poles,
+outer air gap, ring PMs, ring yoke; the bore radius is R_ext minus the sum. PMs are radially
+magnetised and alternate; the first sun magnet (north out) starts at theta_s, the first ring magnet
+at theta_r; steel pole 0 is centred on theta_c. Lengths in metres inside the code; the config gives
+millimetres in fields named ``*_mm``.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from ..errors import InputError
+
+Variant = Literal["standard", "gap", "split_gap", "split_nogap"]
+VARIANTS = ("standard", "gap", "split_gap", "split_nogap")
+
+
+@dataclass(frozen=True)
+class Sector:
+    """An annular sector r_in..r_out, angle a0..a1 (rad, in the rotor frame), of one material.
+    ``magnetisation`` is +1 (radially outwards), -1 (inwards) or 0."""
+
+    body: Literal["sun", "carrier", "ring"]
+    material: Literal["pm", "steel", "air"]
+    r_in: float
+    r_out: float
+    a0: float
+    a1: float
+    magnetisation: int = 0
+
+    @property
+    def area(self) -> float:
+        return 0.5 * (self.a1 - self.a0) * (self.r_out ** 2 - self.r_in ** 2)
+
+    def inertia_per_density_length(self) -> float:
+        """Polar moment of the sector per unit density and length: (a1 - a0)(r_o^4 - r_i^4)/4."""
+        return 0.25 * (self.a1 - self.a0) * (self.r_out ** 4 - self.r_in ** 4)
+
+
+@dataclass(frozen=True)
+class PMGDesign:
+    """A coaxial PMG. All lengths in m, Br in T."""
+
+    th_yoke_s: float
+    th_pm_s: float
+    gap_inner: float
+    th_poles: float
+    gap_outer: float
+    th_pm_r: float
+    th_yoke_r: float
+    R_ext: float
+    L: float
+    n_s: int
+    n_r: int
+    q: int
+    pole_arc_ratio: float = 0.5          # steel pole arc / pole pitch
+    variant: Variant = "standard"
+    magnet_gap: float = 1.0e-3           # circumferential gap between opposite magnets (variants 2-4)
+    segment_gap: float = 0.3e-3          # gap between the 3 segments of a magnet (variant 3)
+    n_segments: int = 3
+    Br: float = 1.28                     # T, sintered NdFeB (§7.6.4)
+    mu_r_pm: float = 1.05
+    rho_pm: float = 7500.0               # kg/m^3
+    rho_steel: float = 7650.0            # kg/m^3
+    rho_carrier_structure: float = 0.0   # resin between the poles: massless unless configured
+    field_name: str = field(default="design", compare=False)
+
+    def __post_init__(self):
+        f = self.field_name
+        for name in ("th_yoke_s", "th_pm_s", "gap_inner", "th_poles", "gap_outer", "th_pm_r", "th_yoke_r", "R_ext", "L"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise InputError(f"{f}.{name}", f"must be a positive length, got {v}")
+        for name in ("n_s", "n_r", "q"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v <= 0:
+                raise InputError(f"{f}.{name}", f"must be a positive integer, got {v!r}")
+        if self.q != self.n_s + self.n_r:
+            warnings.warn(f"{f}: q = {self.q} differs from n_s + n_r = {self.n_s + self.n_r} (Eq. 4.5): "
+                          "the gear transmits little or no steady torque", stacklevel=3)
+        if self.bore_radius <= 0:
+            raise InputError(f"{f}.R_ext", f"the stack ({1e3 * self.stack:.2f} mm) does not fit inside R_ext = "
+                             f"{1e3 * self.R_ext:.2f} mm with a positive bore")
+        if not 0 < self.pole_arc_ratio < 1:
+            raise InputError(f"{f}.pole_arc_ratio", f"must be in (0, 1), got {self.pole_arc_ratio}")
+        if self.variant not in VARIANTS:
+            raise InputError(f"{f}.variant", f"expected one of {', '.join(VARIANTS)}, got '{self.variant}'")
+        if self.variant != "standard":
+            for name, pitch in (("sun", math.pi * self.R[1] / self.n_s), ("ring", math.pi * self.R[5] / self.n_r)):
+                need = self.magnet_gap + (self.n_segments - 1) * self.segment_gap * (self.variant == "split_gap")
+                if need >= pitch:
+                    raise InputError(f"{f}.magnet_gap", f"gaps of {1e3 * need:.2f} mm leave no magnet on the {name} "
+                                     f"(pole pitch {1e3 * pitch:.2f} mm at its inner radius)")
+        if not (self.Br > 0 and self.mu_r_pm >= 1):
+            raise InputError(f"{f}.Br", "Br must be > 0 T and mu_r_pm >= 1")
+
+    # -------------------------------------------------------------- radii
+    @property
+    def stack(self) -> float:
+        return (self.th_yoke_s + self.th_pm_s + self.gap_inner + self.th_poles + self.gap_outer +
+                self.th_pm_r + self.th_yoke_r)
+
+    @property
+    def bore_radius(self) -> float:
+        return self.R_ext - self.stack
+
+    @property
+    def R(self) -> tuple[float, ...]:
+        """R0 (bore) .. R7 (= R_ext): boundaries of the seven layers."""
+        r = [self.bore_radius]
+        for t in (self.th_yoke_s, self.th_pm_s, self.gap_inner, self.th_poles, self.gap_outer, self.th_pm_r,
+                  self.th_yoke_r):
+            r.append(r[-1] + t)
+        return tuple(r)
+
+    @property
+    def ratio_ring_over_sun(self) -> float:
+        """|T_ring/T_sun| at the fundamental = n_r/n_s; the speed ratio is G = -n_r/n_s (Eq. 4.6)."""
+        return self.n_r / self.n_s
+
+    # -------------------------------------------------------------- regions
+    def magnet_sectors(self, body: str) -> list[Sector]:
+        """The PM sectors of the sun or ring in its own frame (first north-out magnet from angle 0)."""
+        n, r_in, r_out = (self.n_s, self.R[1], self.R[2]) if body == "sun" else (self.n_r, self.R[5], self.R[6])
+        pitch = math.pi / n
+        r_ref = r_in  # gaps are arc lengths at the magnet's inner radius
+        gap = 0.0 if self.variant == "standard" else self.magnet_gap / r_ref
+        seg_gap = self.segment_gap / r_ref if self.variant == "split_gap" else 0.0
+        nseg = 1 if self.variant in ("standard", "gap") else self.n_segments
+        out = []
+        for k in range(2 * n):
+            a0 = k * pitch + gap / 2
+            span = pitch - gap
+            w = (span - (nseg - 1) * seg_gap) / nseg
+            for s in range(nseg):
+                b0 = a0 + s * (w + seg_gap)
+                out.append(Sector(body, "pm", r_in, r_out, b0, b0 + w, +1 if k % 2 == 0 else -1))
+        return out
+
+    def pole_sectors(self) -> list[Sector]:
+        pitch = 2 * math.pi / self.q
+        half = 0.5 * self.pole_arc_ratio * pitch
+        return [Sector("carrier", "steel", self.R[3], self.R[4], k * pitch - half, k * pitch + half) for k in range(self.q)]
+
+    def yoke_sectors(self) -> list[Sector]:
+        return [Sector("sun", "steel", self.R[0], self.R[1], 0.0, 2 * math.pi),
+                Sector("ring", "steel", self.R[6], self.R[7], 0.0, 2 * math.pi)]
+
+    def solid_sectors(self) -> list[Sector]:
+        return self.yoke_sectors() + self.magnet_sectors("sun") + self.pole_sectors() + self.magnet_sectors("ring")
+
+    # -------------------------------------------------------------- masses and inertias
+    def mass_properties(self) -> dict[str, float]:
+        """Mass (kg) and polar moment of inertia (kg m^2) of each rotor from region areas and densities,
+        the total mass, and J_eq reduced to the sun with the carrier fixed."""
+        rho = {"pm": self.rho_pm, "steel": self.rho_steel}
+        m = {"sun": 0.0, "carrier": 0.0, "ring": 0.0}
+        J = dict(m)
+        for s in self.solid_sectors():
+            m[s.body] += rho[s.material] * self.L * s.area
+            J[s.body] += rho[s.material] * self.L * s.inertia_per_density_length()
+        if self.rho_carrier_structure:
+            pitch = 2 * math.pi / self.q
+            gap_arc = (1 - self.pole_arc_ratio) * pitch
+            sec = Sector("carrier", "air", self.R[3], self.R[4], 0.0, gap_arc * self.q)
+            m["carrier"] += self.rho_carrier_structure * self.L * sec.area
+            J["carrier"] += self.rho_carrier_structure * self.L * sec.inertia_per_density_length()
+        G = -self.n_r / self.n_s
+        return dict(mass_sun_kg=m["sun"], mass_carrier_kg=m["carrier"], mass_ring_kg=m["ring"],
+                    mass_kg=sum(m.values()), J_sun_kgm2=J["sun"], J_carrier_kgm2=J["carrier"], J_ring_kgm2=J["ring"],
+                    # kinetic energy reduced to the sun: J_s + J_r (w_r/w_s)^2 = J_s + J_r/G^2
+                    J_eq_kgm2=J["sun"] + J["ring"] / G ** 2,
+                    # Eq. (5.13) as printed, J_s + J_r/|G_r|
+                    J_eq_eq513_kgm2=J["sun"] + J["ring"] / abs(G))
+
+
+def design_from_mm(**kw) -> PMGDesign:
+    """A design from millimetre inputs (keys ending in _mm), the rest as is."""
+    conv = {}
+    for k, v in kw.items():
+        if k.endswith("_mm"):
+            conv[k[:-3]] = v * 1e-3
+        else:
+            conv[k] = v
+    return PMGDesign(**conv)
+
+
+def table_6_5(**overrides) -> PMGDesign:
+    """The PMG prototype of Table 6.5 (R_ext = 62.5 mm, L = 10 mm, 5/13/18)."""
+    d = dict(th_yoke_s_mm=13.0, th_pm_s_mm=6.75, gap_inner_mm=1.5, th_poles_mm=4.25, gap_outer_mm=1.5,
+             th_pm_r_mm=5.0, th_yoke_r_mm=11.0, R_ext_mm=62.5, L_mm=10.0, n_s=5, n_r=13, q=18)
+    d.update(overrides)
+    return design_from_mm(**d)

@@ -1,0 +1,142 @@
+"""Magnetic gear FEM foundation (issue 5, in progress): geometry, masses, mesh, nonlinear solve,
+torques against the independent GetDP reference of ../shared/tools."""
+import json
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drivetrain.errors import InputError, SolverError
+from drivetrain.magnetics.fem import solve, torques
+from drivetrain.magnetics.geometry import table_6_5
+from drivetrain.magnetics.materials import Steel
+from drivetrain.magnetics.mesh import GearMesh, MeshLevel, full_mesh, ring_nodes
+
+TOOL = Path(__file__).resolve().parents[3] / "shared" / "tools" / "getdp_pmg_reference.py"
+DESIGN_6_5 = {"R_ext": 62.5, "yoke_s": 13, "pm_s": 6.75, "gap": 1.5, "poles": 4.25, "pm_r": 5, "yoke_r": 11,
+              "L": 10, "ns": 5, "nr": 13, "q": 18, "Br": 1.28}
+# `getdp_pmg_reference.py design65.json --theta-s 0 --theta-r 6.923076923 [--nonlinear]` (GetDP 3.x,
+# Debian 12), run on 2026-12-14; used when GetDP is not installed. T_ring printed there is minus the
+# torque on sun + carrier, i.e. minus the torque on the ring.
+RECORDED = {False: (3.706226904903084, 9.620852676961885), True: (3.622663470190084, 9.418308325537824)}
+THETA_R = math.radians(90 / 13)     # 90 electrical degrees of the ring: the fundamental's peak
+
+
+def getdp_reference(tmp_path, nonlinear: bool) -> tuple[float, float]:
+    if shutil.which("getdp") is None or not TOOL.is_file():
+        return RECORDED[nonlinear]
+    f = tmp_path / "design.json"
+    f.write_text(json.dumps(DESIGN_6_5))
+    args = [sys.executable, str(TOOL), str(f), "--theta-s", "0", "--theta-r", f"{math.degrees(THETA_R)}"]
+    out = subprocess.run(args + (["--nonlinear"] if nonlinear else []), capture_output=True, text=True,
+                         timeout=300, cwd=tmp_path)
+    assert out.returncode == 0, out.stdout + out.stderr
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    return r["T_sun_Nm"], -r["T_ring_Nm"]
+
+
+@pytest.fixture(scope="module")
+def design():
+    return table_6_5()
+
+
+@pytest.fixture(scope="module")
+def mesh4(design):
+    return GearMesh.build(design, 4)
+
+
+@pytest.mark.parametrize("nonlinear", [False, True])
+def test_torques_match_getdp_reference(design, mesh4, tmp_path, nonlinear):
+    """Done-when (f): linear and nonlinear cases within 2 % of the independent GetDP solve."""
+    ref_sun, ref_ring = getdp_reference(tmp_path, nonlinear)
+    sol = solve(mesh4.at(0.0, 0.0, THETA_R), Steel() if nonlinear else Steel(mu_r=4000.0))
+    T = torques(sol, design.L)
+    assert T["sun"] == pytest.approx(ref_sun, rel=0.02)
+    assert T["ring"] == pytest.approx(ref_ring, rel=0.02)
+    # (b) the torques on the three rotors balance: the Maxwell torque on the whole gear, taken in
+    # the outer air, vanishes; (c) at the peak T_ring/T_sun = n_r/n_s
+    assert abs(T["sun"] + T["carrier"] + T["ring"]) < 0.01 * abs(T["ring"])
+    assert abs(T["total"]) < 0.01 * abs(T["ring"])
+    assert T["ring"] / T["sun"] == pytest.approx(13 / 5, rel=0.02)
+    if nonlinear:
+        assert sol.iterations > 2          # the 1010 curve saturates: Newton really iterates
+
+
+def test_mesh_convergence(design, mesh4):
+    """Done-when (a): peak torque changes < 1 % between the two finest default levels (3 and 4)."""
+    T3 = torques(solve(GearMesh.build(design, 3).at(0.0, 0.0, THETA_R), Steel()), design.L)
+    T4 = torques(solve(mesh4.at(0.0, 0.0, THETA_R), Steel()), design.L)
+    for k in ("sun", "ring"):
+        assert T3[k] == pytest.approx(T4[k], rel=0.01)
+
+
+def test_rotated_bodies_match_full_remesh(design):
+    """Done-when (e), partly: rotating the body meshes (bands re-zipped) against remeshing the whole
+    gear at the same position. Whole node steps agree to 0.1 %; arbitrary angles are within 2 % at
+    level 2 (the 0.5 % target of issue 5 is not met yet off the node steps)."""
+    lv = 2
+    gm = GearMesh.build(design, lv)
+    n1, _ = ring_nodes(design, MeshLevel(lv))
+    st = Steel(mu_r=4000.0)
+    th_s = 2 * math.pi / n1                     # one node step on the inner band
+    th_r = THETA_R - th_s * 5 / 13
+    rot = torques(solve(gm.at(th_s, 0.0, th_r), st), design.L)
+    ref = torques(solve(full_mesh(design, th_s, 0.0, th_r, lv), st), design.L)
+    assert rot["sun"] == pytest.approx(ref["sun"], rel=1e-3)
+    assert rot["ring"] == pytest.approx(ref["ring"], rel=0.02)
+    # all bodies turned together: the same problem, the same numbers
+    same = torques(solve(gm.at(0.4, 0.4, THETA_R + 0.4), st), design.L)
+    base = torques(solve(gm.at(0.0, 0.0, THETA_R), st), design.L)
+    assert same["sun"] == pytest.approx(base["sun"], rel=1e-9)
+
+
+def test_mass_of_table_6_5_from_geometry(design):
+    """Done-when (d): masses from region areas and densities against the closed form of annuli
+    (magnets fill their whole layer in the standard variant; poles fill half of theirs)."""
+    R, L = design.R, design.L
+    ann = lambda a, b: math.pi * (b ** 2 - a ** 2)  # noqa: E731
+    m_sun = 7650 * L * ann(R[0], R[1]) + 7500 * L * ann(R[1], R[2])
+    m_car = 7650 * L * 0.5 * ann(R[3], R[4])
+    m_ring = 7500 * L * ann(R[5], R[6]) + 7650 * L * ann(R[6], R[7])
+    mp = design.mass_properties()
+    assert mp["mass_sun_kg"] == pytest.approx(m_sun, rel=1e-12)
+    assert mp["mass_carrier_kg"] == pytest.approx(m_car, rel=1e-12)
+    assert mp["mass_ring_kg"] == pytest.approx(m_ring, rel=1e-12)
+    assert mp["mass_kg"] == pytest.approx(0.7372, abs=1e-4)
+    J_sun = 7650 * L * math.pi / 2 * (R[1] ** 4 - R[0] ** 4) + 7500 * L * math.pi / 2 * (R[2] ** 4 - R[1] ** 4)
+    assert mp["J_sun_kgm2"] == pytest.approx(J_sun, rel=1e-12)
+    assert mp["J_eq_kgm2"] == pytest.approx(mp["J_sun_kgm2"] + mp["J_ring_kgm2"] / 2.6 ** 2)
+
+
+@pytest.mark.parametrize("kw, field", [
+    ({"th_yoke_s_mm": 40.0}, "design.R_ext"),          # the stack no longer fits: no bore left
+    ({"th_pm_s_mm": -1.0}, "design.th_pm_s"),
+    ({"n_s": 0}, "design.n_s"),
+    ({"pole_arc_ratio": 1.2}, "design.pole_arc_ratio"),
+    ({"variant": "gap", "magnet_gap_mm": 25.0}, "design.magnet_gap"),
+])
+def test_bad_geometry(kw, field):
+    with pytest.raises(InputError) as exc:
+        table_6_5(**kw)
+    assert exc.value.field == field
+
+
+def test_q_mismatch_warns():
+    with pytest.warns(UserWarning, match="Eq. 4.5"):
+        table_6_5(q=17)
+
+
+def test_non_converging_solve_is_reported(design):
+    gm = GearMesh.build(design, 1)
+    with pytest.raises(SolverError, match="did not converge"):
+        solve(gm.at(0.0, 0.0, THETA_R), Steel(), max_iter=2)
+
+
+def test_magnet_variants_reduce_magnet_mass(design):
+    masses = {v: table_6_5(variant=v).mass_properties()["mass_sun_kg"] for v in ("standard", "gap", "split_gap", "split_nogap")}
+    assert masses["gap"] < masses["standard"] and masses["split_gap"] < masses["gap"]
+    assert masses["split_nogap"] == pytest.approx(masses["gap"], rel=1e-12)   # same magnet, cut in three
