@@ -51,6 +51,16 @@ def mgbox(config: Path = ConfigArg,
 
 
 @app.command()
+def pmg(config: Path = ConfigArg,
+        out: Path = typer.Option(Path("out/pmg"), "--out", help="Output folder."),
+        scheduler: Optional[str] = SchedulerOpt) -> None:
+    """Coaxial magnetic gear by 2D nonlinear FEM (thesis §5.1, ch. 6): peak torques, ripple, masses."""
+    from .studies import run_to_files
+
+    _print_summary(run_to_files(config, out, expect="pmg", scheduler=scheduler))
+
+
+@app.command()
 def demo(out: Path = typer.Option(Path("demo"), "--out", help="Output folder for the report."),
          examples: Optional[Path] = typer.Option(None, "--examples", help="Folder of example configs "
                                                  "(default: the shipped examples)."),

@@ -33,6 +33,7 @@ STUDIES: dict[str, Study] = {
     "uncertainty": Study("uncertainty", "drivetrain.uncertainty.study", "UncertaintyStudy",
                          "drivetrain.uncertainty.plots"),
     "mgbox": Study("mgbox", "drivetrain.mgbox.study", "MgboxStudy", "drivetrain.mgbox.plots"),
+    "pmg": Study("pmg", "drivetrain.magnetics.study", "PMGStudy", "drivetrain.magnetics.plots"),
 }
 
 

@@ -41,7 +41,7 @@ def _element_fields(basis: Basis, A: np.ndarray):
 
 
 def solve(a: Assembled, steel: Steel = Steel(), magnet: Magnet = Magnet(), *, tol: float = 1e-7,
-          max_iter: int = 40, A0: np.ndarray | None = None) -> Solution:
+          max_iter: int = 60, A0: np.ndarray | None = None) -> Solution:
     """Solve one position. Converged when the Newton update is below ``tol`` of |A|_inf and the
     residual has dropped by 1e-8 of the source; a failed line search or too many iterations raise
     SolverError."""
@@ -96,13 +96,18 @@ def solve(a: Assembled, steel: Steel = Steel(), magnet: Magnet = Magnet(), *, to
     res = np.linalg.norm(r[free]) / fnorm
     it = 0
     if steel.linear:
-        A[free] = spla.spsolve(K[free][:, free].tocsc(), f[free])
+        A[free] = spla.splu(K[free][:, free].tocsc(), permc_spec="MMD_ATA").solve(f[free])
         nu, dnu, gx, gy = nu_of(A)
         return Solution(A, mesh, basis, a, 1, 0.0, gy, -gx)
+    lu, last_res = None, None
     for it in range(1, max_iter + 1):
-        J = K + asm(newton_extra, basis, dnu=expand(dnu), gA=np.stack([expand(gx), expand(gy)]))
+        # Newton with a reused factorisation: the Jacobian is refactorised only when the residual
+        # stopped falling fast (a chord step costs a back-substitution instead of a new LU)
+        if lu is None or (last_res is not None and res > 0.25 * last_res):
+            J = K + asm(newton_extra, basis, dnu=expand(dnu), gA=np.stack([expand(gx), expand(gy)]))
+            lu = spla.splu(J[free][:, free].tocsc(), permc_spec="MMD_ATA")
         dA = np.zeros_like(A)
-        dA[free] = spla.spsolve(J[free][:, free].tocsc(), -r[free])
+        dA[free] = lu.solve(-r[free])
         lam, accepted = 1.0, False
         for _ in range(12):   # backtracking line search on the residual norm
             An = A + lam * dA
@@ -114,7 +119,11 @@ def solve(a: Assembled, steel: Steel = Steel(), magnet: Magnet = Magnet(), *, to
                 break
             lam *= 0.5
         if not accepted:
+            if lu is not None and last_res is not None:
+                lu, last_res = None, None      # retry with a fresh Jacobian before giving up
+                continue
             raise SolverError("solver", f"Newton line search failed at iteration {it} (residual {res:.2e})")
+        last_res = res
         A, nu, dnu, gx, gy, K, r, res = An, nun, dnun, gxn, gyn, Kn, rn, resn
         step = lam * np.max(np.abs(dA)) / max(np.max(np.abs(A)), 1e-30)
         if step < tol and res < 1e-8:

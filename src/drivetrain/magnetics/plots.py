@@ -1,0 +1,64 @@
+"""Figures of the pmg study: cross-section, mesh, flux density with flux lines, torque vs angle."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+from matplotlib.colors import ListedColormap
+from matplotlib.tri import Triangulation
+
+from ..plotting import figure, save
+
+
+def plot_pmg(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
+    out = Path(outdir)
+    paths = []
+    x, y = ds.node_x.values * 1e3, ds.node_y.values * 1e3
+    tri = Triangulation(x, y, ds.triangles.values)
+    R = float(np.hypot(x, y).max()) / 1.2
+    title = ds.attrs.get("title", "")
+    # cross-section with regions
+    code = ds.material.values.astype(float) + 0.5 * (ds.magnetisation.values < 0)
+    cmap = ListedColormap(["#f4f6fb", "#7f8c8d", "#c0392b", "#2e86c1"])
+    fig, ax = figure(figsize=(6.5, 6.5))
+    ax.tripcolor(tri, facecolors=np.select([code == 0, code == 1, code == 2, code == 2.5], [0, 1, 2, 3]),
+                 cmap=cmap, vmin=0, vmax=3)
+    ax.set_aspect("equal"), ax.set_xlim(-R, R), ax.set_ylim(-R, R)
+    ax.set_xlabel("x [mm]"), ax.set_ylabel("y [mm]")
+    ax.set_title(f"{title}: steel grey, PM north out red, south out blue")
+    paths.append(save(fig, out / "cross_section.png"))
+    # mesh (a quarter)
+    fig, ax = figure(figsize=(6.5, 6.5))
+    ax.triplot(tri, lw=0.15, color="k")
+    ax.set_aspect("equal"), ax.set_xlim(0, R), ax.set_ylim(0, R)
+    ax.set_title(f"mesh: {ds.attrs['elements']} elements"), ax.set_xlabel("x [mm]"), ax.set_ylabel("y [mm]")
+    paths.append(save(fig, out / "mesh.png"))
+    # flux density and flux lines at the peak
+    B = np.hypot(ds.Bx_peak.values, ds.By_peak.values)
+    fig, ax = figure(figsize=(7.2, 6.5))
+    pc = ax.tripcolor(tri, facecolors=B, cmap="viridis", vmin=0, vmax=min(2.2, float(np.percentile(B, 99.5))))
+    ax.tricontour(tri, ds.A_peak.values, 40, colors="w", linewidths=0.4)
+    fig.colorbar(pc, ax=ax, label="|B| [T]")
+    ax.set_aspect("equal"), ax.set_xlim(-R, R), ax.set_ylim(-R, R)
+    ax.set_title("flux density and flux lines at the peak-torque position")
+    paths.append(save(fig, out / "flux_density.png"))
+    # torque vs ring angle (peak scan) and along the ratio (ripple)
+    n = 2 if "theta_s_ripple" in ds.coords else 1
+    fig, axes = figure(1, n, figsize=(5.5 * n, 4), squeeze=False)
+    ax = axes[0, 0]
+    th = np.degrees(ds.theta_r_scan.values)
+    for k, c in (("sun", "tab:red"), ("carrier", "tab:gray"), ("ring", "tab:blue")):
+        ax.plot(th, ds[f"scan_torque_{k}"], "o-", color=c, ms=3, label=k)
+    ax.axvline(np.degrees(float(ds.theta_r_peak)), color="k", ls=":")
+    ax.set_xlabel("θ_r [deg] (θ_s = θ_c = 0)"), ax.set_ylabel("torque [N m]"), ax.legend()
+    ax.set_title("torques vs ring angle (one electrical period)")
+    if n == 2:
+        ax = axes[0, 1]
+        ths = np.degrees(ds.theta_s_ripple.values)
+        for k, c in (("sun", "tab:red"), ("ring", "tab:blue")):
+            ax.plot(ths, ds[f"ripple_torque_{k}"], "o-", color=c, ms=3, label=k)
+        ax.set_xlabel("θ_s [deg] (θ_r following the ratio)"), ax.set_ylabel("torque [N m]"), ax.legend()
+        ax.set_title(f"ripple {float(ds.torque_ripple_percent):.2f} %, cogging factor {ds.attrs['cogging_factor']}")
+    paths.append(save(fig, out / "torque_vs_angle.png"))
+    return paths

@@ -1,0 +1,181 @@
+"""The ``pmg`` study: torques of a coaxial magnetic gear by 2D nonlinear FEM (thesis §5.1.4, ch. 6).
+
+Analyses: the pull-out (maximum) sun torque and its angle (a scan of the ring over one electrical
+period at theta_s = 0, refined by a sine fit of the fundamental and solved at the peak), and the
+torque ripple along the gear ratio (theta_s swept, theta_r = theta_r,peak - (n_s/n_r) theta_s).
+Positions are solved through drivetrain.parallel (local pool or Dask) and drivetrain.cache.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Literal
+
+import numpy as np
+import xarray as xr
+from pydantic import Field
+
+from .. import cache as cache_mod
+from .. import parallel, planetary, results
+from ..config import StrictModel
+from .fem import solve, torques
+from .geometry import PMGDesign, design_from_mm
+from .materials import Magnet, Steel
+from .mesh import GearMesh
+
+
+class DesignConfig(StrictModel):
+    th_yoke_s_mm: float
+    th_pm_s_mm: float
+    gap_inner_mm: float = 1.5
+    th_poles_mm: float
+    gap_outer_mm: float = 1.5
+    th_pm_r_mm: float
+    th_yoke_r_mm: float
+    R_ext_mm: float
+    L_mm: float
+    n_s: int
+    n_r: int
+    q: int
+    pole_arc_ratio: float = 0.5
+    variant: Literal["standard", "gap", "split_gap", "split_nogap"] = "standard"
+    magnet_gap_mm: float = 1.0
+    segment_gap_mm: float = 0.3
+    Br: float = Field(1.28, description="T")
+    mu_r_pm: float = 1.05
+
+    def design(self) -> PMGDesign:
+        return design_from_mm(**self.model_dump(), field_name="design")
+
+
+class MaterialsConfig(StrictModel):
+    steel: Literal["1010"] | float = Field("1010", description="'1010' (FEMM curve) or a linear mu_r")
+
+
+class AnalysisConfig(StrictModel):
+    mesh_level: int = Field(3, ge=1, le=6)
+    peak_points: int = Field(12, ge=4, le=360, description="ring positions over one electrical period")
+    ripple_points: int = Field(19, ge=0, le=1000, description="positions along the ratio (0: skip)")
+    ripple_span_deg: float | None = Field(None, gt=0, description="sun travel; default one cogging period")
+    cache: bool = True
+
+
+class PMGStudy(StrictModel):
+    study: Literal["pmg"] = "pmg"
+    title: str = ""
+    design: DesignConfig
+    materials: MaterialsConfig = MaterialsConfig()
+    analysis: AnalysisConfig = AnalysisConfig()
+
+
+def _steel(cfg: PMGStudy) -> Steel:
+    s = cfg.materials.steel
+    return Steel() if s == "1010" else Steel(mu_r=float(s))
+
+
+def _code_fingerprint() -> str:
+    """Hash of the solver sources: cached positions are reused only by the code that made them."""
+    import hashlib
+    from pathlib import Path
+
+    h = hashlib.sha256()
+    for name in ("fem.py", "mesh.py", "geometry.py", "materials.py"):
+        h.update((Path(__file__).parent / name).read_bytes())
+    return h.hexdigest()[:16]
+
+
+_CODE = _code_fingerprint()
+
+
+def _solve_task(task: dict) -> dict:
+    """One position: torques and wall time, through the cache (a solved design+position is reused)."""
+    key_payload = dict(design=task["design_key"], level=task["level"], steel=task["steel_key"],
+                       angles=[float(a) for a in task["angles"]])
+    store = cache_mod.Cache(task["cache_path"]) if task["cache_path"] else None
+
+    def compute():
+        t0 = time.perf_counter()
+        sol = solve(task["mesh"].at(*task["angles"]), task["steel"], Magnet(task["Br"], task["mu_r_pm"]))
+        T = torques(sol, task["L"])
+        return dict(T, seconds=time.perf_counter() - t0, iterations=sol.iterations)
+
+    if store is None:
+        return compute()
+    out = store.get_or_compute(f"pmg.position.{_CODE}", key_payload, compute)
+    store.close()
+    return out
+
+
+def run_pmg(cfg: PMGStudy, scheduler: str | None = None, workers: int | None = None, progress: bool = True) -> xr.Dataset:
+    d = cfg.design.design()
+    steel = _steel(cfg)
+    t0 = time.perf_counter()
+    gm = GearMesh.build(d, cfg.analysis.mesh_level)
+    mesh_seconds = time.perf_counter() - t0
+    base = dict(mesh=gm, steel=steel, level=cfg.analysis.mesh_level, L=d.L, Br=d.Br, mu_r_pm=d.mu_r_pm,
+                design_key=cfg.design.model_dump(), steel_key=str(cfg.materials.steel),
+                cache_path=str(cache_mod.default_path()) if cfg.analysis.cache else None)
+
+    def run(angles, what):
+        tasks = [dict(base, angles=a) for a in angles]
+        return parallel.map(_solve_task, tasks, scheduler=scheduler, workers=workers, description=what, progress=progress)
+
+    # 1. peak: ring over one electrical period at theta_s = theta_c = 0, sine fit of the fundamental
+    n = cfg.analysis.peak_points
+    th_r = np.arange(n) * (2 * np.pi / d.n_r) / n
+    scan = run([(0.0, 0.0, t) for t in th_r], "peak scan")
+    Ts = np.array([s["sun"] for s in scan])
+    c1 = np.sum(Ts * np.exp(-1j * d.n_r * th_r)) * 2 / n
+    # T_sun ~ Re(c1 exp(i n_r th_r)) = |c1| cos(n_r th_r + arg c1): peaks at n_r th_r = -arg c1
+    th_peak = float(np.mod(-np.angle(c1) / d.n_r, 2 * np.pi / d.n_r))
+    peak = run([(0.0, 0.0, th_peak)], "peak")[0]
+    a_peak = gm.at(0.0, 0.0, th_peak)
+    sol_peak = solve(a_peak, steel, Magnet(d.Br, d.mu_r_pm))
+    # 2. ripple along the ratio
+    rows = []
+    if cfg.analysis.ripple_points:
+        # default: one period of the sun-carrier cogging, 2 pi / LCM(2 n_s, q) (Eq. 5.10)
+        span = math.radians(cfg.analysis.ripple_span_deg) if cfg.analysis.ripple_span_deg else 2 * np.pi / math.lcm(2 * d.n_s, d.q)
+        th_s = np.linspace(0.0, span, cfg.analysis.ripple_points)
+        rows = run([(t, 0.0, th_peak - d.n_s / d.n_r * t) for t in th_s], "ripple")
+    mp = d.mass_properties()
+    ds = xr.Dataset(
+        {"scan_torque_sun": (("theta_r_scan",), Ts, {"units": "N m"}),
+         "scan_torque_ring": (("theta_r_scan",), np.array([s["ring"] for s in scan]), {"units": "N m"}),
+         "scan_torque_carrier": (("theta_r_scan",), np.array([s["carrier"] for s in scan]), {"units": "N m"}),
+         "seconds_per_position": ((), float(np.mean([s["seconds"] for s in scan + rows + [peak]])), {"units": "s"})},
+        coords={"theta_r_scan": ("theta_r_scan", th_r, {"units": "rad"})})
+    if rows:
+        ds = ds.assign_coords(theta_s_ripple=("theta_s_ripple", th_s, {"units": "rad"}))
+        for k in ("sun", "carrier", "ring"):
+            ds[f"ripple_torque_{k}"] = (("theta_s_ripple",), np.array([r[k] for r in rows]), {"units": "N m"})
+        Tr = ds["ripple_torque_sun"].values
+        ds["torque_ripple_percent"] = ((), float(np.ptp(Tr) / abs(np.mean(Tr)) * 100), {"units": "%"})
+    for k in ("sun", "carrier", "ring"):
+        ds[f"T_{k}_max"] = ((), float(peak[k]), {"units": "N m", "long_name": f"torque on the {k} at the sun's peak"})
+    ds["theta_r_peak"] = ((), th_peak, {"units": "rad"})
+    for k, v in mp.items():
+        ds[k] = ((), v, {"units": "kg" if k.startswith("mass") else "kg m^2"})
+    ds["node_x"] = (("node",), a_peak.p[0], {"units": "m"})
+    ds["node_y"] = (("node",), a_peak.p[1], {"units": "m"})
+    ds["triangles"] = (("element", "vertex"), a_peak.t.T.astype(np.int32), {"units": "1"})
+    ds["material"] = (("element",), a_peak.material.astype(np.int8), {"units": "1", "long_name": "0 air, 1 steel, 2 PM"})
+    ds["magnetisation"] = (("element",), a_peak.magnet.astype(np.int8), {"units": "1"})
+    ds["A_peak"] = (("node",), sol_peak.A, {"units": "Wb/m", "long_name": "vector potential at the peak"})
+    ds["Bx_peak"] = (("element",), sol_peak.Bx, {"units": "T"})
+    ds["By_peak"] = (("element",), sol_peak.By, {"units": "T"})
+    ds.attrs.update(title=cfg.title, elements=int(gm.n_elements), mesh_seconds=mesh_seconds,
+                    cogging_factor=int(planetary.cogging_factor(d.n_s, d.q)), n_s=d.n_s, n_r=d.n_r, q=d.q)
+    return results.stamp(ds, study="pmg", inputs=cfg.model_dump(mode="json"))
+
+
+def summary_pmg(ds: xr.Dataset) -> dict:
+    T_sun = float(ds.T_sun_max)
+    mass = float(ds.mass_kg)
+    return dict(T_sun_max_Nm=T_sun, T_carrier_max_Nm=float(ds.T_carrier_max), T_ring_max_Nm=float(ds.T_ring_max),
+                mass_kg=mass, J_sun_kgm2=float(ds.J_sun_kgm2), J_ring_kgm2=float(ds.J_ring_kgm2),
+                J_carrier_kgm2=float(ds.J_carrier_kgm2), J_eq_kgm2=float(ds.J_eq_kgm2),
+                torque_density_Nm_per_kg=abs(T_sun) / mass, ratio_ring_over_sun=float(ds.T_ring_max) / T_sun,
+                torque_ripple_percent=float(ds.torque_ripple_percent) if "torque_ripple_percent" in ds else None,
+                cogging_factor=int(ds.attrs["cogging_factor"]), elements=int(ds.attrs["elements"]),
+                seconds_per_position=float(ds.seconds_per_position))

@@ -1,0 +1,50 @@
+"""The pmg study end to end on a coarse mesh: summary keys, ratio, cache reuse, CLI errors."""
+import json
+import subprocess
+import sys
+import tomllib
+
+import numpy as np
+import pytest
+
+from drivetrain import cache
+from drivetrain.config import validate
+from drivetrain.magnetics.study import PMGStudy, run_pmg, summary_pmg
+
+from conftest import EXAMPLES
+
+
+def small(**analysis):
+    d = tomllib.loads((EXAMPLES / "pmg_prototype.toml").read_text())
+    d["analysis"].update(dict(mesh_level=1, peak_points=6, ripple_points=3), **analysis)
+    return validate(PMGStudy, d)
+
+
+def test_pmg_study_summary_and_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("DRIVETRAIN_CACHE", str(tmp_path / "cache.sqlite"))
+    cfg = small()
+    ds = run_pmg(cfg, workers=1, progress=False)
+    s = summary_pmg(ds)
+    for key in ("T_sun_max_Nm", "T_carrier_max_Nm", "T_ring_max_Nm", "mass_kg", "J_sun_kgm2", "J_ring_kgm2",
+                "J_carrier_kgm2", "J_eq_kgm2", "torque_density_Nm_per_kg", "ratio_ring_over_sun",
+                "torque_ripple_percent", "cogging_factor", "elements", "seconds_per_position"):
+        assert key in s
+    assert s["T_sun_max_Nm"] > 0
+    assert s["ratio_ring_over_sun"] == pytest.approx(13 / 5, rel=0.02)
+    # the sine fit's peak is the maximum of the scan, within the scan resolution
+    assert s["T_sun_max_Nm"] >= 0.98 * float(ds.scan_torque_sun.max())
+    assert s["cogging_factor"] == 2 and s["mass_kg"] == pytest.approx(0.7372, abs=1e-4)
+    n_before = len(cache.Cache(tmp_path / "cache.sqlite"))
+    again = run_pmg(cfg, workers=1, progress=False)          # every position comes from the cache
+    assert len(cache.Cache(tmp_path / "cache.sqlite")) == n_before
+    np.testing.assert_array_equal(again.scan_torque_sun.values, ds.scan_torque_sun.values)
+
+
+def test_pmg_cli_bad_geometry(tmp_path):
+    text = (EXAMPLES / "pmg_prototype.toml").read_text().replace("th_yoke_s_mm = 13.0", "th_yoke_s_mm = 45.0")
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text)
+    p = subprocess.run([sys.executable, "-m", "drivetrain", "pmg", str(cfg), "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert p.stderr.strip().startswith("error: design.R_ext: the stack")
