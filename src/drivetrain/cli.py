@@ -30,34 +30,29 @@ def _print_summary(run) -> None:
                       f"{run.out / 'summary.json'} in {run.wall_time_s:.1f} s")
 
 
-@app.command()
-def uncertainty(config: Path = ConfigArg,
-                out: Path = typer.Option(Path("out/uncertainty"), "--out", help="Output folder."),
+_STUDY_HELP = {
+    "uncertainty": "Uncertain MDOF dynamics (thesis ch. 2): FRF bounds, sampling envelopes, pole statistics.",
+    "mgbox": "Magnetic gearbox driveline (thesis §5.3, ch. 7): PMG driveline, analytic upshift, gearshift tests.",
+    "pmg": "Coaxial magnetic gear by 2D nonlinear FEM (thesis §5.1, ch. 6): peak torques, ripple, masses.",
+}
+
+
+def _study_command(name: str, help_text: str) -> None:
+    """Register ``drivetrain <name> CONFIG --out DIR [--scheduler ADDR]`` for one study."""
+
+    def command(config: Path = ConfigArg,
+                out: Path = typer.Option(Path(f"out/{name}"), "--out", help="Output folder."),
                 scheduler: Optional[str] = SchedulerOpt) -> None:
-    """Uncertain MDOF dynamics (thesis ch. 2): FRF bounds, sampling envelopes, pole statistics."""
-    from .studies import run_to_files
+        from .studies import run_to_files
 
-    _print_summary(run_to_files(config, out, expect="uncertainty", scheduler=scheduler))
+        _print_summary(run_to_files(config, out, expect=name, scheduler=scheduler))
 
-
-@app.command()
-def mgbox(config: Path = ConfigArg,
-          out: Path = typer.Option(Path("out/mgbox"), "--out", help="Output folder."),
-          scheduler: Optional[str] = SchedulerOpt) -> None:
-    """Magnetic gearbox driveline (thesis §5.3, ch. 7): PMG driveline, analytic upshift, gearshift tests."""
-    from .studies import run_to_files
-
-    _print_summary(run_to_files(config, out, expect="mgbox", scheduler=scheduler))
+    command.__doc__ = help_text
+    app.command(name=name)(command)
 
 
-@app.command()
-def pmg(config: Path = ConfigArg,
-        out: Path = typer.Option(Path("out/pmg"), "--out", help="Output folder."),
-        scheduler: Optional[str] = SchedulerOpt) -> None:
-    """Coaxial magnetic gear by 2D nonlinear FEM (thesis §5.1, ch. 6): peak torques, ripple, masses."""
-    from .studies import run_to_files
-
-    _print_summary(run_to_files(config, out, expect="pmg", scheduler=scheduler))
+for _name, _help in _STUDY_HELP.items():
+    _study_command(_name, _help)
 
 
 @app.command()
