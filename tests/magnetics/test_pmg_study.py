@@ -48,3 +48,34 @@ def test_pmg_cli_bad_geometry(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and "Traceback" not in p.stderr
     assert p.stderr.strip().startswith("error: design.R_ext: the stack")
+
+
+def test_torque_map_periodicity_and_use_as_coupling_map(tmp_path, monkeypatch):
+    monkeypatch.setenv("DRIVETRAIN_CACHE", str(tmp_path / "cache.sqlite"))
+    from drivetrain import results
+    from drivetrain.magnetics.fem import solve, torques
+    from drivetrain.magnetics.materials import Steel
+    from drivetrain.magnetics.mesh import GearMesh
+    from drivetrain.mechanics.blocks import TorqueMap
+
+    cfg = small(peak_points=4, ripple_points=0, map_points_s=4, map_points_r=4)
+    ds = run_pmg(cfg, workers=1, progress=False)
+    assert ds.torque_sun.shape == (4, 4)
+    # the periodicity the map relies on: the sun turned by one pole-pair pitch gives the same torques
+    d = cfg.design.design()
+    gm = GearMesh.build(d, 1)
+    th_s, th_r = float(ds.theta_s[1]), float(ds.theta_r[2])
+    shifted = torques(solve(gm.at(th_s + 2 * np.pi / 5, 0.0, th_r), Steel()), d.L)
+    assert shifted["sun"] == pytest.approx(float(ds.torque_sun[1, 2]), rel=0.01, abs=0.02)
+    # the fundamental: T_sun follows sin(n_s th_s + n_r th_r + phi) over the tile
+    S, R = np.meshgrid(ds.theta_s.values, ds.theta_r.values, indexing="ij")
+    basis = np.stack([np.sin(5 * S + 13 * R).ravel(), np.cos(5 * S + 13 * R).ravel()], 1)
+    coef, *_ = np.linalg.lstsq(basis, ds.torque_sun.values.ravel(), rcond=None)
+    fit = basis @ coef
+    assert np.corrcoef(fit, ds.torque_sun.values.ravel())[0, 1] > 0.99
+    # the saved study file is a coupling map for the mgbox PMG block
+    path = results.save(ds, tmp_path / "pmg.nc")
+    m = TorqueMap.from_netcdf(path)
+    ts, tr = m(ds.theta_s.values[1] + 2 * np.pi / 5, ds.theta_r.values[2] - 2 * np.pi / 13)
+    assert float(ts) == pytest.approx(float(ds.torque_sun[1, 2]), rel=1e-9)
+    assert float(tr) == pytest.approx(float(ds.torque_ring[1, 2]), rel=1e-9)

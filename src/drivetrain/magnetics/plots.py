@@ -61,4 +61,15 @@ def plot_pmg(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
         ax.set_xlabel("θ_s [deg] (θ_r following the ratio)"), ax.set_ylabel("torque [N m]"), ax.legend()
         ax.set_title(f"ripple {float(ds.torque_ripple_percent):.2f} %, cogging factor {ds.attrs['cogging_factor']}")
     paths.append(save(fig, out / "torque_vs_angle.png"))
+    if "torque_sun" in ds:   # Fig. 5.7: the tile repeated over a full turn of each rotor
+        ns, nr = int(ds.attrs["n_s"]), int(ds.attrs["n_r"])
+        fig, axes = figure(1, 2, figsize=(12, 5))
+        for ax, k in zip(axes, ("sun", "ring")):
+            T = np.tile(ds[f"torque_{k}"].values, (ns, nr))
+            th_s = np.degrees(np.concatenate([ds.theta_s.values + i * 2 * np.pi / ns for i in range(ns)]))
+            th_r = np.degrees(np.concatenate([ds.theta_r.values + j * 2 * np.pi / nr for j in range(nr)]))
+            cs = ax.contourf(th_r, th_s, T, 21, cmap="RdBu_r")
+            fig.colorbar(cs, ax=ax, label=f"T_{k} [N m]")
+            ax.set_xlabel("θ_r [deg]"), ax.set_ylabel("θ_s [deg]"), ax.set_title(f"torque on the {k} (θ_c = 0)")
+        paths.append(save(fig, out / "torque_maps.png"))
     return paths

@@ -57,6 +57,8 @@ class AnalysisConfig(StrictModel):
     peak_points: int = Field(12, ge=4, le=360, description="ring positions over one electrical period")
     ripple_points: int = Field(19, ge=0, le=1000, description="positions along the ratio (0: skip)")
     ripple_span_deg: float | None = Field(None, gt=0, description="sun travel; default one cogging period")
+    map_points_s: int = Field(0, ge=0, le=720, description="torque map: sun positions over one pole-pair pitch (0: no map)")
+    map_points_r: int = Field(0, ge=0, le=720, description="torque map: ring positions over one pole-pair pitch")
     cache: bool = True
 
 
@@ -138,6 +140,15 @@ def run_pmg(cfg: PMGStudy, scheduler: str | None = None, workers: int | None = N
         span = math.radians(cfg.analysis.ripple_span_deg) if cfg.analysis.ripple_span_deg else 2 * np.pi / math.lcm(2 * d.n_s, d.q)
         th_s = np.linspace(0.0, span, cfg.analysis.ripple_points)
         rows = run([(t, 0.0, th_peak - d.n_s / d.n_r * t) for t in th_s], "ripple")
+    # 3. torque maps T_s(theta_s, theta_r), T_r(theta_s, theta_r) at theta_c = 0 over one pole-pair
+    # pitch of each rotor: turning the sun by 2 pi/n_s or the ring by 2 pi/n_r reproduces the same
+    # gear (§5.1.4, Fig. 5.8), so the whole map of Fig. 5.7 is this tile repeated
+    grid = None
+    if cfg.analysis.map_points_s and cfg.analysis.map_points_r:
+        gs = np.arange(cfg.analysis.map_points_s) * (2 * np.pi / d.n_s) / cfg.analysis.map_points_s
+        gr = np.arange(cfg.analysis.map_points_r) * (2 * np.pi / d.n_r) / cfg.analysis.map_points_r
+        pts = [(a, 0.0, b) for a in gs for b in gr]
+        grid = (gs, gr, run(pts, "torque map"))
     mp = d.mass_properties()
     ds = xr.Dataset(
         {"scan_torque_sun": (("theta_r_scan",), Ts, {"units": "N m"}),
@@ -151,6 +162,15 @@ def run_pmg(cfg: PMGStudy, scheduler: str | None = None, workers: int | None = N
             ds[f"ripple_torque_{k}"] = (("theta_s_ripple",), np.array([r[k] for r in rows]), {"units": "N m"})
         Tr = ds["ripple_torque_sun"].values
         ds["torque_ripple_percent"] = ((), float(np.ptp(Tr) / abs(np.mean(Tr)) * 100), {"units": "%"})
+    if grid is not None:
+        gs, gr, sols = grid
+        ds = ds.assign_coords(theta_s=("theta_s", gs, {"units": "rad"}), theta_r=("theta_r", gr, {"units": "rad"}))
+        shape = (len(gs), len(gr))
+        # names and attributes as drivetrain.mechanics.blocks.TorqueMap reads them (mgbox coupling maps)
+        ds["torque_sun"] = (("theta_s", "theta_r"), np.array([x["sun"] for x in sols]).reshape(shape), {"units": "N m"})
+        ds["torque_ring"] = (("theta_s", "theta_r"), np.array([x["ring"] for x in sols]).reshape(shape), {"units": "N m"})
+        ds["torque_carrier"] = (("theta_s", "theta_r"), np.array([x["carrier"] for x in sols]).reshape(shape), {"units": "N m"})
+        ds.attrs.update(period_s=2 * np.pi / d.n_s, period_r=2 * np.pi / d.n_r)
     for k in ("sun", "carrier", "ring"):
         ds[f"T_{k}_max"] = ((), float(peak[k]), {"units": "N m", "long_name": f"torque on the {k} at the sun's peak"})
     ds["theta_r_peak"] = ((), th_peak, {"units": "rad"})

@@ -165,8 +165,11 @@ class TorqueMap:
     def __call__(self, th_s, th_r):
         s = self.theta_s[0] + np.mod(np.asarray(th_s) - self.theta_s[0], self.period_s)
         r = self.theta_r[0] + np.mod(np.asarray(th_r) - self.theta_r[0], self.period_r)
-        pts = np.stack(np.broadcast_arrays(s, r), -1)
-        return self._interps[0](pts), self._interps[1](pts)
+        s, r = np.broadcast_arrays(s, r)
+        pts = np.stack([s.ravel(), r.ravel()], -1)
+        shape = s.shape
+        out = tuple(f(pts).reshape(shape) for f in self._interps)
+        return tuple(float(o) if o.ndim == 0 else o for o in out)
 
 
 @dataclass(frozen=True)
