@@ -79,3 +79,19 @@ def test_torque_map_periodicity_and_use_as_coupling_map(tmp_path, monkeypatch):
     ts, tr = m(ds.theta_s.values[1] + 2 * np.pi / 5, ds.theta_r.values[2] - 2 * np.pi / 13)
     assert float(ts) == pytest.approx(float(ds.torque_sun[1, 2]), rel=1e-9)
     assert float(tr) == pytest.approx(float(ds.torque_ring[1, 2]), rel=1e-9)
+
+
+def test_field_probes_flux_and_emf(tmp_path, monkeypatch):
+    monkeypatch.setenv("DRIVETRAIN_CACHE", str(tmp_path / "cache.sqlite"))
+    cfg = small(peak_points=4, ripple_points=0, probe_positions=12)
+    ds = run_pmg(cfg, workers=1, progress=False)
+    assert ds.Bn_pole.shape == (12, 5) and ds.Bn_yoke_sun_rotating.shape == (12, 3)
+    # the EMF integrates back to the flux: sum(emf) dt = -N (Phi(end) - Phi(start)) ~ 0 over a period
+    assert abs(float(ds.emf_radial.mean())) < 0.05 * float(np.abs(ds.emf_radial).max())
+    # the poles carry a flux that alternates with the sun: its swing dominates its mean
+    flux = ds.flux_radial.values
+    assert np.ptp(flux) > 0.5 * np.max(np.abs(flux))
+    assert float(np.max(np.abs(ds.Bn_pole))) > 0.3      # tesla-level fields in the steel pole
+    from drivetrain.magnetics.plots import plot_pmg
+    names = {p.name for p in plot_pmg(ds, tmp_path)}
+    assert {"field_probes.png", "flux_emf.png"} <= names

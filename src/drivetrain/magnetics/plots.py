@@ -61,6 +61,29 @@ def plot_pmg(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
         ax.set_xlabel("θ_s [deg] (θ_r following the ratio)"), ax.set_ylabel("torque [N m]"), ax.legend()
         ax.set_title(f"ripple {float(ds.torque_ripple_percent):.2f} %, cogging factor {ds.attrs['cogging_factor']}")
     paths.append(save(fig, out / "torque_vs_angle.png"))
+    if "theta_s_probe" in ds.coords:   # Fig. 7.36-7.44
+        th = np.degrees(ds.theta_s_probe.values)
+        fig, axes = figure(2, 3, figsize=(15, 7.5), squeeze=False)
+        for ax, name in zip(axes.flat, ("pole", "gap_inner", "gap_outer", "yoke_sun", "yoke_ring")):
+            for i in range(ds[f"Bn_{name}"].shape[1]):
+                ax.plot(th, ds[f"Bn_{name}"][:, i], color=f"C{i}", label=f"B_n {i}")
+                ax.plot(th, ds[f"Bt_{name}"][:, i], color=f"C{i}", ls="--", label=f"B_t {i}")
+            ax.set_title(f"{name.replace('_', ' ')} (fixed points)"), ax.set_xlabel("θ_s [deg]"), ax.set_ylabel("B [T]")
+        axes[0, 0].legend(ncols=2, fontsize=6)
+        ax = axes[1, 2]
+        for name, c in (("yoke_sun_rotating", "tab:red"), ("yoke_ring_rotating", "tab:blue")):
+            ax.plot(ds[f"Bt_{name}"][:, 1], ds[f"Bn_{name}"][:, 1], color=c, label=name.replace("_", " "))
+        ax.set_xlabel("B_t [T]"), ax.set_ylabel("B_n [T]"), ax.set_title("B_n vs B_t loci (Fig. 7.42)"), ax.legend()
+        paths.append(save(fig, out / "field_probes.png"))
+        fig, axes = figure(1, 2, figsize=(11, 4))
+        for kind, c in (("radial", "tab:red"), ("tangential", "tab:blue")):
+            axes[0].plot(th, ds[f"flux_{kind}"] * 1e6, color=c, label=kind)
+            axes[1].plot(th, ds[f"emf_{kind}"], color=c, label=kind)
+        axes[0].set_ylabel("coil flux [µWb]"), axes[1].set_ylabel("EMF [V]")
+        for ax in axes:
+            ax.set_xlabel("θ_s [deg]"), ax.legend()
+        axes[1].set_title(f"{ds.attrs['coil_turns']} turns, ring at {ds.attrs['ring_speed_rpm']:g} rpm (Eq. 7.24)")
+        paths.append(save(fig, out / "flux_emf.png"))
     if "torque_sun" in ds:   # Fig. 5.7: the tile repeated over a full turn of each rotor
         ns, nr = int(ds.attrs["n_s"]), int(ds.attrs["n_r"])
         fig, axes = figure(1, 2, figsize=(12, 5))

@@ -59,6 +59,9 @@ class AnalysisConfig(StrictModel):
     ripple_span_deg: float | None = Field(None, gt=0, description="sun travel; default one cogging period")
     map_points_s: int = Field(0, ge=0, le=720, description="torque map: sun positions over one pole-pair pitch (0: no map)")
     map_points_r: int = Field(0, ge=0, le=720, description="torque map: ring positions over one pole-pair pitch")
+    probe_positions: int = Field(0, ge=0, le=2000, description="field probes along the ratio over one sun pole-pair pitch (0: none)")
+    ring_speed_rpm: float = Field(600.0, gt=0, description="low-speed (ring) speed for the EMF (§7.6.3)")
+    coil_turns: int = Field(100, ge=1)
     cache: bool = True
 
 
@@ -95,16 +98,69 @@ def _solve_task(task: dict) -> dict:
                        angles=[float(a) for a in task["angles"]])
     store = cache_mod.Cache(task["cache_path"]) if task["cache_path"] else None
 
+    if task.get("probes"):
+        key_payload["probes"] = {k: np.asarray(v).tolist() for k, v in task["probes"].items()}
+
     def compute():
         t0 = time.perf_counter()
         sol = solve(task["mesh"].at(*task["angles"]), task["steel"], Magnet(task["Br"], task["mu_r_pm"]))
         T = torques(sol, task["L"])
-        return dict(T, seconds=time.perf_counter() - t0, iterations=sol.iterations)
+        out = dict(T, seconds=time.perf_counter() - t0, iterations=sol.iterations)
+        if task.get("probes"):
+            out.update(_probe_values(sol, task["probes"], task["angles"], task["L"]))
+        return out
 
     if store is None:
         return compute()
     out = store.get_or_compute(f"pmg.position.{_CODE}", key_payload, compute)
     store.close()
+    return out
+
+
+PROBE_SETS = ("pole", "gap_inner", "gap_outer", "yoke_sun", "yoke_ring")
+
+
+def probe_points(d: PMGDesign) -> dict[str, np.ndarray]:
+    """Probe points (2, n) in each rotor's frame (§7.6.1): 5 through the middle of steel pole 0 from
+    its inner to its outer radius, the middles of both gaps on pole 0's axis, 3 across each yoke.
+    The coil points: the lateral edges of pole 0 at mid-radius (radial flux) and its inner and outer
+    faces on the pole axis (tangential flux)."""
+    R = d.R
+    half = 0.5 * d.pole_arc_ratio * np.pi / d.q
+    rm = 0.5 * (R[3] + R[4])
+    eps = 1e-3 * (R[4] - R[3])
+    pol = lambda r, a=0.0: np.array([np.asarray(r) * np.cos(a), np.asarray(r) * np.sin(a)])  # noqa: E731
+    return {
+        "pole": pol(np.linspace(R[3] + eps, R[4] - eps, 5)),
+        "gap_inner": pol(np.array([0.5 * (R[2] + R[3])])),
+        "gap_outer": pol(np.array([0.5 * (R[4] + R[5])])),
+        "yoke_sun": pol(np.linspace(R[0], R[1], 5)[1:-1]),
+        "yoke_ring": pol(np.linspace(R[6], R[7], 5)[1:-1]),
+        "coil_radial": np.stack([pol(rm, -half + eps / rm), pol(rm, half - eps / rm)], 1),
+        "coil_tangential": np.stack([pol(R[3] + eps), pol(R[4] - eps)], 1),
+    }
+
+
+def _probe_values(sol, pts: dict, angles, L: float) -> dict:
+    """B_n, B_t at fixed points (carrier frame) and at points turning with their yoke; coil fluxes."""
+    from . import probes
+
+    th_s, th_c, th_r = angles
+    out = {}
+
+    def at(name, P, turn):
+        c, s = np.cos(turn), np.sin(turn)
+        x, y = c * P[0] - s * P[1], s * P[0] + c * P[1]
+        Bx, By = probes.flux_density(sol, x, y)
+        out[f"Bn_{name}"], out[f"Bt_{name}"] = probes.normal_tangential(Bx, By, x, y)
+
+    for name in PROBE_SETS:
+        at(name, np.asarray(pts[name]), th_c)
+    at("yoke_sun_rotating", np.asarray(pts["yoke_sun"]), th_s)
+    at("yoke_ring_rotating", np.asarray(pts["yoke_ring"]), th_r)
+    for coil in ("coil_radial", "coil_tangential"):
+        P = np.asarray(pts[coil])
+        out[f"flux_{coil[5:]}"] = probes.coil_flux(sol, P[:, 0], P[:, 1], L)
     return out
 
 
@@ -149,6 +205,14 @@ def run_pmg(cfg: PMGStudy, scheduler: str | None = None, workers: int | None = N
         gr = np.arange(cfg.analysis.map_points_r) * (2 * np.pi / d.n_r) / cfg.analysis.map_points_r
         pts = [(a, 0.0, b) for a in gs for b in gr]
         grid = (gs, gr, run(pts, "torque map"))
+    # 4. field probes, coil fluxes and EMF along the ratio over one sun pole-pair pitch (§7.6)
+    probe_rows = []
+    if cfg.analysis.probe_positions:
+        pts = probe_points(d)
+        th_sp = np.arange(cfg.analysis.probe_positions) * (2 * np.pi / d.n_s) / cfg.analysis.probe_positions
+        tasks = [dict(base, angles=(t, 0.0, th_peak - d.n_s / d.n_r * t), probes=pts) for t in th_sp]
+        probe_rows = parallel.map(_solve_task, tasks, scheduler=scheduler, workers=workers,
+                                  description="field probes", progress=progress)
     mp = d.mass_properties()
     ds = xr.Dataset(
         {"scan_torque_sun": (("theta_r_scan",), Ts, {"units": "N m"}),
@@ -171,6 +235,21 @@ def run_pmg(cfg: PMGStudy, scheduler: str | None = None, workers: int | None = N
         ds["torque_ring"] = (("theta_s", "theta_r"), np.array([x["ring"] for x in sols]).reshape(shape), {"units": "N m"})
         ds["torque_carrier"] = (("theta_s", "theta_r"), np.array([x["carrier"] for x in sols]).reshape(shape), {"units": "N m"})
         ds.attrs.update(period_s=2 * np.pi / d.n_s, period_r=2 * np.pi / d.n_r)
+    if probe_rows:
+        ds = ds.assign_coords(theta_s_probe=("theta_s_probe", th_sp, {"units": "rad"}))
+        for key in probe_rows[0]:
+            if key.startswith(("Bn_", "Bt_")):
+                arr = np.array([r[key] for r in probe_rows])
+                dim = f"point_{key[3:]}"
+                ds[key] = (("theta_s_probe", dim), arr, {"units": "T"})
+        w_s = cfg.analysis.ring_speed_rpm * np.pi / 30 * d.n_r / d.n_s     # sun speed for that ring speed
+        for kind in ("radial", "tangential"):
+            flux = np.array([r[f"flux_{kind}"] for r in probe_rows])
+            ds[f"flux_{kind}"] = (("theta_s_probe",), flux, {"units": "Wb"})
+            # periodic derivative: the sweep covers exactly one period of the sun
+            dphi = (np.roll(flux, -1) - np.roll(flux, 1)) / (2 * (th_sp[1] - th_sp[0]))
+            ds[f"emf_{kind}"] = (("theta_s_probe",), -cfg.analysis.coil_turns * dphi * w_s, {"units": "V"})
+        ds.attrs.update(ring_speed_rpm=cfg.analysis.ring_speed_rpm, coil_turns=cfg.analysis.coil_turns)
     for k in ("sun", "carrier", "ring"):
         ds[f"T_{k}_max"] = ((), float(peak[k]), {"units": "N m", "long_name": f"torque on the {k} at the sun's peak"})
     ds["theta_r_peak"] = ((), th_peak, {"units": "rad"})
