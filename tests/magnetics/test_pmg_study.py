@@ -1,5 +1,4 @@
 """The pmg study end to end on a coarse mesh: summary keys, ratio, cache reuse, CLI errors."""
-import json
 import subprocess
 import sys
 import tomllib

@@ -2,7 +2,6 @@
 with bounded torque, energy conservation, PID closed loop (Eq. 7.22), bad input."""
 import copy
 import math
-import warnings
 
 import numpy as np
 import pytest
@@ -14,7 +13,7 @@ from drivetrain.errors import InputError
 from drivetrain.mechanics.blocks import EngineMap, PMGCoupling, TorqueMap
 from drivetrain.mgbox import analytic
 from drivetrain.mgbox.control import PID, ShiftSchedule, pid_poles_eq_7_22, pid_transfer_eq_7_22, ramp
-from drivetrain.mgbox.simulate import E_IN, W_IN, W_OUT, energy_balance_error, simulate
+from drivetrain.mgbox.simulate import E_IN, W_IN, energy_balance_error, simulate
 from drivetrain.mgbox.study import MgboxStudy, build, run_mgbox, summary_mgbox
 
 from conftest import EXAMPLES

@@ -14,7 +14,7 @@ import numpy as np
 import xarray as xr
 from pydantic import Field, field_validator, model_validator
 
-from .. import parallel, planetary, results
+from .. import parallel, results
 from ..config import StrictModel
 from ..errors import InputError
 from ..mechanics.blocks import BearingLoss, ElectricMotor, EngineMap, PMGCoupling, TorqueMap, VehicleLoad

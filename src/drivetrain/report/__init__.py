@@ -1,8 +1,6 @@
 """``drivetrain demo``: run every shipped example study and write an HTML report of the results."""
 from __future__ import annotations
 
-import html
-import json
 from pathlib import Path
 
 from jinja2 import Environment, FileSystemLoader, select_autoescape

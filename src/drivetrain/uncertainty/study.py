@@ -6,7 +6,6 @@ summary_uncertainty(ds) -> headline scalars. One task per uncertainty level goes
 """
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Literal
 
 import numpy as np
