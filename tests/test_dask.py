@@ -33,3 +33,18 @@ def test_dask_study_equals_local_pool(cluster):
     remote = run_uncertainty(cfg, scheduler=cluster.scheduler_address, progress=False)
     for name in local.data_vars:
         np.testing.assert_array_equal(local[name].values, remote[name].values, err_msg=name)
+
+
+def test_dask_pmg_positions_equal_local_pool(cluster):
+    import tomllib
+
+    from conftest import EXAMPLES
+    from drivetrain.magnetics.study import PMGStudy, run_pmg
+
+    d = tomllib.loads((EXAMPLES / "pmg_prototype.toml").read_text())
+    d["analysis"].update(mesh_level=1, peak_points=4, ripple_points=0, probe_positions=0, cache=False)
+    cfg = validate(PMGStudy, d)
+    local = run_pmg(cfg, workers=2, progress=False)
+    remote = run_pmg(cfg, scheduler=cluster.scheduler_address, progress=False)
+    np.testing.assert_array_equal(local.scan_torque_sun.values, remote.scan_torque_sun.values)
+    assert float(local.T_sun_max) == float(remote.T_sun_max)
