@@ -2,7 +2,8 @@
 
 Analyses: the pull-out (maximum) sun torque and its angle (a scan of the ring over one electrical
 period at theta_s = 0, refined by a sine fit of the fundamental and solved at the peak), and the
-torque ripple along the gear ratio (theta_s swept, theta_r = theta_r,peak - (n_s/n_r) theta_s).
+torque ripple along the gear ratio (theta_s swept, theta_r = theta_r,peak - (n_s/n_r) theta_s);
+optionally the torque-map tile (Fig. 5.7) and field probes, coil flux and EMF (§7.6).
 Positions are solved through drivetrain.parallel (local pool or Dask) and drivetrain.cache.
 """
 from __future__ import annotations
@@ -174,8 +175,8 @@ def run_pmg(cfg: PMGStudy, scheduler: str | None = None, workers: int | None = N
                 design_key=cfg.design.model_dump(), steel_key=str(cfg.materials.steel),
                 cache_path=str(cache_mod.default_path()) if cfg.analysis.cache else None)
 
-    def run(angles, what):
-        tasks = [dict(base, angles=a) for a in angles]
+    def run(angles, what, **extra):
+        tasks = [dict(base, angles=a, **extra) for a in angles]
         return parallel.map(_solve_task, tasks, scheduler=scheduler, workers=workers, description=what, progress=progress)
 
     # 1. peak: ring over one electrical period at theta_s = theta_c = 0, sine fit of the fundamental
@@ -210,9 +211,7 @@ def run_pmg(cfg: PMGStudy, scheduler: str | None = None, workers: int | None = N
     if cfg.analysis.probe_positions:
         pts = probe_points(d)
         th_sp = np.arange(cfg.analysis.probe_positions) * (2 * np.pi / d.n_s) / cfg.analysis.probe_positions
-        tasks = [dict(base, angles=(t, 0.0, th_peak - d.n_s / d.n_r * t), probes=pts) for t in th_sp]
-        probe_rows = parallel.map(_solve_task, tasks, scheduler=scheduler, workers=workers,
-                                  description="field probes", progress=progress)
+        probe_rows = run([(t, 0.0, th_peak - d.n_s / d.n_r * t) for t in th_sp], "field probes", probes=pts)
     mp = d.mass_properties()
     ds = xr.Dataset(
         {"scan_torque_sun": (("theta_r_scan",), Ts, {"units": "N m"}),
