@@ -29,7 +29,7 @@ def main() -> None:
         cfg = load_config(EX / f"{name}.toml", MgboxStudy)
         pid, label = None, "-"
         if cfg.case == "gearshift":
-            k0 = base_gain(cfg, build(cfg))
+            k0 = base_gain(cfg)
             label, (a, b, c) = next(iter(cfg.controller.variants.items()))
             pid = PID(a * k0, b * k0, c * k0, tf=cfg.controller.derivative_filter)
         model = build(cfg, pid)

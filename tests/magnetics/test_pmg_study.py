@@ -85,8 +85,19 @@ def test_field_probes_flux_and_emf(tmp_path, monkeypatch):
     cfg = small(peak_points=4, ripple_points=0, probe_positions=12)
     ds = run_pmg(cfg, workers=1, progress=False)
     assert ds.Bn_pole.shape == (12, 5) and ds.Bn_yoke_sun_rotating.shape == (12, 3)
-    # the EMF integrates back to the flux: sum(emf) dt = -N (Phi(end) - Phi(start)) ~ 0 over a period
-    assert abs(float(ds.emf_radial.mean())) < 0.05 * float(np.abs(ds.emf_radial).max())
+    # the EMF differentiates the sweep as a periodic signal: check that periodicity with an independent
+    # solve one sun pole-pair pitch later (same ring offset along the ratio)
+    from drivetrain.magnetics import probes
+    from drivetrain.magnetics.fem import solve
+    from drivetrain.magnetics.materials import Steel
+    from drivetrain.magnetics.mesh import GearMesh
+    from drivetrain.magnetics.study import probe_points
+    d = cfg.design.design()
+    pitch = 2 * np.pi / 5
+    sol = solve(GearMesh.build(d, 1).at(pitch, 0.0, float(ds.theta_r_peak) - 5 / 13 * pitch), Steel())
+    P = probe_points(d)["coil_radial"]
+    later = probes.coil_flux(sol, P[:, 0], P[:, 1], d.L)
+    assert later == pytest.approx(float(ds.flux_radial[0]), rel=0.02, abs=0.02 * float(np.abs(ds.flux_radial).max()))
     # the poles carry a flux that alternates with the sun: its swing dominates its mean
     flux = ds.flux_radial.values
     assert np.ptp(flux) > 0.5 * np.max(np.abs(flux))

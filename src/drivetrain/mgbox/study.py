@@ -151,7 +151,7 @@ def coupling(g: GearConfig, J_sun: float) -> PMGCoupling:
     return PMGCoupling(g.n_s, g.n_r, g.q, g.T_max, math.radians(g.phase_deg), D, tmap)
 
 
-def base_gain(cfg: MgboxStudy, model: Driveline) -> float:
+def base_gain(cfg: MgboxStudy) -> float:
     """Eq. (7.23): Kp = T_M(w_sync,2) / (w_M - w_sync,2), at the start of the shift, estimated from
     the gear-1 steady state of the same motor and load (Fig. 7.8 intersection)."""
     if cfg.controller.base_gain != "eq_7_23":
@@ -213,8 +213,7 @@ def run_mgbox(cfg: MgboxStudy, scheduler: str | None = None, workers: int | None
     variants: dict[str, PID | None] = {"open_loop": None}
     K0 = None
     if cfg.case == "gearshift":
-        model = build(cfg)
-        K0 = base_gain(cfg, model)
+        K0 = base_gain(cfg)
         variants = {}
         for name, (a, b, c) in cfg.controller.variants.items():
             pid = PID(a * K0, b * K0, c * K0, tf=cfg.controller.derivative_filter)

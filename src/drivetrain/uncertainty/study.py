@@ -143,8 +143,10 @@ def _level_task(task: dict) -> dict:
     radii = bounds.parameter_radii(model, u, mask)
     n_unc = int(mask.sum())
     seeds = np.random.SeedSequence(task["seed"]).spawn(2)
-    xi = {"montecarlo": sampling.unit_samples("montecarlo", n_unc, task["samples"], seeds[0], task["distribution"]),
-          "lhs": sampling.unit_samples("lhs", n_unc, task["samples"], seeds[1], task["distribution"])}
+    # Monte Carlo samples are always drawn: the pole statistics use them
+    xi = {"montecarlo": sampling.unit_samples("montecarlo", n_unc, task["samples"], seeds[0], task["distribution"])}
+    if "lhs" in task["methods"]:
+        xi["lhs"] = sampling.unit_samples("lhs", n_unc, task["samples"], seeds[1], task["distribution"])
     if "factorial" in task["methods"]:
         xi["factorial"] = sampling.unit_samples("factorial", n_unc, 0, 0)
     vals = {m: sampling.sample_values(model, x, u, mask) for m, x in xi.items()}
