@@ -4,22 +4,29 @@
 
 Rows: building the three body meshes once, one nonlinear position with the rotated bodies (cold and
 warm-started from the previous position), one position with a full remesh (gmsh on the whole gear
-plus the solve), and the projected time of a full torque map at 1 degree resolution using the
-periodicities of §5.1.4 (72 x 28 positions for 5/13) on 2 workers.
+plus the solve), and a full torque map at 1 degree resolution (72 sun x 36 ring positions over one
+pole-pair pitch each, 2592 points reduced by the gear's symmetries to 144 solves) run through the
+pmg study on 2 workers without the cache, against the projection for full remeshing.
 """
 from __future__ import annotations
 
 import argparse
 import math
 import time
+import tomllib
+from pathlib import Path
 
 from rich.console import Console
 from rich.table import Table
 
+from drivetrain.config import validate
 from drivetrain.magnetics.fem import solve, torques
 from drivetrain.magnetics.geometry import table_6_5
 from drivetrain.magnetics.materials import Steel
 from drivetrain.magnetics.mesh import GearMesh, full_mesh
+from drivetrain.magnetics.study import PMGStudy, run_pmg
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
 def main() -> None:
@@ -46,8 +53,15 @@ def main() -> None:
     s3 = solve(a, Steel())
     full = time.perf_counter() - t
     rows.append((f"position, full remesh (mesh {t_mesh:.2f} s + solve)", full, a.t.shape[1]))
-    n_map = 72 * 28
-    rows.append((f"torque map 1 deg, {n_map} positions, 2 workers (projected)", n_map * warm / 2, gm.n_elements))
+    cfg = validate(PMGStudy, {"design": tomllib.loads((EXAMPLES / "pmg_prototype.toml").read_text())["design"],
+                              "analysis": dict(mesh_level=args.level, peak_points=4, ripple_points=0,
+                                               map_points_s=72, map_points_r=36, cache=False)})
+    t = time.perf_counter()
+    ds = run_pmg(cfg, workers=2, progress=False)
+    t_map = time.perf_counter() - t
+    n_sol = ds.attrs["map_solved_positions"]
+    rows.append((f"torque map 72 x 36 (1 deg x 0.77 deg), {n_sol} solves + 5 peak, 2 workers", t_map, gm.n_elements))
+    rows.append((f"same map with full remeshing ({n_sol} positions, projected)", n_sol * full / 2, a.t.shape[1]))
     tab = Table(title=f"drivetrain pmg benchmarks (Table 6.5, mesh level {args.level})")
     for col in ("case", "seconds", "elements"):
         tab.add_column(col, justify="left" if col == "case" else "right")

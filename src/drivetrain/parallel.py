@@ -49,6 +49,18 @@ def _check_scheduler(address: str) -> None:
         raise InputError("scheduler", f"expected an address like tcp://HOST:PORT, got '{address}'")
 
 
+_LIMITS: list = []
+
+
+def _one_blas_thread() -> None:
+    """Pool initializer: one BLAS thread per worker process. The pool already has a process per
+    core, and OpenBLAS thread pools inherited through fork oversubscribe the cores (measured: the
+    2-worker pmg torque map took 54 s with inherited BLAS threads, 26 s with one per worker)."""
+    from threadpoolctl import threadpool_limits
+
+    _LIMITS.append(threadpool_limits(limits=1, user_api="blas"))
+
+
 def map(fn: Callable[[T], R], tasks: Iterable[T], *, scheduler: str | None = None,
         workers: int | None = None, description: str = "tasks", progress: bool = True) -> list[R]:
     """Evaluate ``fn`` on every task; results in task order.
@@ -75,7 +87,7 @@ def map(fn: Callable[[T], R], tasks: Iterable[T], *, scheduler: str | None = Non
                 bar.advance(tid)
             return results
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        with ProcessPoolExecutor(max_workers=n, mp_context=ctx) as pool:
+        with ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_one_blas_thread) as pool:
             futures = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()

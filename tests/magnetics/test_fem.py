@@ -43,9 +43,18 @@ def design():
     return table_6_5()
 
 
+_MESHES: dict = {}
+
+
+def _mesh(design, level):
+    if level not in _MESHES:
+        _MESHES[level] = GearMesh.build(design, level)
+    return _MESHES[level]
+
+
 @pytest.fixture(scope="module")
 def mesh4(design):
-    return GearMesh.build(design, 4)
+    return _mesh(design, 4)
 
 
 @pytest.mark.parametrize("nonlinear", [False, True])
@@ -67,30 +76,76 @@ def test_torques_match_getdp_reference(design, mesh4, tmp_path, nonlinear):
 
 def test_mesh_convergence(design, mesh4):
     """Done-when (a): peak torque changes < 1 % between the two finest default levels (3 and 4)."""
-    T3 = torques(solve(GearMesh.build(design, 3).at(0.0, 0.0, THETA_R), Steel()), design.L)
+    T3 = torques(solve(_mesh(design, 3).at(0.0, 0.0, THETA_R), Steel()), design.L)
     T4 = torques(solve(mesh4.at(0.0, 0.0, THETA_R), Steel()), design.L)
     for k in ("sun", "ring"):
         assert T3[k] == pytest.approx(T4[k], rel=0.01)
 
 
-def test_rotated_bodies_match_full_remesh(design):
-    """Done-when (e), partly: rotating the body meshes (bands re-zipped) against remeshing the whole
-    gear at the same position. Whole node steps agree to 0.1 %; arbitrary angles are within 2 % at
-    level 2 (the 0.5 % target of issue 5 is not met yet off the node steps)."""
+@pytest.mark.parametrize("fraction", [0.25, 0.5, 1.0])
+def test_rotated_bodies_match_full_remesh(design, fraction):
+    """Done-when (e): rotating the body meshes (bands re-zipped) against meshing the whole gear anew
+    at the same position, on and off the node steps of both bands (the ring follows the ratio, so
+    the outer band is off its steps in every case), within 0.5 %."""
     lv = 2
-    gm = GearMesh.build(design, lv)
+    gm = _mesh(design, lv)
     n1, _ = ring_nodes(design, MeshLevel(lv))
-    st = Steel(mu_r=4000.0)
-    th_s = 2 * math.pi / n1                     # one node step on the inner band
+    th_s = fraction * 2 * math.pi / n1
     th_r = THETA_R - th_s * 5 / 13
-    rot = torques(solve(gm.at(th_s, 0.0, th_r), st), design.L)
-    ref = torques(solve(full_mesh(design, th_s, 0.0, th_r, lv), st), design.L)
-    assert rot["sun"] == pytest.approx(ref["sun"], rel=1e-3)
-    assert rot["ring"] == pytest.approx(ref["ring"], rel=0.02)
-    # all bodies turned together: the same problem, the same numbers
+    rot = torques(solve(gm.at(th_s, 0.0, th_r), Steel()), design.L)
+    ref = torques(solve(full_mesh(design, th_s, 0.0, th_r, lv), Steel()), design.L)
+    assert rot["sun"] == pytest.approx(ref["sun"], rel=0.005)
+    assert rot["ring"] == pytest.approx(ref["ring"], rel=0.005)
+
+
+def test_rotation_of_the_whole_gear_changes_nothing(design):
+    st = Steel(mu_r=4000.0)
+    gm = _mesh(design, 2)
     same = torques(solve(gm.at(0.4, 0.4, THETA_R + 0.4), st), design.L)
     base = torques(solve(gm.at(0.0, 0.0, THETA_R), st), design.L)
     assert same["sun"] == pytest.approx(base["sun"], rel=1e-9)
+
+
+def test_fast_reassembly_equals_scikit_fem(design):
+    """The cached element matrices give exactly scikit-fem's K(nu) and Newton Jacobian, and the
+    Jacobian is the derivative of the residual (central differences)."""
+    import numpy as np
+    from skfem import BilinearForm, asm
+    from skfem.helpers import dot, grad
+
+    from drivetrain.magnetics.fem import _System
+    from drivetrain.magnetics.materials import NU0
+    from drivetrain.magnetics.mesh import STEEL
+
+    a = _mesh(design, 1).at(0.1, 0.0, THETA_R)
+    S = _System(a)
+    rng = np.random.default_rng(5)
+    ne = a.t.shape[1]
+    nu, dnu = rng.uniform(100, 1000, ne), rng.uniform(0, 500, ne)
+    A = rng.standard_normal(S.mesh.p.shape[1]) * 1e-3
+    A[a.dirichlet] = 0.0
+    gx, gy = S.gradient(A)
+    nq = S.basis.X.shape[1]
+    ex = lambda v: np.repeat(v[:, None], nq, axis=1)  # noqa: E731
+    form = BilinearForm(lambda u, v, w: w["nu"] * dot(grad(u), grad(v))
+                        + 2 * w["dnu"] * dot(w["gA"], grad(u)) * dot(w["gA"], grad(v)))
+    ref = asm(form, S.basis, nu=ex(nu), dnu=ex(dnu), gA=np.stack([ex(gx), ex(gy)]))[S.free][:, S.free]
+    assert abs(ref - S.matrix(nu, dnu, gx, gy)).max() < 1e-12 * abs(ref).max()
+    steel, sol = Steel(), solve(a, Steel())
+    A = 1.3 * sol.A                        # deep in saturation
+
+    def res(A):
+        gx, gy = S.gradient(A)
+        nu, dnu = np.full(ne, NU0), np.zeros(ne)
+        m = a.material == STEEL
+        nu[m], dnu[m] = steel.nu((gx * gx + gy * gy)[m])
+        return S.matrix(nu) @ A[S.free], S.matrix(nu, dnu, gx, gy)
+
+    r0, J = res(A)
+    dA = np.zeros_like(A)
+    dA[S.free] = rng.standard_normal(len(S.free)) * 1e-3 * np.abs(A).max()
+    fd = (res(A + 1e-4 * dA)[0] - res(A - 1e-4 * dA)[0]) / 2e-4
+    assert np.linalg.norm(fd - J @ dA[S.free]) < 1e-4 * np.linalg.norm(fd)
 
 
 def test_mass_of_table_6_5_from_geometry(design):
@@ -130,7 +185,7 @@ def test_q_mismatch_warns():
 
 
 def test_non_converging_solve_is_reported(design):
-    gm = GearMesh.build(design, 1)
+    gm = _mesh(design, 1)
     with pytest.raises(SolverError, match="did not converge"):
         solve(gm.at(0.0, 0.0, THETA_R), Steel(), max_iter=2)
 

@@ -57,15 +57,20 @@ def test_torque_map_periodicity_and_use_as_coupling_map(tmp_path, monkeypatch):
     from drivetrain.magnetics.mesh import GearMesh
     from drivetrain.mechanics.blocks import TorqueMap
 
-    cfg = small(peak_points=4, ripple_points=0, map_points_s=4, map_points_r=4)
+    cfg = small(peak_points=4, ripple_points=0, map_points_s=18, map_points_r=18)
     ds = run_pmg(cfg, workers=1, progress=False)
-    assert ds.torque_sun.shape == (4, 4)
-    # the periodicity the map relies on: the sun turned by one pole-pair pitch gives the same torques
+    assert ds.torque_sun.shape == (18, 18)
+    # carrier pitch and half pole-pair shifts: a group of order 18, so 324 points need 18 solves
+    assert ds.attrs["map_symmetry_order"] == 18 and ds.attrs["map_solved_positions"] == 18
+    # the symmetries the map relies on, checked by solving points that were filled in from their
+    # representatives directly (and one the sun turned by a whole pole-pair pitch further on)
     d = cfg.design.design()
     gm = GearMesh.build(d, 1)
-    th_s, th_r = float(ds.theta_s[1]), float(ds.theta_r[2])
-    shifted = torques(solve(gm.at(th_s + 2 * np.pi / 5, 0.0, th_r), Steel()), d.L)
-    assert shifted["sun"] == pytest.approx(float(ds.torque_sun[1, 2]), rel=0.01, abs=0.02)
+    for i, j, extra in ((1, 2, 2 * np.pi / 5), (7, 11, 0.0), (13, 5, 0.0)):
+        th_s, th_r = float(ds.theta_s[i]), float(ds.theta_r[j])
+        direct = torques(solve(gm.at(th_s + extra, 0.0, th_r), Steel()), d.L)
+        assert direct["sun"] == pytest.approx(float(ds.torque_sun[i, j]), rel=0.01, abs=0.02)
+        assert direct["ring"] == pytest.approx(float(ds.torque_ring[i, j]), rel=0.01, abs=0.05)
     # the fundamental: T_sun follows sin(n_s th_s + n_r th_r + phi) over the tile
     S, R = np.meshgrid(ds.theta_s.values, ds.theta_r.values, indexing="ij")
     basis = np.stack([np.sin(5 * S + 13 * R).ravel(), np.cos(5 * S + 13 * R).ravel()], 1)
