@@ -74,6 +74,41 @@ def test_torques_match_getdp_reference(design, mesh4, tmp_path, nonlinear):
         assert sol.iterations > 2          # the 1010 curve saturates: Newton really iterates
 
 
+# `getdp_pmg_reference.py` on the four Table 6.1 standard designs (examples/pmg_table61_*.toml, L = 100 mm),
+# theta_s = 0, theta_r = 90 electrical degrees, nonlinear 1010 steel; run on 2026-12-14 (T_sun, T_ring on the ring).
+RECORDED_6_1 = {"a05": (32.07041589820196, 83.43176819754109), "a05_thick": (33.35679879368231, 86.83286297085532),
+                "a09": (42.45652413811678, 110.6003004392961), "a09_thick": (37.87474017732358, 98.74102786496044)}
+
+
+@pytest.mark.parametrize("name", list(RECORDED_6_1))
+def test_table_6_1_designs_match_getdp(name, tmp_path):
+    """(f) on the four optimised designs of Table 6.1 (saturated thin yokes in the alpha = 0.5/0.9
+    designs): sun and ring torques within 2 % of the independent GetDP solve."""
+    import tomllib
+
+    from conftest import EXAMPLES
+    from drivetrain.config import validate
+    from drivetrain.magnetics.study import PMGStudy
+
+    cfg = validate(PMGStudy, tomllib.loads((EXAMPLES / f"pmg_table61_{name}.toml").read_text()))
+    d = cfg.design
+    ref = RECORDED_6_1[name]
+    if shutil.which("getdp") is not None and TOOL.is_file():
+        f = tmp_path / "design.json"
+        f.write_text(json.dumps(dict(R_ext=d.R_ext_mm, yoke_s=d.th_yoke_s_mm, pm_s=d.th_pm_s_mm, gap=d.gap_inner_mm,
+                                     poles=d.th_poles_mm, pm_r=d.th_pm_r_mm, yoke_r=d.th_yoke_r_mm, L=d.L_mm,
+                                     ns=d.n_s, nr=d.n_r, q=d.q, Br=d.Br)))
+        out = subprocess.run([sys.executable, str(TOOL), str(f), "--theta-s", "0", "--theta-r", f"{90 / 13}",
+                              "--nonlinear"], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+        assert out.returncode == 0, out.stdout + out.stderr
+        r = json.loads(out.stdout.strip().splitlines()[-1])
+        ref = (r["T_sun_Nm"], -r["T_ring_Nm"])
+    design = d.design()
+    T = torques(solve(GearMesh.build(design, cfg.analysis.mesh_level).at(0.0, 0.0, THETA_R), Steel()), design.L)
+    assert T["sun"] == pytest.approx(ref[0], rel=0.02)
+    assert T["ring"] == pytest.approx(ref[1], rel=0.02)
+
+
 def test_mesh_convergence(design, mesh4):
     """Done-when (a): peak torque changes < 1 % between the two finest default levels (3 and 4)."""
     T3 = torques(solve(_mesh(design, 3).at(0.0, 0.0, THETA_R), Steel()), design.L)

@@ -222,7 +222,7 @@ def run_pmg(cfg: PMGStudy, scheduler: str | None = None, workers: int | None = N
         """Solve positions in contiguous chunks (warm starts inside a chunk; several chunks per
         worker so the progress bar moves and the load balances)."""
         angles = list(angles)
-        n_chunks = min(len(angles), max(1, 4 * n_workers), max(1, len(angles) // 3))
+        n_chunks = min(len(angles), max(1, 4 * n_workers), max(1, len(angles) // 2))
         bounds = np.linspace(0, len(angles), n_chunks + 1).astype(int)
         tasks = [dict(base, angles=angles[a:b], **extra) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
         chunks = parallel.map(_solve_task, tasks, scheduler=scheduler, workers=workers, description=what, progress=progress)
