@@ -154,8 +154,7 @@ def solve(a: Assembled, steel: Steel = Steel(), magnet: Magnet = Magnet(), *, to
         return nu, dnu, gx, gy
 
     def residual(A, nu):
-        K = sysm.matrix(nu)
-        return K, K @ A[free] - f
+        return sysm.matrix(nu) @ A[free] - f
 
     def done(A, it, res):
         gx, gy = sysm.gradient(A)
@@ -167,7 +166,7 @@ def solve(a: Assembled, steel: Steel = Steel(), magnet: Magnet = Magnet(), *, to
         lu.factor(sysm.matrix(nu))
         A[free] = lu.lu.solve(f)
         return done(A, 1, 0.0)
-    K, r = residual(A, nu)
+    r = residual(A, nu)
     res = np.linalg.norm(r) / fnorm
     lu = Factorisation() if lu is None else lu
     last_res, step = None, np.inf
@@ -180,7 +179,7 @@ def solve(a: Assembled, steel: Steel = Steel(), magnet: Magnet = Magnet(), *, to
         for _ in range(12):   # backtracking line search on the residual norm
             An = A + lam * dA
             nun, dnun, gxn, gyn = nu_of(An)
-            Kn, rn = residual(An, nun)
+            rn = residual(An, nun)
             resn = np.linalg.norm(rn) / fnorm
             if resn < res or resn < 1e-10:
                 accepted = True
@@ -193,7 +192,7 @@ def solve(a: Assembled, steel: Steel = Steel(), magnet: Magnet = Magnet(), *, to
                 continue
             raise SolverError("solver", f"Newton line search failed at iteration {it} (residual {res:.2e})")
         last_res = res
-        A, nu, dnu, gx, gy, K, r, res = An, nun, dnun, gxn, gyn, Kn, rn, resn
+        A, nu, dnu, gx, gy, r, res = An, nun, dnun, gxn, gyn, rn, resn
         step = lam * np.max(np.abs(dA)) / max(np.max(np.abs(A)), 1e-30)
         if step < tol and res < 1e-8:
             return done(A, it, res)

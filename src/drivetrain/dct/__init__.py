@@ -1,0 +1,1 @@
+"""DCT model (thesis ch. 3): layout, bearing forces, synchronisers."""
