@@ -1,0 +1,209 @@
+"""Manoeuvre inputs of the DCT model as time histories (thesis §3.3, §3.5): read, check, interpolate,
+write, and generate the thesis run (upshifts 1->4, downshifts 4->1 at 20 % gas pedal).
+
+Channels (file column names carry their unit; inside the code everything is SI):
+
+    time_s                      s, strictly increasing
+    engine_torque_Nm            engine torque on the DMF primary mass
+    clutch1_torque_Nm           transmissible torque (capacity) of K1, odd gears, >= 0
+    clutch2_torque_Nm           transmissible torque of K2, even gears, >= 0
+    actuator1_mm .. actuator4_mm  piston displacements of the four shift forks (+: gear on the right side)
+    brake_pressure_bar          master-cylinder pressure (Eq. 3.12), >= 0
+
+CSV (one column per channel) or LabVIEW TDMS (npTDMS; one group, channels named as above, the time
+either as a ``time_s`` channel or from the waveform properties ``wf_start_offset``/``wf_increment``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..results import atomic_write
+
+CHANNELS = {  # name in files -> (internal name, factor to SI, must be >= 0)
+    "engine_torque_Nm": ("engine_torque", 1.0, False),
+    "clutch1_torque_Nm": ("clutch1_torque", 1.0, True),
+    "clutch2_torque_Nm": ("clutch2_torque", 1.0, True),
+    "actuator1_mm": ("actuator1", 1e-3, False),
+    "actuator2_mm": ("actuator2", 1e-3, False),
+    "actuator3_mm": ("actuator3", 1e-3, False),
+    "actuator4_mm": ("actuator4", 1e-3, False),
+    "brake_pressure_bar": ("brake_pressure", 1e5, True),
+}
+
+
+@dataclass
+class ManoeuvreInputs:
+    """Checked time histories in SI units: ``t`` (s) and ``values[name]`` on the same samples."""
+
+    t: np.ndarray
+    values: dict[str, np.ndarray]
+
+    def __post_init__(self):
+        self.t = np.asarray(self.t, float)
+        if self.t.ndim != 1 or self.t.size < 2:
+            raise InputError("inputs.time_s", "needs at least two samples")
+        bad = np.flatnonzero(~(np.diff(self.t) > 0))
+        if bad.size:
+            k = int(bad[0])
+            raise InputError("inputs.time_s", f"must increase strictly: row {k + 2} has {self.t[k + 1]} after {self.t[k]}")
+        if not np.all(np.isfinite(self.t)):
+            raise InputError("inputs.time_s", "contains NaN or infinite values")
+        for file_name, (name, _, nonneg) in CHANNELS.items():
+            if name not in self.values:
+                raise InputError(f"inputs.{file_name}", "missing channel")
+            v = np.asarray(self.values[name], float)
+            if v.shape != self.t.shape:
+                raise InputError(f"inputs.{file_name}", f"has {v.size} samples, time has {self.t.size}")
+            if not np.all(np.isfinite(v)):
+                raise InputError(f"inputs.{file_name}", "contains NaN or infinite values")
+            if nonneg and np.any(v < 0):
+                raise InputError(f"inputs.{file_name}", f"must be >= 0, minimum is {v.min() / CHANNELS[file_name][1]:g}")
+            self.values[name] = v
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    def at(self, t: float | np.ndarray) -> dict[str, np.ndarray]:
+        """Linear interpolation of every channel at ``t`` (held constant outside the record)."""
+        return {k: np.interp(t, self.t, v) for k, v in self.values.items()}
+
+    def table(self) -> np.ndarray:
+        """(n_channels, n_t) array in the order of CHANNELS, for fast interpolation in a solver."""
+        return np.stack([self.values[CHANNELS[c][0]] for c in CHANNELS])
+
+
+def read_inputs(path: str | Path) -> ManoeuvreInputs:
+    """Read a CSV or TDMS file of manoeuvre inputs (columns/channels as in the module docstring)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("inputs", f"file not found: {path}")
+    if path.suffix.lower() == ".csv":
+        import pandas as pd
+
+        try:
+            df = pd.read_csv(path)
+        except Exception as exc:   # pandas raises many types for malformed text
+            raise InputError("inputs", f"cannot read CSV {path.name}: {exc}") from None
+        cols = {c.strip(): df[c].to_numpy(float) for c in df.columns}
+    elif path.suffix.lower() == ".tdms":
+        from nptdms import TdmsFile
+
+        f = TdmsFile.read(path)
+        groups = f.groups()
+        if not groups:
+            raise InputError("inputs", f"{path.name}: no channel group")
+        g = groups[0]
+        cols = {ch.name: ch[:].astype(float) for ch in g.channels()}
+        if "time_s" not in cols and cols:
+            ch = g.channels()[0]
+            inc = ch.properties.get("wf_increment")
+            if inc is None:
+                raise InputError("inputs.time_s", f"{path.name}: no time_s channel and no wf_increment property")
+            cols["time_s"] = float(ch.properties.get("wf_start_offset", 0.0)) + float(inc) * np.arange(len(ch))
+    else:
+        raise InputError("inputs", f"expected a .csv or .tdms file, got '{path.suffix}'")
+    if "time_s" not in cols:
+        raise InputError("inputs.time_s", "missing channel")
+    values = {}
+    for file_name, (name, factor, _) in CHANNELS.items():
+        if file_name not in cols:
+            raise InputError(f"inputs.{file_name}", f"missing channel in {path.name}")
+        values[name] = cols[file_name] * factor
+    return ManoeuvreInputs(cols["time_s"], values)
+
+
+def write_inputs(path: str | Path, inputs: ManoeuvreInputs) -> Path:
+    """Write the inputs as CSV or TDMS (atomically: an interrupted write leaves no partial file)."""
+    path = Path(path)
+    data = {"time_s": inputs.t}
+    for file_name, (name, factor, _) in CHANNELS.items():
+        data[file_name] = inputs.values[name] / factor
+    if path.suffix.lower() == ".csv":
+        import pandas as pd
+
+        return atomic_write(path, lambda tmp: pd.DataFrame(data).to_csv(tmp, index=False, float_format="%.9g"))
+    if path.suffix.lower() == ".tdms":
+        from nptdms import ChannelObject, TdmsWriter
+
+        def write(tmp):
+            with TdmsWriter(str(tmp)) as w:
+                w.write_segment([ChannelObject("inputs", k, np.asarray(v, float)) for k, v in data.items()])
+        return atomic_write(path, write)
+    raise InputError("inputs", f"expected a .csv or .tdms file, got '{path.suffix}'")
+
+
+# ---------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ShiftPlan:
+    """Which fork engages which gear, and on which side (+1 / -1 piston direction): gear -> (fork, side).
+    Default: a 7-speed DCT with synchronisers between non-consecutive gears (§3.2): fork 1: 1/5,
+    fork 2: 3/7, fork 3: 2/6, fork 4: 4/R; odd gears on K1, even on K2."""
+
+    forks: tuple[tuple[str, int, int], ...] = (("1", 1, 1), ("5", 1, -1), ("3", 2, 1), ("7", 2, -1),
+                                               ("2", 3, 1), ("6", 3, -1), ("4", 4, 1), ("R", 4, -1))
+
+    def of(self, gear: str) -> tuple[int, int]:
+        for g, fork, side in self.forks:
+            if g == gear:
+                return fork, side
+        raise InputError("manoeuvre.gear", f"gear '{gear}' is not in the shift plan")
+
+
+def thesis_manoeuvre(*, pedal: float = 0.2, engine_torque_max: float = 250.0, stroke_mm: float = 9.5,
+                     clutch_margin: float = 1.6, shift_times: tuple[float, ...] = (4.0, 8.0, 12.0, 19.0, 22.0, 25.0),
+                     brake_start: float = 16.0, brake_bar: float = 12.0, t_end: float = 28.0, dt: float = 1e-3,
+                     cross_shift: float = 0.3, plan: ShiftPlan = ShiftPlan()) -> tuple[ManoeuvreInputs, list[str]]:
+    """The manoeuvre of §3.5: first gear engaged and both clutches open, a K1 launch, clutch-to-clutch
+    cross-shifts 1->2->3->4 with the next gear pre-selected on the idle primary shaft, then braking
+    with downshifts 4->3->2->1. The engine torque is ``pedal`` x ``engine_torque_max`` while driving
+    and a drag torque (-5 % of the maximum) from ``brake_start``; the on-coming clutch capacity ramps
+    to ``clutch_margin`` x the engine torque over ``cross_shift`` s while the off-going one ramps down.
+    Returns the inputs and the gear sequence they command."""
+    if not 0 < pedal <= 1:
+        raise InputError("manoeuvre.pedal", f"must be in (0, 1], got {pedal}")
+    if len(shift_times) != 6 or np.any(np.diff(shift_times) <= cross_shift + 0.6):
+        raise InputError("manoeuvre.shift_times", "needs 6 increasing times, each > cross_shift + 0.6 s after the previous")
+    t = np.arange(0.0, t_end + dt / 2, dt)
+    sequence = ["1", "2", "3", "4", "3", "2", "1"]
+    T_drive = pedal * engine_torque_max
+    eng = np.where(t < brake_start, T_drive, -0.05 * engine_torque_max)
+    eng = np.where(t < 0.3, T_drive * t / 0.3, eng)                     # pedal pressed in 0.3 s
+    cap = clutch_margin * max(T_drive, 0.05 * engine_torque_max)
+    k = [np.zeros_like(t), np.zeros_like(t)]                            # K1, K2 capacities
+    forks = {i: np.zeros_like(t) for i in (1, 2, 3, 4)}
+
+    def ramp(t0, t1):
+        return np.clip((t - t0) / (t1 - t0), 0.0, 1.0)
+
+    def clutch_of(g):
+        return 0 if g in ("1", "3", "5", "7") else 1
+
+    # launch on K1 over 1.5 s from t = 0.5 s
+    k[0] += cap * ramp(0.5, 2.0)
+    fork, side = plan.of("1")
+    forks[fork] += side * stroke_mm                                     # first gear engaged at t = 0
+    engaged_until = {}
+    preselect_lead = 1.0
+    times = [0.0] + list(shift_times)
+    for i in range(1, len(sequence)):
+        g_from, g_to, ts = sequence[i - 1], sequence[i], times[i]
+        # pre-select the on-coming gear on the idle primary shaft, then cross-shift the clutches
+        f_to, s_to = plan.of(g_to)
+        forks[f_to] += s_to * stroke_mm * ramp(ts - preselect_lead, ts - preselect_lead + 0.15)
+        c_from, c_to = clutch_of(g_from), clutch_of(g_to)
+        k[c_to] += cap * ramp(ts, ts + cross_shift)
+        k[c_from] -= cap * ramp(ts, ts + cross_shift)
+        # disengage the off-going gear after the cross-shift
+        f_from, s_from = plan.of(g_from)
+        forks[f_from] -= s_from * stroke_mm * ramp(ts + cross_shift + 0.2, ts + cross_shift + 0.35)
+        engaged_until[g_from] = ts
+    k = [np.maximum(v, 0.0) for v in k]
+    brake = brake_bar * 1e5 * ramp(brake_start, brake_start + 0.5)
+    values = {"engine_torque": eng, "clutch1_torque": k[0], "clutch2_torque": k[1],
+              "brake_pressure": brake, **{f"actuator{i}": forks[i] * 1e-3 for i in forks}}
+    return ManoeuvreInputs(t, values), sequence
