@@ -34,6 +34,7 @@ _STUDY_HELP = {
     "uncertainty": "Uncertain MDOF dynamics (thesis ch. 2): FRF bounds, sampling envelopes, pole statistics.",
     "mgbox": "Magnetic gearbox driveline (thesis §5.3, ch. 7): PMG driveline, analytic upshift, gearshift tests.",
     "pmg": "Coaxial magnetic gear by 2D nonlinear FEM (thesis §5.1, ch. 6): peak torques, ripple, masses.",
+    "dct": "Dual clutch transmission (thesis ch. 3): gearshift manoeuvre, synchronisers, bearing forces.",
 }
 
 

@@ -34,6 +34,7 @@ STUDIES: dict[str, Study] = {
                          "drivetrain.uncertainty.plots"),
     "mgbox": Study("mgbox", "drivetrain.mgbox.study", "MgboxStudy", "drivetrain.mgbox.plots"),
     "pmg": Study("pmg", "drivetrain.magnetics.study", "PMGStudy", "drivetrain.magnetics.plots"),
+    "dct": Study("dct", "drivetrain.dct.study", "DCTStudy", "drivetrain.dct.plots"),
 }
 
 

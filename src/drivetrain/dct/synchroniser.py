@@ -110,12 +110,14 @@ class SynchroniserParams:
         return np.asarray(F) * self.tooth_radius * (1 - self.chamfer_mu * t) / (t + self.chamfer_mu)
 
     def detent_force(self, x):
-        """Axial force (N) of the plunger ball on the sleeve while it climbs the V flank (0 < x < x_pop):
-        N = preload + k x tan(flank), F = -N (tan(flank) + mu)/(1 - mu tan(flank)); zero beyond x_pop."""
+        """Axial force (N) of the plunger ball on the sleeve while it climbs the V flank (|x| < x_pop):
+        N = preload + k |x| tan(flank), F = -N (tan(flank) + mu)/(1 - mu tan(flank)) tanh(x / x_r), the
+        groove bottom rounded over x_r = 0.1 mm (est.; a sharp V would make the force jump at x = 0);
+        zero beyond x_pop."""
         tf = math.tan(math.radians(self.detent_flank_deg))
         x = np.asarray(x, float)
         N = self.detent_preload + self.detent_stiffness * np.abs(x) * tf
-        F = -np.sign(x) * N * (tf + self.detent_mu) / (1 - self.detent_mu * tf)
+        F = -np.tanh(x / 1e-4) * N * (tf + self.detent_mu) / (1 - self.detent_mu * tf)
         return np.where(np.abs(x) < self.x_pop, F, 0.0)
 
 
