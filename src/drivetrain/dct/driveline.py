@@ -45,6 +45,17 @@ SYNC_MODES = ("free", "blocked", "ring_index", "free_fly", "dogs", "end_stop")
 HOLD_FORCE = 5.0              # N (est.): pull needed to move a sleeve off the ring or the end stop (back taper)
 
 
+MESH_RAMP = 1e-9              # m: contact damping fades in over this penetration (continuous force)
+ANGLE_RAMP = 1e-8             # rad: the same for splines and dogs
+FORK_RAMP = 1e-5              # m: and for the shift finger in the fork gate
+
+
+def ramp(dz: float, length: float) -> float:
+    """Contact damping factor min(|dz| / length, 1): the damping force starts from zero at contact."""
+    a = abs(dz) / length
+    return a if a < 1.0 else 1.0
+
+
 def deadzone(d, c):
     """d - c sign(d) outside |d| <= c, 0 inside (a clearance of total width 2 c)."""
     return np.where(d > c, d - c, np.where(d < -c, d + c, 0.0))
@@ -160,6 +171,8 @@ class DCTModel:
         self.inputs = inputs
         self._tab = inputs.table()
         self._names = [CHANNELS[c][0] for c in CHANNELS]
+        dts = np.diff(inputs.t)
+        self._dt = float(dts[0]) if np.allclose(dts, dts[0], rtol=1e-9, atol=0) else 0.0
         self.n = 2 * NB + 8 + 2 + self.N_ACC
         lay = p.layout
         self.mesh_p = np.concatenate([lay.primary, [SS, SI]]).astype(int)
@@ -171,6 +184,10 @@ class DCTModel:
         self.mesh_c = np.array([p.mesh_c] * 8 + [p.fd_c] * 2)
         self.mesh_b = np.array([p.mesh_backlash] * 8 + [p.fd_backlash] * 2)
         self.syncs = [SyncState() for _ in range(4)]
+        self._gear = {(int(lay.sync[g]), int(lay.side[g])): g for g in range(8)}
+        sp = p.sync
+        tf = math.tan(math.radians(sp.detent_flank_deg))
+        self._det = (sp.detent_preload, sp.detent_stiffness * tf, (tf + sp.detent_mu) / (1 - sp.detent_mu * tf), sp.x_pop)
         self.hub = np.array([SS, SS, SI, SI])     # filled from the layout below
         for s in range(4):
             g = np.flatnonzero(lay.sync == s)
@@ -181,15 +198,25 @@ class DCTModel:
         self.x_ring_index = p.sync.tooth_radius * math.radians(p.sync.ring_play_deg) / math.tan(p.sync.theta)
 
     # ------------------------------------------------------------------ inputs
-    def u(self, t: float) -> np.ndarray:
-        """Input channels at t in CHANNELS order (SI), and their time derivative (actuators)."""
+    def _detent(self, x: float) -> float:
+        """SynchroniserParams.detent_force for one sleeve (scalar, for the right-hand side)."""
+        F0, kt, f, x_pop = self._det
+        ax = abs(x)
+        return -math.tanh(x / 1e-4) * (F0 + kt * ax) * f if ax < x_pop else 0.0
+
+    def u(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Input channels at t in CHANNELS order (SI), and their time derivatives (linear interpolation,
+        held outside the record)."""
         tt = self.inputs.t
-        k = int(np.clip(np.searchsorted(tt, t) - 1, 0, tt.size - 2))
+        if self._dt:
+            k = int((t - tt[0]) / self._dt)
+            k = 0 if k < 0 else (tt.size - 2 if k > tt.size - 2 else k)
+        else:
+            k = int(np.clip(np.searchsorted(tt, t) - 1, 0, tt.size - 2))
         w = (t - tt[k]) / (tt[k + 1] - tt[k])
-        w = min(max(w, 0.0), 1.0)
-        val = self._tab[:, k] * (1 - w) + self._tab[:, k + 1] * w
-        slope = (self._tab[:, k + 1] - self._tab[:, k]) / (tt[k + 1] - tt[k])
-        return val, slope
+        w = 0.0 if w < 0.0 else (1.0 if w > 1.0 else w)
+        a, b = self._tab[:, k], self._tab[:, k + 1]
+        return a + (b - a) * w, (b - a) / (tt[k + 1] - tt[k])
 
     # ------------------------------------------------------------------ pieces of the right-hand side
     def fork_force(self, s: int, x: float, v: float, u: np.ndarray, du: np.ndarray) -> float:
@@ -197,13 +224,14 @@ class DCTModel:
         d = u[3 + s] - x
         if abs(d) <= sp.finger_clearance:
             return 0.0
-        return sp.fork_stiffness * (d - math.copysign(sp.finger_clearance, d)) + sp.fork_damping * (du[3 + s] - v)
+        dz = d - math.copysign(sp.finger_clearance, d)
+        return sp.fork_stiffness * dz + sp.fork_damping * ramp(dz, FORK_RAMP) * (du[3 + s] - v)
 
     def sync_torque(self, s: int, st: SyncState, th, w, F_fork: float) -> tuple[int, float]:
         """(gear index, torque on the gear; the hub gets minus it) of synchroniser s in its mode."""
         if st.side == 0:
             return -1, 0.0
-        g = self.p.layout.gear_on(s, st.side)
+        g = self._gear.get((s, st.side), -1)
         if g < 0:
             return -1, 0.0
         bg, bh = G0 + g, self.hub[s]
@@ -218,7 +246,7 @@ class DCTModel:
         if st.mode in (DOG, END):
             rel = th[bg] - th[bh] - st.gap_centre
             dz = rel - math.copysign(self.dog_half, rel) if abs(rel) > self.dog_half else 0.0
-            T = -self.p.dog_k * dz - (self.p.dog_c * (w[bg] - w[bh]) if dz != 0.0 else 0.0)
+            T = -self.p.dog_k * dz - self.p.dog_c * ramp(dz, ANGLE_RAMP) * (w[bg] - w[bh])
             return g, T
         return g, 0.0
 
@@ -252,8 +280,10 @@ class DCTModel:
         for a, b in ((K1, P1), (K2, P2)):
             d = th[a] - th[b]
             if abs(d) > p.spline_clearance:
-                Ts = p.spline_k * (d - math.copysign(p.spline_clearance, d)) + p.spline_c * (w[a] - w[b])
-                P_damp += p.spline_c * (w[a] - w[b]) ** 2
+                dzs = d - math.copysign(p.spline_clearance, d)
+                cs = p.spline_c * ramp(dzs, ANGLE_RAMP)
+                Ts = p.spline_k * dzs + cs * (w[a] - w[b])
+                P_damp += cs * (w[a] - w[b]) ** 2
                 T[a] -= Ts
                 T[b] += Ts
         # gear meshes and final drives (vectorised): delta along the line of action
@@ -261,7 +291,7 @@ class DCTModel:
         delta = self.mesh_rp * th[ip] - self.mesh_s * self.mesh_rg * th[ig]
         ddelta = self.mesh_rp * w[ip] - self.mesh_s * self.mesh_rg * w[ig]
         dz = deadzone(delta, self.mesh_b)
-        contact = dz != 0.0
+        contact = np.minimum(np.abs(dz) / MESH_RAMP, 1.0)       # damping fades in over the first um
         Fm = self.mesh_k * dz + self.mesh_c * ddelta * contact
         P_damp += float(np.sum(self.mesh_c * ddelta ** 2 * contact))
         T -= np.bincount(ip, weights=Fm * self.mesh_rp, minlength=NB)
@@ -281,11 +311,13 @@ class DCTModel:
                 if st.mode in (BLOCKED, INDEX):
                     P_sync += -Tg * (w[bg] - w[bh])
                 else:                     # dog contact damping
-                    P_sync += p.dog_c * (w[bg] - w[bh]) ** 2
+                    rel = th[bg] - th[bh] - st.gap_centre
+                    dzd = rel - math.copysign(self.dog_half, rel) if abs(rel) > self.dog_half else 0.0
+                    P_sync += p.dog_c * ramp(dzd, ANGLE_RAMP) * (w[bg] - w[bh]) ** 2
             if st.mode in (BLOCKED, END):
                 dx[s] = 0.0
             else:
-                Fd = float(sp.detent_force(xs[s])) if st.mode == FREE else 0.0
+                Fd = self._detent(xs[s]) if st.mode == FREE else 0.0
                 dx[s] = (F + Fd - sp.sleeve_damping * vs[s]) / sp.sleeve_mass
                 P_fork += F * vs[s]
                 P_sleeve += (sp.sleeve_damping * vs[s] - Fd) * vs[s]
@@ -369,19 +401,25 @@ class DCTModel:
             g = cap / p.clutch_w_tol * sech2((w[D] - w[a]) / p.clutch_w_tol) if cap > 0 else 0.0
             pair(Ct, D, a, g)
         for a, b in ((K1, P1), (K2, P2)):
-            if abs(th[a] - th[b]) > p.spline_clearance:
-                pair(Kt, a, b, p.spline_k)
-                pair(Ct, a, b, p.spline_c)
+            d = th[a] - th[b]
+            if abs(d) > p.spline_clearance:
+                dzs = d - math.copysign(p.spline_clearance, d)
+                k_ramp = p.spline_c * (w[a] - w[b]) * math.copysign(1.0, dzs) / ANGLE_RAMP if abs(dzs) < ANGLE_RAMP else 0.0
+                pair(Kt, a, b, p.spline_k + k_ramp)
+                pair(Ct, a, b, p.spline_c * ramp(dzs, ANGLE_RAMP))
         delta = self.mesh_rp * th[self.mesh_p] - self.mesh_s * self.mesh_rg * th[self.mesh_g]
-        for i in np.flatnonzero(np.abs(delta) > self.mesh_b):
+        dzm = deadzone(delta, self.mesh_b)
+        ddm = self.mesh_rp * w[self.mesh_p] - self.mesh_s * self.mesh_rg * w[self.mesh_g]
+        for i in np.flatnonzero(dzm != 0.0):
             a, b, ra, rb = self.mesh_p[i], self.mesh_g[i], self.mesh_rp[i], self.mesh_s[i] * self.mesh_rg[i]
-            pair(Kt, a, b, self.mesh_k[i], ra, rb)
-            pair(Ct, a, b, self.mesh_c[i], ra, rb)
+            k_ramp = self.mesh_c[i] * ddm[i] * math.copysign(1.0, dzm[i]) / MESH_RAMP if abs(dzm[i]) < MESH_RAMP else 0.0
+            pair(Kt, a, b, self.mesh_k[i] + k_ramp, ra, rb)
+            pair(Ct, a, b, self.mesh_c[i] * ramp(dzm[i], MESH_RAMP), ra, rb)
         for s_ in range(4):
             st = self.syncs[s_]
             if st.side == 0:
                 continue
-            g = p.layout.gear_on(s_, st.side)
+            g = self._gear.get((s_, st.side), -1)
             if g < 0:
                 continue
             bg, bh = G0 + g, self.hub[s_]
@@ -390,9 +428,12 @@ class DCTModel:
                 cap = float(p.sync.cone_torque(F))
                 pair(Ct, bg, bh, cap / p.cone_stick_w_tol * sech2((w[bg] - w[bh]) / p.cone_stick_w_tol))
             elif st.mode in (DOG, END):
-                if abs(th[bg] - th[bh] - st.gap_centre) > self.dog_half:
-                    pair(Kt, bg, bh, p.dog_k)
-                    pair(Ct, bg, bh, p.dog_c)
+                rel = th[bg] - th[bh] - st.gap_centre
+                if abs(rel) > self.dog_half:
+                    dzd = rel - math.copysign(self.dog_half, rel)
+                    k_ramp = p.dog_c * (w[bg] - w[bh]) * math.copysign(1.0, dzd) / ANGLE_RAMP if abs(dzd) < ANGLE_RAMP else 0.0
+                    pair(Kt, bg, bh, p.dog_k + k_ramp)
+                    pair(Ct, bg, bh, p.dog_c * ramp(dzd, ANGLE_RAMP))
         pair(Kt, DIFF, WHEEL, p.hs_k)
         pair(Ct, DIFF, WHEEL, p.hs_c)
         dl = p.bearing_loss / p.clutch_w_tol / np.cosh(np.clip(w / p.clutch_w_tol, -40, 40)) ** 2
@@ -420,11 +461,12 @@ class DCTModel:
                 continue
             Jm[ix, iv] = 1.0
             d = u[3 + s_] - xs[s_]
-            kf, cf = (sp.fork_stiffness, sp.fork_damping) if abs(d) > sp.finger_clearance else (0.0, 0.0)
+            kf, cf = ((sp.fork_stiffness, sp.fork_damping * ramp(d - math.copysign(sp.finger_clearance, d), FORK_RAMP))
+                      if abs(d) > sp.finger_clearance else (0.0, 0.0))
             dFd = 0.0
             if st.mode == FREE:
                 h = 1e-7
-                dFd = float(sp.detent_force(xs[s_] + h) - sp.detent_force(xs[s_] - h)) / (2 * h)
+                dFd = (self._detent(xs[s_] + h) - self._detent(xs[s_] - h)) / (2 * h)
             Jm[iv, ix] = (-kf + dFd) / sp.sleeve_mass
             Jm[iv, iv] = (-cf - sp.sleeve_damping) / sp.sleeve_mass
         # vehicle and tyre relaxation
@@ -508,7 +550,7 @@ def _simulate(model, y0, t_end, rtol, max_step, sample_dt, method, chunk, report
         fns = []
         for s in range(4):
             st = model.syncs[s]
-            ix, iv = 2 * NB + s, 2 * NB + 4 + s
+            ix = 2 * NB + s
 
             def fork(t, yy, s=s):
                 val, slope = model.u(t)

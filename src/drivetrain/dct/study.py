@@ -59,29 +59,29 @@ class LayoutConfig(StrictModel):
         if set(self.gears) != set(GEARS):
             missing = sorted(set(GEARS) - set(self.gears))
             extra = sorted(set(self.gears) - set(GEARS))
-            raise InputError("layout.gears", f"needs exactly the gears {', '.join(GEARS)}"
+            raise InputError("gears", f"needs exactly the gears {', '.join(GEARS)}"
                              + (f"; missing {', '.join(missing)}" if missing else "")
                              + (f"; unknown {', '.join(extra)}" if extra else ""))
         seen = {}
         for name, g in self.gears.items():
             if abs(g.r_wheel_mm / g.r_pinion_mm - g.ratio) > 5e-3 * g.ratio:
-                raise InputError(f"layout.gears.{name}.ratio", f"{g.ratio} does not match r_wheel/r_pinion = "
+                raise InputError(f"gears.{name}.ratio", f"{g.ratio} does not match r_wheel/r_pinion = "
                                                                f"{g.r_wheel_mm / g.r_pinion_mm:.4f}")
             a = self.centre_distance_SS_mm if g.shaft == "SS" else self.centre_distance_SI_mm
             if abs(g.r_pinion_mm + g.r_wheel_mm - a) > 0.05:
-                raise InputError(f"layout.gears.{name}", f"r_pinion + r_wheel = {g.r_pinion_mm + g.r_wheel_mm:.2f} mm "
+                raise InputError(f"gears.{name}", f"r_pinion + r_wheel = {g.r_pinion_mm + g.r_wheel_mm:.2f} mm "
                                                          f"must equal the {g.shaft} centre distance {a} mm")
             key = (g.sync, g.side)
             if key in seen:
-                raise InputError(f"layout.gears.{name}.side", f"synchroniser {g.sync} side {g.side} already engages gear {seen[key]}")
+                raise InputError(f"gears.{name}.side", f"synchroniser {g.sync} side {g.side} already engages gear {seen[key]}")
             seen[key] = name
         for s in range(1, 5):
             shafts = {g.shaft for g in self.gears.values() if g.sync == s}
             if len(shafts) > 1:
-                raise InputError("layout.gears", f"synchroniser {s} has gears on both secondary shafts")
+                raise InputError("gears", f"synchroniser {s} has gears on both secondary shafts")
         fwd = [self.overall_ratio(g) for g in GEARS[:7]]
         if np.any(np.diff(fwd) >= 0):
-            raise InputError("layout.gears", "overall ratios must fall from 1st to 7th gear, got "
+            raise InputError("gears", "overall ratios must fall from 1st to 7th gear, got "
                              + ", ".join(f"{r:.3f}" for r in fwd))
         return self
 
@@ -176,7 +176,7 @@ class ManoeuvreConfig(StrictModel):
 
 
 class SolverConfig(StrictModel):
-    rtol: float = Field(1e-5, gt=0, lt=1e-2)
+    rtol: float = Field(1e-4, gt=0, lt=1e-2)
     max_step_ms: float = Field(2.0, gt=0)
     clutch_w_tol: float = Field(0.05, gt=0, description="rad/s, friction regularisation of clutches and bearings")
     cone_w_tol: float = Field(0.05, gt=0)
@@ -277,14 +277,49 @@ def bearing_geometry(L: LayoutConfig) -> brg.GearboxGeometry:
                                centre_tolerance=5e-4)
 
 
-def initial_state(model: DCTModel, first_gear: str = "1") -> np.ndarray:
-    """Vehicle at rest, first gear engaged (its sleeve at the end stop), both clutches open, the engine
-    at idle (§3.5: "starts with the first gear engaged and both clutches open")."""
+def initial_state(model: DCTModel, first_gear: str = "1", vehicle_speed: float = 0.0) -> np.ndarray:
+    """First gear engaged (its sleeve at the end stop), both clutches open, the engine at idle, the
+    vehicle at rest (§3.5: "starts with the first gear engaged and both clutches open"). With a
+    ``vehicle_speed`` (m/s) the driveline turns with it through the engaged gear, and the engine, drum
+    and the engaged side's disc turn with its primary shaft (a locked clutch)."""
     p = model.p
     y = np.zeros(model.n)
     y[NB + 0] = y[NB + D] = p.idle_speed
+    if vehicle_speed:
+        lay = p.layout
+        g = GEARS.index(first_gear)
+        w = np.zeros(NB)
+        w[WHEEL] = w[DIFF] = vehicle_speed / p.wheel_radius
+        for shaft, r in zip((SS, SI), lay.r_fd_pinion):
+            w[shaft] = w[DIFF] * lay.r_crown / r
+        w[G0 + g] = w[lay.secondary[g]]
+        prim = lay.primary[g]
+        w[prim] = w[G0 + g] * lay.direction[g] * lay.r_wheel[g] / lay.r_pinion[g]
+        for i in range(8):
+            if i != g:
+                w[G0 + i] = w[lay.primary[i]] * lay.r_pinion[i] / (lay.direction[i] * lay.r_wheel[i])
+        disc = K1 if prim == P1 else K2
+        w[disc] = w[prim]
+        w[0] = w[D] = w[prim]
+        y[NB:2 * NB] = w
+        y[2 * NB + 8] = vehicle_speed
     g = GEARS.index(first_gear)
     s, side = int(p.layout.sync[g]), int(p.layout.side[g])
+    # every clearance on its drive flank, as the drag torques leave a gearbox at rest (no start-up rattle)
+    lay = p.layout
+    th = np.zeros(NB)
+    th[P1] = th[K1] - p.spline_clearance
+    th[P2] = th[K2] - p.spline_clearance
+    for i in range(8):
+        th[G0 + i] = (lay.r_pinion[i] * th[lay.primary[i]] - p.mesh_backlash) / (lay.direction[i] * lay.r_wheel[i])
+    hub = model.hub[s]
+    th[hub] = th[G0 + g] - model.dog_half
+    other = SI if hub == SS else SS
+    r_fd = dict(zip((SS, SI), lay.r_fd_pinion))
+    th[DIFF] = (r_fd[hub] * th[hub] - p.fd_backlash) / lay.r_crown
+    th[other] = (lay.r_crown * th[DIFF] - p.fd_backlash) / r_fd[other]
+    th[WHEEL] = th[DIFF]
+    y[:NB] = th
     model.syncs[s] = SyncState(mode=END, side=side, gap_centre=0.0)
     y[2 * NB + s] = side * p.sync.x_end
     return y
