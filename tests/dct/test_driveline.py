@@ -1,7 +1,6 @@
 """DCT driveline (§3.3, §3.5): locked-gear ratios, the default manoeuvre end to end with its energy
 balance, the friction regularisation's convergence, bad configurations."""
 import json
-import math
 import tomllib
 
 import numpy as np
@@ -10,7 +9,7 @@ import pytest
 from conftest import EXAMPLES
 from drivetrain.config import validate
 from drivetrain.dct import study as S
-from drivetrain.dct.driveline import D, DIFF, GEARS, NB, WHEEL, DCTModel, simulate
+from drivetrain.dct.driveline import D, GEARS, NB, WHEEL, DCTModel, simulate
 from drivetrain.dct.inputs import ManoeuvreInputs
 from drivetrain.errors import InputError
 
