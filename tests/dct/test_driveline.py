@@ -136,3 +136,15 @@ def test_ratio_table_must_match_the_layout():
     del d["layout"]["gears"]["R"]
     with pytest.raises(InputError, match="missing R"):
         validate(S.DCTStudy, d)
+
+
+def test_inputs_from_a_csv_file(tmp_path):
+    """The manoeuvre can come from recorded time histories (CSV here; TDMS reads the same way)."""
+    from drivetrain.dct.inputs import thesis_manoeuvre, write_inputs
+    inp, _ = thesis_manoeuvre(stroke_mm=9.52, t_end=3.0)
+    path = write_inputs(tmp_path / "run.csv", inp)
+    ds = S.run_dct(cfg(manoeuvre={"inputs": str(path), "t_end": 3.0}), progress=False)
+    assert ds.attrs["gear_sequence"] == "1"
+    assert float(ds.vehicle_speed[-1]) > 1.0
+    with pytest.raises(InputError, match="file not found"):
+        S.run_dct(cfg(manoeuvre={"inputs": str(tmp_path / "none.csv")}), progress=False)

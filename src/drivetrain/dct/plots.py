@@ -75,7 +75,7 @@ def plot_dct(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
         a2.plot(t, ds.backlash_index.sel(sync=s), lw=0.9, label=f"synchroniser {int(s)}")
     a1.set_ylabel("sleeve (mm)")
     a1.legend(ncol=4, fontsize=8)
-    a2.set_ylabel("backlash index (-1..1)")
+    a2.set_ylabel("backlash index (play: -1..1)")
     a2.set_xlabel("time (s)")
     paths.append(save(fig, out / "sync_backlash.png"))
     # energy account

@@ -384,7 +384,7 @@ def to_dataset(cfg, model: DCTModel, res, geo, inputs: ManoeuvreInputs, wall: fl
             on = (res.sync_side[s] == side) & ((res.sync_mode[s] == END) | (res.sync_mode[s] == 4))
             rel = th[G0 + g] - th[model.hub[s]] - res.sync_gap[s]
             idx[s] = np.where(on, rel / half, idx[s])
-    ds["backlash_index"] = (("sync", "time"), idx, {"units": "1", "long_name": "dog position in the backlash, -1..1 (Fig. 3.13)"})
+    ds["backlash_index"] = (("sync", "time"), idx, {"units": "1", "long_name": "dog position in the backlash: -1..1 across the play, beyond: contact deflection (Fig. 3.13)"})
     ds["clutch_slip"] = (("clutch", "time"), np.stack([w[D] - w[K1], w[D] - w[K2]]), {"units": "rad/s"})
     ds = ds.assign_coords(clutch=("clutch", ["K1", "K2"]))
     # mesh torques on the idle gears and crown from the mesh forces
