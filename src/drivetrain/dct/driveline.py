@@ -29,7 +29,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ..errors import SolverError
-from .inputs import CHANNELS, ManoeuvreInputs
+from .inputs import ManoeuvreInputs
 
 GEARS = ("1", "2", "3", "4", "5", "6", "7", "R")
 # body indices
@@ -170,7 +170,6 @@ class DCTModel:
         self.p = p
         self.inputs = inputs
         self._tab = inputs.table()
-        self._names = [CHANNELS[c][0] for c in CHANNELS]
         dts = np.diff(inputs.t)
         self._dt = float(dts[0]) if np.allclose(dts, dts[0], rtol=1e-9, atol=0) else 0.0
         self.n = 2 * NB + 8 + 2 + self.N_ACC
@@ -250,7 +249,8 @@ class DCTModel:
             return g, T
         return g, 0.0
 
-    def tyre(self, V: float, kappa: float) -> float:
+    def tyre(self, kappa: float) -> float:
+        """Magic-formula longitudinal force (N) of the driven wheels at the transient slip kappa."""
         p = self.p
         Bk = p.tyre_B * kappa
         return p.tyre_D * math.sin(p.tyre_C * math.atan(Bk - p.tyre_E * (Bk - math.atan(Bk))))
@@ -331,7 +331,7 @@ class DCTModel:
         T -= T_loss
         P_bear = float(np.dot(T_loss, w))
         # wheels: tyre (two driven wheels lumped), front brakes
-        Fx = self.tyre(V, kappa)
+        Fx = self.tyre(kappa)
         T[WHEEL] -= Fx * p.wheel_radius
         pb = u[7]
         T_bf = p.brake_gain * p.brake_k_front * pb * math.tanh(w[WHEEL] / p.brake_w_tol)

@@ -20,7 +20,7 @@ from .. import results
 from ..config import StrictModel
 from ..errors import InputError
 from . import bearings as brg
-from .driveline import (BODY_NAMES, D, DIFF, END, G0, GEARS, K1, K2, NB, P1, P2, SI, SS, SYNC_MODES, WHEEL, DCTModel,
+from .driveline import (BODY_NAMES, D, DIFF, DOG, END, G0, GEARS, K1, K2, NB, P1, P2, SI, SS, SYNC_MODES, WHEEL, DCTModel,
                         Layout, Params, SyncState, simulate)
 from .inputs import ManoeuvreInputs, read_inputs, thesis_manoeuvre
 from .synchroniser import SynchroniserParams
@@ -354,7 +354,7 @@ def engaged_gear(model: DCTModel, res) -> np.ndarray:
     out = np.full(res.t.size, "", dtype=object)
     for g, name in enumerate(GEARS):
         s, side = int(lay.sync[g]), int(lay.side[g])
-        on = (res.sync_side[s] == side) & ((res.sync_mode[s] == END) | (res.sync_mode[s] == 4))
+        on = (res.sync_side[s] == side) & ((res.sync_mode[s] == END) | (res.sync_mode[s] == DOG))
         odd = lay.primary[g] == P1
         carries = (k1 > k2) if odd else (k2 > k1)
         out[on & carries & (np.maximum(k1, k2) > 0)] = name
@@ -381,7 +381,7 @@ def to_dataset(cfg, model: DCTModel, res, geo, inputs: ManoeuvreInputs, wall: fl
             g = p.layout.gear_on(s, side)
             if g < 0:
                 continue
-            on = (res.sync_side[s] == side) & ((res.sync_mode[s] == END) | (res.sync_mode[s] == 4))
+            on = (res.sync_side[s] == side) & ((res.sync_mode[s] == END) | (res.sync_mode[s] == DOG))
             rel = th[G0 + g] - th[model.hub[s]] - res.sync_gap[s]
             idx[s] = np.where(on, rel / half, idx[s])
     ds["backlash_index"] = (("sync", "time"), idx, {"units": "1", "long_name": "dog position in the backlash: -1..1 across the play, beyond: contact deflection (Fig. 3.13)"})
