@@ -82,9 +82,12 @@ class Layout:
         fd = np.where(self.secondary == SS, self.r_crown / self.r_fd_pinion[0], self.r_crown / self.r_fd_pinion[1])
         return self.direction * self.r_wheel / self.r_pinion * fd
 
+    def __post_init__(self):
+        self._lookup = {(int(self.sync[g]), int(self.side[g])): g for g in range(len(self.sync))}
+
     def gear_on(self, sync: int, side: int) -> int:
-        hit = np.flatnonzero((self.sync == sync) & (self.side == side))
-        return int(hit[0]) if hit.size else -1
+        """Index of the gear that synchroniser ``sync`` (0..3) engages on ``side`` (+1/-1), or -1."""
+        return self._lookup.get((sync, side), -1)
 
 
 @dataclass
@@ -183,7 +186,6 @@ class DCTModel:
         self.mesh_c = np.array([p.mesh_c] * 8 + [p.fd_c] * 2)
         self.mesh_b = np.array([p.mesh_backlash] * 8 + [p.fd_backlash] * 2)
         self.syncs = [SyncState() for _ in range(4)]
-        self._gear = {(int(lay.sync[g]), int(lay.side[g])): g for g in range(8)}
         sp = p.sync
         tf = math.tan(math.radians(sp.detent_flank_deg))
         self._det = (sp.detent_preload, sp.detent_stiffness * tf, (tf + sp.detent_mu) / (1 - sp.detent_mu * tf), sp.x_pop)
@@ -230,7 +232,7 @@ class DCTModel:
         """(gear index, torque on the gear; the hub gets minus it) of synchroniser s in its mode."""
         if st.side == 0:
             return -1, 0.0
-        g = self._gear.get((s, st.side), -1)
+        g = self.p.layout.gear_on(s, st.side)
         if g < 0:
             return -1, 0.0
         bg, bh = G0 + g, self.hub[s]
@@ -419,7 +421,7 @@ class DCTModel:
             st = self.syncs[s_]
             if st.side == 0:
                 continue
-            g = self._gear.get((s_, st.side), -1)
+            g = p.layout.gear_on(s_, st.side)
             if g < 0:
                 continue
             bg, bh = G0 + g, self.hub[s_]
