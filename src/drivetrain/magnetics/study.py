@@ -102,6 +102,7 @@ def _solve_task(task: dict) -> list[dict]:
 
     store = cache_mod.Cache(task["cache_path"]) if task["cache_path"] else None
     probes = task.get("probes")
+    probe_key = {k: np.asarray(v).tolist() for k, v in probes.items()} if probes else None
     A_prev, lu = None, Factorisation()
     out = []
     with threadpool_limits(limits=1, user_api="blas"):   # sparse LU: one BLAS thread is faster here
@@ -109,7 +110,7 @@ def _solve_task(task: dict) -> list[dict]:
             key_payload = dict(design=task["design_key"], level=task["level"], steel=task["steel_key"],
                                angles=[float(a) for a in angles])
             if probes:
-                key_payload["probes"] = {k: np.asarray(v).tolist() for k, v in probes.items()}
+                key_payload["probes"] = probe_key
 
             def compute():
                 nonlocal A_prev
