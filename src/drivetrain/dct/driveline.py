@@ -30,6 +30,7 @@ from scipy.integrate import solve_ivp
 
 from ..errors import SolverError
 from .inputs import ManoeuvreInputs
+from .synchroniser import deadzone, wrap_to_pitch
 
 GEARS = ("1", "2", "3", "4", "5", "6", "7", "R")
 # body indices
@@ -54,11 +55,6 @@ def ramp(dz: float, length: float) -> float:
     """Contact damping factor min(|dz| / length, 1): the damping force starts from zero at contact."""
     a = abs(dz) / length
     return a if a < 1.0 else 1.0
-
-
-def deadzone(d, c):
-    """d - c sign(d) outside |d| <= c, 0 inside (a clearance of total width 2 c)."""
-    return np.where(d > c, d - c, np.where(d < -c, d + c, 0.0))
 
 
 @dataclass
@@ -158,7 +154,7 @@ class Result:
     sync_gap: np.ndarray              # (4, n_t) dog gap centres (rad)
     events: list[dict] = field(default_factory=list)
     impact_loss: float = 0.0
-    steps: int = 0
+    rhs_calls: int = 0
 
 
 class DCTModel:
@@ -196,7 +192,6 @@ class DCTModel:
                 self.hub[s] = lay.secondary[g[0]]
         self.pitch = 2 * math.pi / p.sync.teeth
         self.dog_half = 0.5 * math.radians(p.sync.dog_backlash_deg)
-        self.x_ring_index = p.sync.tooth_radius * math.radians(p.sync.ring_play_deg) / math.tan(p.sync.theta)
 
     # ------------------------------------------------------------------ inputs
     def _detent(self, x: float) -> float:
@@ -537,7 +532,7 @@ def _simulate(model, y0, t_end, rtol, max_step, sample_dt, method, chunk, report
     modes = [np.array([[st.mode] for st in model.syncs])]
     sides = [np.array([[st.side] for st in model.syncs])]
     gaps = [np.array([[st.gap_centre] for st in model.syncs])]
-    impact_loss, steps = 0.0, 0
+    impact_loss, rhs_calls = 0.0, 0
     n_ev_guard = 0
     atol = np.full(model.n, 1e-8)
     atol[NB:2 * NB] = 1e-6
@@ -566,7 +561,7 @@ def _simulate(model, y0, t_end, rtol, max_step, sample_dt, method, chunk, report
                 e1, d1 = (lambda t, yy, ig=ig, ih=ih, st=st: (yy[ig] - yy[ih]) * st.slip_sign), -1
                 e2, d2 = (lambda t, yy, st=st, fork=fork: fork(t, yy) * st.side + HOLD_FORCE), -1
             elif st.mode == INDEX:
-                e1, d1, e2, d2 = (lambda t, yy, ix=ix: abs(yy[ix]) - sp.x_ring - model.x_ring_index), 1, None, 0
+                e1, d1, e2, d2 = (lambda t, yy, ix=ix: abs(yy[ix]) - sp.x_ring - sp.ring_index_travel), 1, None, 0
             elif st.mode == FLY:
                 e1, d1 = (lambda t, yy, ix=ix: abs(yy[ix]) - sp.x_dog), 1
                 e2, d2 = (lambda t, yy, ix=ix: abs(yy[ix]) - sp.x_ring), -1
@@ -599,7 +594,7 @@ def _simulate(model, y0, t_end, rtol, max_step, sample_dt, method, chunk, report
                         **({"jac": model.jac} if method in ("BDF", "Radau", "LSODA") else {}))
         if sol.status < 0:
             raise SolverError("dct.solver", f"integration failed at t = {sol.t[-1]:.4f} s: {sol.message}")
-        steps += sol.nfev
+        rhs_calls += sol.nfev
         sol_t, sol_y = np.asarray(sol.t, float), np.asarray(sol.y, float).reshape(model.n, -1)
         if sol_t.size:
             ts.append(sol_t)
@@ -643,7 +638,7 @@ def _simulate(model, y0, t_end, rtol, max_step, sample_dt, method, chunk, report
         elif st.mode == FLY and kind == 0:
             g = p.layout.gear_on(s, st.side)
             rel = y[G0 + g] - y[model.hub[s]]
-            off = (rel + model.pitch / 2) % model.pitch - model.pitch / 2
+            off = wrap_to_pitch(rel, model.pitch)
             # the chamfers index the dogs into the backlash: the teeth start at its edge, unloaded
             # (kinematic indexing: the gear's turn of |off| - half is not resolved here; the offset is
             # reported as the size of the second bump, see dct.synchroniser for the resolved cam)
@@ -668,4 +663,4 @@ def _simulate(model, y0, t_end, rtol, max_step, sample_dt, method, chunk, report
     t = np.concatenate(ts)
     Y = np.concatenate(ys, axis=1)
     return Result(t, Y, np.concatenate(modes, axis=1), np.concatenate(sides, axis=1), np.concatenate(gaps, axis=1),
-                  events, impact_loss, steps)
+                  events, impact_loss, rhs_calls)

@@ -433,7 +433,7 @@ def to_dataset(cfg, model: DCTModel, res, geo, inputs: ManoeuvreInputs, wall: fl
     seq = [g for i, g in enumerate(seq) if i == 0 or g != seq[i - 1]]
     ds.attrs.update(title=cfg.title, simulated_time_s=float(t[-1] - t[0]), wall_time_s=wall,
                     real_time_factor=wall / float(t[-1] - t[0]), gear_sequence=",".join(seq),
-                    commanded_sequence=",".join(commanded) if commanded else "", solver_rhs_calls=int(res.steps),
+                    commanded_sequence=",".join(commanded) if commanded else "", solver_rhs_calls=int(res.rhs_calls),
                     sync_events=len(res.events), impact_loss_J=res.impact_loss,
                     overall_ratios=",".join(f"{r:.4f}" for r in p.layout.ratios),
                     gear_ratios=",".join(f"{cfg.layout.gears[g].ratio:.6g}" for g in GEARS),

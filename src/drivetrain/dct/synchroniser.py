@@ -96,6 +96,12 @@ class SynchroniserParams:
         return self.detent_depth / math.tan(math.radians(self.detent_flank_deg))
 
     @property
+    def ring_index_travel(self) -> float:
+        """Sleeve travel (m) along the chamfers while they turn the ring back through its play:
+        r_c psi_r / tan(theta)."""
+        return self.tooth_radius * math.radians(self.ring_play_deg) / math.tan(self.theta)
+
+    @property
     def x_end(self) -> float:
         return self.x_dog + self.dog_overlap
 
@@ -143,13 +149,14 @@ class Engagement:
         return float(self.t[hit[0]]) if hit.size else None
 
 
-def _wrap(phi: float, pitch: float) -> float:
+def wrap_to_pitch(phi: float, pitch: float) -> float:
     """Angle to the nearest multiple of the dog pitch, in [-pitch/2, pitch/2)."""
     return float((phi + pitch / 2) % pitch - pitch / 2)
 
 
-def _deadzone(d, c):
-    return np.sign(d) * np.maximum(np.abs(d) - c, 0.0)
+def deadzone(d, c):
+    """d - c sign(d) outside |d| <= c, 0 inside (a clearance of total width 2 c)."""
+    return np.where(d > c, d - c, np.where(d < -c, d + c, 0.0))
 
 
 def engage(p: SynchroniserParams, actuator: Callable[[float], float], *, J_gear: float, J_hub: float,
@@ -170,7 +177,7 @@ def engage(p: SynchroniserParams, actuator: Callable[[float], float], *, J_gear:
     def fork(t, x, v):
         d = actuator(t) - x
         du = (actuator(t + dt_u) - actuator(t - dt_u)) / (2 * dt_u)
-        return p.fork_stiffness * _deadzone(d, p.finger_clearance) + p.fork_damping * (du - v) * (abs(d) > p.finger_clearance)
+        return p.fork_stiffness * deadzone(d, p.finger_clearance) + p.fork_damping * (du - v) * (abs(d) > p.finger_clearance)
 
     out = {k: [] for k in ("t", "x", "v", "wg", "wh", "ph", "Ts", "Ff")}
     events: list[dict] = []
@@ -232,10 +239,10 @@ def engage(p: SynchroniserParams, actuator: Callable[[float], float], *, J_gear:
                 events.append(dict(t=t0, name="ring_contact", impulse=p.sleeve_mass * v_in))
                 phase = 1 if abs(slip) > 0 else 2
                 if phase == 2:
-                    x_mark, index_travel, index_sign = state[0], r_c * math.radians(p.ring_play_deg) / math.tan(th), slip_sign
+                    x_mark, index_travel, index_sign = state[0], p.ring_index_travel, slip_sign
             else:
                 # offset of the sleeve teeth from the middle of the nearest dog gap (phi = 0: centred)
-                off = _wrap(state[4], pitch)
+                off = wrap_to_pitch(state[4], pitch)
                 if abs(off) <= bl / 2:
                     events.append(dict(t=t0, name="dog_pass", impulse=0.0, offset=off))
                     phase, x_mark = 5, state[0]
@@ -271,7 +278,7 @@ def engage(p: SynchroniserParams, actuator: Callable[[float], float], *, J_gear:
                 block_through = True
                 events.append(dict(t=t0, name="block_through", impulse=0.0))
                 phase, x_mark = 2, state[0]
-                index_travel, index_sign = r_c * math.radians(p.ring_play_deg) / math.tan(th), slip_sign
+                index_travel, index_sign = p.ring_index_travel, slip_sign
                 continue
             sol = solve_ivp(rhs, (t0, t_end), state, events=ev_sync, max_step=max_step, rtol=1e-10, atol=1e-12)
             record(sol, 1, Ts_of)
@@ -280,7 +287,7 @@ def engage(p: SynchroniserParams, actuator: Callable[[float], float], *, J_gear:
             t0, state = float(sol.t_events[0][0]), sol.y_events[0][0].copy()
             events.append(dict(t=t0, name="synchronised", impulse=0.0))
             phase, x_mark = 2, state[0]
-            index_travel, index_sign = r_c * math.radians(p.ring_play_deg) / math.tan(th), slip_sign
+            index_travel, index_sign = p.ring_index_travel, slip_sign
             continue
         if phase in (2, 4):
             J_side = J_gear            # ring stuck on the gear cone (2) or the gear alone (4); ring inertia in J_gear
@@ -338,6 +345,6 @@ def engage(p: SynchroniserParams, actuator: Callable[[float], float], *, J_gear:
     for k, val in (("x", state[0]), ("v", 0.0), ("wg", state[2]), ("wh", state[3]), ("ph", 6), ("Ts", 0.0),
                    ("Ff", fork(t0, state[0], 0.0))):
         cat[k] = np.append(cat[k], val)
-    off = _wrap(state[4], pitch)
+    off = wrap_to_pitch(state[4], pitch)
     return Engagement(cat["t"], cat["x"], cat["v"], cat["wg"], cat["wh"], cat["ph"].astype(int), cat["Ts"], cat["Ff"],
                       events, block_through, float(off))
