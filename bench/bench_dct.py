@@ -19,6 +19,7 @@ from threadpoolctl import threadpool_limits
 
 from drivetrain.config import validate
 from drivetrain.dct.study import DCTStudy, run_dct, summary_dct
+from drivetrain.runner import Runner
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "dct_sedan.toml"
 
@@ -37,7 +38,7 @@ def main() -> None:
         cfg = validate(DCTStudy, d)
         t = time.perf_counter()
         with threadpool_limits(limits=1):
-            ds = run_dct(cfg, progress=False)
+            ds = run_dct(cfg, Runner(workers=1, progress=False))
         total = time.perf_counter() - t
         s = summary_dct(ds)
         tab.add_row(f"{rtol:g}", f"{s['wall_time_s']:.1f} (+{total - s['wall_time_s']:.1f} post)",

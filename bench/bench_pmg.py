@@ -25,6 +25,7 @@ from drivetrain.magnetics.geometry import table_6_5
 from drivetrain.magnetics.materials import Steel
 from drivetrain.magnetics.mesh import GearMesh, full_mesh
 from drivetrain.magnetics.study import PMGStudy, run_pmg
+from drivetrain.runner import Runner
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -57,7 +58,7 @@ def main() -> None:
                               "analysis": dict(mesh_level=args.level, peak_points=4, ripple_points=0,
                                                map_points_s=72, map_points_r=36, cache=False)})
     t = time.perf_counter()
-    ds = run_pmg(cfg, workers=2, progress=False)
+    ds = run_pmg(cfg, Runner(workers=2, progress=False))
     t_map = time.perf_counter() - t
     n_sol = ds.attrs["map_solved_positions"]
     rows.append((f"torque map 72 x 36 (1 deg x 0.77 deg), {n_sol} solves + 5 peak, 2 workers", t_map, gm.n_elements))

@@ -7,6 +7,7 @@ distributed = pytest.importorskip("distributed")
 from drivetrain import parallel  # noqa: E402
 from drivetrain.config import validate  # noqa: E402
 from drivetrain.uncertainty.study import UncertaintyStudy, run_uncertainty  # noqa: E402
+from drivetrain.runner import Runner  # noqa: E402
 
 from conftest import small_study  # noqa: E402
 
@@ -29,8 +30,8 @@ def test_dask_map_order(cluster):
 
 def test_dask_study_equals_local_pool(cluster):
     cfg = validate(UncertaintyStudy, small_study("uncertain_chain10.toml", samples=100))
-    local = run_uncertainty(cfg, workers=2, progress=False)
-    remote = run_uncertainty(cfg, scheduler=cluster.scheduler_address, progress=False)
+    local = run_uncertainty(cfg, Runner(workers=2, progress=False))
+    remote = run_uncertainty(cfg, Runner(scheduler=cluster.scheduler_address, progress=False))
     for name in local.data_vars:
         np.testing.assert_array_equal(local[name].values, remote[name].values, err_msg=name)
 
@@ -44,7 +45,7 @@ def test_dask_pmg_positions_equal_local_pool(cluster):
     d = tomllib.loads((EXAMPLES / "pmg_prototype.toml").read_text())
     d["analysis"].update(mesh_level=1, peak_points=4, ripple_points=0, probe_positions=0, cache=False)
     cfg = validate(PMGStudy, d)
-    local = run_pmg(cfg, workers=2, progress=False)
-    remote = run_pmg(cfg, scheduler=cluster.scheduler_address, progress=False)
+    local = run_pmg(cfg, Runner(workers=2, progress=False))
+    remote = run_pmg(cfg, Runner(scheduler=cluster.scheduler_address, progress=False))
     np.testing.assert_array_equal(local.scan_torque_sun.values, remote.scan_torque_sun.values)
     assert float(local.T_sun_max) == float(remote.T_sun_max)

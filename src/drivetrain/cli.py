@@ -46,7 +46,9 @@ def _study_command(name: str, help_text: str) -> None:
                 scheduler: Optional[str] = SchedulerOpt) -> None:
         from .studies import run_to_files
 
-        _print_summary(run_to_files(config, out, expect=name, scheduler=scheduler))
+        from .runner import Runner
+
+        _print_summary(run_to_files(config, out, expect=name, runner=Runner(scheduler=scheduler)))
 
     command.__doc__ = help_text
     app.command(name=name)(command)

@@ -14,6 +14,7 @@ from typing import Any
 from . import results
 from .config import read_toml, validate
 from .errors import InputError
+from .runner import Runner, default_runner
 
 
 @dataclass(frozen=True)
@@ -58,7 +59,7 @@ class StudyRun:
 
 
 def run_to_files(config_path: str | Path, out: str | Path, *, expect: str | None = None,
-                 scheduler: str | None = None, progress: bool = True) -> StudyRun:
+                 runner: Runner | None = None) -> StudyRun:
     """Validate a config, run its study, and write ``<study>.nc``, the figures and ``summary.json``.
 
     Everything is validated before any output is written, and every file is written atomically, so a
@@ -71,7 +72,7 @@ def run_to_files(config_path: str | Path, out: str | Path, *, expect: str | None
     study = study_of(data)
     Model, run, summarise, plot = study.load()
     cfg = validate(Model, data)
-    ds = run(cfg, scheduler=scheduler, progress=progress)
+    ds = run(cfg, default_runner(runner))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     nc = results.save(ds, out / f"{study.name}.nc")

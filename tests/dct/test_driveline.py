@@ -12,6 +12,7 @@ from drivetrain.dct import study as S
 from drivetrain.dct.driveline import D, GEARS, NB, WHEEL, DCTModel, simulate
 from drivetrain.dct.inputs import ManoeuvreInputs
 from drivetrain.errors import InputError
+from drivetrain.runner import Runner
 
 BASE = tomllib.loads((EXAMPLES / "dct_sedan.toml").read_text())
 
@@ -60,7 +61,7 @@ def test_locked_clutch_and_gear_give_the_gear_ratio(gear):
 def manoeuvre(tmp_path_factory):
     from drivetrain.studies import run_to_files
     out = tmp_path_factory.mktemp("dct")
-    run = run_to_files(EXAMPLES / "dct_sedan.toml", out, progress=False)
+    run = run_to_files(EXAMPLES / "dct_sedan.toml", out, runner=Runner(progress=False))
     return run, out
 
 
@@ -143,8 +144,8 @@ def test_inputs_from_a_csv_file(tmp_path):
     from drivetrain.dct.inputs import thesis_manoeuvre, write_inputs
     inp, _ = thesis_manoeuvre(stroke_mm=9.52, t_end=3.0)
     path = write_inputs(tmp_path / "run.csv", inp)
-    ds = S.run_dct(cfg(manoeuvre={"inputs": str(path), "t_end": 3.0}), progress=False)
+    ds = S.run_dct(cfg(manoeuvre={"inputs": str(path), "t_end": 3.0}), Runner(progress=False))
     assert ds.attrs["gear_sequence"] == "1"
     assert float(ds.vehicle_speed[-1]) > 1.0
     with pytest.raises(InputError, match="file not found"):
-        S.run_dct(cfg(manoeuvre={"inputs": str(tmp_path / "none.csv")}), progress=False)
+        S.run_dct(cfg(manoeuvre={"inputs": str(tmp_path / "none.csv")}), Runner(progress=False))

@@ -9,6 +9,7 @@ import pytest
 from drivetrain import cache
 from drivetrain.config import validate
 from drivetrain.magnetics.study import PMGStudy, run_pmg, summary_pmg
+from drivetrain.runner import Runner
 
 from conftest import EXAMPLES
 
@@ -22,7 +23,7 @@ def small(**analysis):
 def test_pmg_study_summary_and_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("DRIVETRAIN_CACHE", str(tmp_path / "cache.sqlite"))
     cfg = small()
-    ds = run_pmg(cfg, workers=1, progress=False)
+    ds = run_pmg(cfg, Runner(workers=1, progress=False))
     s = summary_pmg(ds)
     for key in ("T_sun_max_Nm", "T_carrier_max_Nm", "T_ring_max_Nm", "mass_kg", "J_sun_kgm2", "J_ring_kgm2",
                 "J_carrier_kgm2", "J_eq_kgm2", "torque_density_Nm_per_kg", "ratio_ring_over_sun",
@@ -34,7 +35,7 @@ def test_pmg_study_summary_and_cache(tmp_path, monkeypatch):
     assert s["T_sun_max_Nm"] >= 0.98 * float(ds.scan_torque_sun.max())
     assert s["cogging_factor"] == 2 and s["mass_kg"] == pytest.approx(0.7372, abs=1e-4)
     n_before = len(cache.Cache(tmp_path / "cache.sqlite"))
-    again = run_pmg(cfg, workers=1, progress=False)          # every position comes from the cache
+    again = run_pmg(cfg, Runner(workers=1, progress=False))          # every position comes from the cache
     assert len(cache.Cache(tmp_path / "cache.sqlite")) == n_before
     np.testing.assert_array_equal(again.scan_torque_sun.values, ds.scan_torque_sun.values)
 
@@ -58,7 +59,7 @@ def test_torque_map_periodicity_and_use_as_coupling_map(tmp_path, monkeypatch):
     from drivetrain.mechanics.blocks import TorqueMap
 
     cfg = small(peak_points=4, ripple_points=0, map_points_s=18, map_points_r=18)
-    ds = run_pmg(cfg, workers=1, progress=False)
+    ds = run_pmg(cfg, Runner(workers=1, progress=False))
     assert ds.torque_sun.shape == (18, 18)
     # carrier pitch and half pole-pair shifts: a group of order 18, so 324 points need 18 solves
     assert ds.attrs["map_symmetry_order"] == 18 and ds.attrs["map_solved_positions"] == 18
@@ -88,7 +89,7 @@ def test_torque_map_periodicity_and_use_as_coupling_map(tmp_path, monkeypatch):
 def test_field_probes_flux_and_emf(tmp_path, monkeypatch):
     monkeypatch.setenv("DRIVETRAIN_CACHE", str(tmp_path / "cache.sqlite"))
     cfg = small(peak_points=4, ripple_points=0, probe_positions=12)
-    ds = run_pmg(cfg, workers=1, progress=False)
+    ds = run_pmg(cfg, Runner(workers=1, progress=False))
     assert ds.Bn_pole.shape == (12, 5) and ds.Bn_yoke_sun_rotating.shape == (12, 3)
     # the EMF differentiates the sweep as a periodic signal: check that periodicity with an independent
     # solve one sun pole-pair pitch later (same ring offset along the ratio)

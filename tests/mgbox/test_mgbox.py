@@ -15,6 +15,7 @@ from drivetrain.mgbox import analytic
 from drivetrain.mgbox.control import PID, ShiftSchedule, pid_poles_eq_7_22, pid_transfer_eq_7_22, ramp
 from drivetrain.mgbox.simulate import E_IN, W_IN, energy_balance_error, simulate
 from drivetrain.mgbox.study import MgboxStudy, build, run_mgbox, summary_mgbox
+from drivetrain.runner import Runner
 
 from conftest import EXAMPLES
 
@@ -51,7 +52,7 @@ def test_p_leaves_error_pi_removes_it():
     """Test #1 with a long control phase: P settles at e = T_BM / Kp, PI drives e to zero."""
     cfg = cfg_of("mgbox_test1.toml", **{"shift.start": 3.0, "shift.control": 6.0, "simulation.t_end": 11.0,
                                        "controller.variants": {"P": [1.0, 0.0, 0.0], "PI": [5.0, 2.0, 0.0]}})
-    ds = run_mgbox(cfg, workers=1, progress=False)
+    ds = run_mgbox(cfg, Runner(workers=1, progress=False))
     T = cfg.shift.schedule().times
     at = lambda c: ds.sel(controller=c).sel(time=T["control_end"] - 0.01, method="nearest")  # noqa: E731
     e = {c: float(at(c).omega_sync2 - at(c).omega_in) for c in ("P", "PI")}
@@ -61,7 +62,7 @@ def test_p_leaves_error_pi_removes_it():
 
 
 def test_default_test1_keeps_synchronism_with_every_controller():
-    ds = run_mgbox(cfg_of("mgbox_test1.toml"), workers=2, progress=False)
+    ds = run_mgbox(cfg_of("mgbox_test1.toml"), Runner(workers=2, progress=False))
     assert not ds.pole_slip.any()
     # the P controller leaves the error T_BM / Kp at the engagement; PI and PID reduce it
     e = {str(c): abs(float(ds.speed_error_at_engagement_rad_s.sel(controller=c))) for c in ds.controller.values}
@@ -72,7 +73,7 @@ def test_default_test1_keeps_synchronism_with_every_controller():
 def test_overload_slips_and_torque_stays_bounded():
     cfg = cfg_of("pmg_driveline_full_throttle.toml", **{"gears.0.T_max": 40.0, "gears.0.damping_ratio": 0.0,
                                                         "simulation.t_end": 3.0})
-    ds = run_mgbox(cfg, workers=1, progress=False).isel(controller=0)
+    ds = run_mgbox(cfg, Runner(workers=1, progress=False)).isel(controller=0)
     psi = ds.load_angle.sel(gear=1).values
     assert np.ptp(psi) > 10 * 2 * np.pi                       # many poles slipped: torque limiter
     assert np.max(np.abs(ds.T_mag_ring)) <= 13 / 5 * 40.0 * (1 + 1e-9)
@@ -80,8 +81,8 @@ def test_overload_slips_and_torque_stays_bounded():
     # the ring no longer follows the ratio: it is far below the synchronous speed
     assert float(ds.omega_sync1[-1]) < 0.5 * float(ds.omega_in[-1])
     # within bounds and without slip at the nominal pull-out torque
-    ok = run_mgbox(cfg_of("pmg_driveline_full_throttle.toml", **{"simulation.t_end": 3.0}), workers=1,
-                   progress=False).isel(controller=0)
+    ok = run_mgbox(cfg_of("pmg_driveline_full_throttle.toml", **{"simulation.t_end": 3.0}), Runner(workers=1,
+                   progress=False)).isel(controller=0)
     assert np.ptp(ok.load_angle.sel(gear=1).values) < np.pi
 
 
@@ -107,7 +108,7 @@ def test_loss_free_run_conserves_energy():
 def test_gearshift_energy_balance_with_losses_and_moving_carrier():
     cfg = cfg_of("mgbox_test3.toml", **{"shift.start": 2.0, "simulation.t_end": 4.0,
                                        "controller.variants": {"PID": [5.0, 2.0, 0.1]}})
-    ds = run_mgbox(cfg, workers=1, progress=False)
+    ds = run_mgbox(cfg, Runner(workers=1, progress=False))
     assert float(ds.energy_balance_error.max()) < 0.1
     assert float(np.abs(ds.work_carrier).max()) > 0          # the moving carrier does work on the field
 
@@ -138,7 +139,7 @@ def test_unstable_gains_are_warned_with_poles():
     cfg = cfg_of("mgbox_test2.toml", **{"shift.start": 2.0, "simulation.t_end": 4.5,
                                        "controller.variants": {"bad": [-1.0, 0.0, 0.0]}})
     with pytest.warns(UserWarning, match="unstable, poles"):
-        run_mgbox(cfg, workers=1, progress=False)
+        run_mgbox(cfg, Runner(workers=1, progress=False))
 
 
 @pytest.mark.parametrize("edits, field", [
@@ -200,7 +201,7 @@ def test_engine_map_table_4_3():
 def test_summary_keys_and_three_tests():
     for name in ("mgbox_test1.toml", "mgbox_test2.toml", "mgbox_test3.toml"):
         cfg = cfg_of(name, **{"shift.start": 2.0, "simulation.t_end": 4.5})
-        s = summary_mgbox(run_mgbox(cfg, workers=1, progress=False))
+        s = summary_mgbox(run_mgbox(cfg, Runner(workers=1, progress=False)))
         for key in ("shift_duration_s", "speed_error_at_engagement_rad_s", "speed_oscillation_pp_rad_s",
                     "peak_jerk", "pole_slip", "steady_speed_gear1_rad_s", "steady_speed_gear2_rad_s"):
             assert key in s

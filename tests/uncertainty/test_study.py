@@ -6,6 +6,7 @@ from drivetrain import results
 from drivetrain.config import validate
 from drivetrain.errors import InputError
 from drivetrain.uncertainty.study import UncertaintyStudy, run_uncertainty, summary_uncertainty
+from drivetrain.runner import Runner
 
 from conftest import small_study
 
@@ -13,7 +14,7 @@ from conftest import small_study
 @pytest.fixture(scope="module")
 def ds2():
     cfg = validate(UncertaintyStudy, small_study(samples=1000))
-    return run_uncertainty(cfg, workers=1, progress=False)
+    return run_uncertainty(cfg, Runner(workers=1, progress=False))
 
 
 def _mc_tolerance(ds, part, n_sigma=4.0):
@@ -74,10 +75,10 @@ def test_dataset_contents_and_roundtrip(ds2, tmp_path):
 
 def test_same_seed_same_result_different_seed_differs():
     d = small_study(samples=100, levels_percent=[1.0])
-    a = run_uncertainty(validate(UncertaintyStudy, d), workers=1, progress=False)
-    b = run_uncertainty(validate(UncertaintyStudy, d), workers=1, progress=False)
+    a = run_uncertainty(validate(UncertaintyStudy, d), Runner(workers=1, progress=False))
+    b = run_uncertainty(validate(UncertaintyStudy, d), Runner(workers=1, progress=False))
     d["uncertainty"]["seed"] = 7
-    c = run_uncertainty(validate(UncertaintyStudy, d), workers=1, progress=False)
+    c = run_uncertainty(validate(UncertaintyStudy, d), Runner(workers=1, progress=False))
     np.testing.assert_array_equal(a.pole_real.values, b.pole_real.values)
     assert not np.array_equal(a.pole_real.values, c.pole_real.values)
 
@@ -101,14 +102,14 @@ def test_bad_input_names_the_field(edit, field):
     edit(d)
     with pytest.raises(InputError) as exc:
         cfg = validate(UncertaintyStudy, d)
-        run_uncertainty(cfg, workers=1, progress=False)
+        run_uncertainty(cfg, Runner(workers=1, progress=False))
     assert exc.value.field == field, str(exc.value)
 
 
 def test_inertance_study_units_and_values():
     d = small_study(samples=50, levels_percent=[1.0])
     d["frf"].update(kind="inertance", response="x2", excitation="x1")
-    ds = run_uncertainty(validate(UncertaintyStudy, d), workers=1, progress=False)
+    ds = run_uncertainty(validate(UncertaintyStudy, d), Runner(workers=1, progress=False))
     assert ds["nominal"].attrs["units"] == "m/(N s^2)"
     from drivetrain.uncertainty import frf
     from drivetrain.uncertainty.study import build_model

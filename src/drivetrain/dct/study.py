@@ -325,7 +325,8 @@ def initial_state(model: DCTModel, first_gear: str = "1", vehicle_speed: float =
     return y
 
 
-def run_dct(cfg: DCTStudy, scheduler: str | None = None, progress: bool = True) -> xr.Dataset:
+def run_dct(cfg: DCTStudy, runner=None) -> xr.Dataset:
+    progress = runner.progress if runner is not None else True
     p = build_params(cfg)
     geo = bearing_geometry(cfg.layout)
     m = cfg.manoeuvre

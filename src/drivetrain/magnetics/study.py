@@ -18,7 +18,8 @@ import xarray as xr
 from pydantic import Field
 
 from .. import cache as cache_mod
-from .. import parallel, planetary, results
+from .. import planetary, results
+from ..runner import Runner, default_runner
 from ..config import StrictModel
 from .fem import Factorisation, solve, torques
 from .geometry import PMGDesign, design_from_mm
@@ -207,7 +208,8 @@ def _probe_values(sol, pts: dict, angles, L: float) -> dict:
     return out
 
 
-def run_pmg(cfg: PMGStudy, scheduler: str | None = None, workers: int | None = None, progress: bool = True) -> xr.Dataset:
+def run_pmg(cfg: PMGStudy, runner: Runner | None = None) -> xr.Dataset:
+    runner = default_runner(runner)
     d = cfg.design.design()
     steel = _steel(cfg)
     t0 = time.perf_counter()
@@ -215,9 +217,9 @@ def run_pmg(cfg: PMGStudy, scheduler: str | None = None, workers: int | None = N
     mesh_seconds = time.perf_counter() - t0
     base = dict(mesh=gm, steel=steel, level=cfg.analysis.mesh_level, L=d.L, Br=d.Br, mu_r_pm=d.mu_r_pm,
                 design_key=cfg.design.model_dump(), steel_key=str(cfg.materials.steel),
-                cache_path=str(cache_mod.default_path()) if cfg.analysis.cache else None)
+                cache_path=runner.cache_file() if cfg.analysis.cache else None)
 
-    n_workers = parallel.default_workers() if workers is None else workers
+    n_workers = runner.n_workers()
 
     def run(angles, what, **extra):
         """Solve positions in contiguous chunks (warm starts inside a chunk; several chunks per
@@ -226,7 +228,7 @@ def run_pmg(cfg: PMGStudy, scheduler: str | None = None, workers: int | None = N
         n_chunks = min(len(angles), max(1, 4 * n_workers), max(1, len(angles) // 2))
         bounds = np.linspace(0, len(angles), n_chunks + 1).astype(int)
         tasks = [dict(base, angles=angles[a:b], **extra) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-        chunks = parallel.map(_solve_task, tasks, scheduler=scheduler, workers=workers, description=what, progress=progress)
+        chunks = runner.map(_solve_task, tasks, what)
         return [r for c in chunks for r in c]
 
     # 1. peak: ring over one electrical period at theta_s = theta_c = 0, sine fit of the fundamental

@@ -14,7 +14,8 @@ import numpy as np
 import xarray as xr
 from pydantic import Field, field_validator, model_validator
 
-from .. import parallel, results
+from .. import results
+from ..runner import Runner, default_runner
 from ..config import StrictModel
 from ..errors import InputError
 from ..mechanics.blocks import BearingLoss, ElectricMotor, EngineMap, PMGCoupling, TorqueMap, VehicleLoad
@@ -206,8 +207,7 @@ def _run_variant(task: dict) -> dict:
     return out
 
 
-def run_mgbox(cfg: MgboxStudy, scheduler: str | None = None, workers: int | None = None,
-              progress: bool = True) -> xr.Dataset:
+def run_mgbox(cfg: MgboxStudy, runner: Runner | None = None) -> xr.Dataset:
     if cfg.case == "analytic_upshift":
         return _run_analytic(cfg)
     variants: dict[str, PID | None] = {"open_loop": None}
@@ -221,8 +221,7 @@ def run_mgbox(cfg: MgboxStudy, scheduler: str | None = None, workers: int | None
             warn_if_unstable(poles, f"controller.variants.{name}")
             variants[name] = pid
     tasks = [dict(cfg=cfg, pid=p) for p in variants.values()]
-    outs = parallel.map(_run_variant, tasks, scheduler=scheduler, workers=workers,
-                        description="mgbox runs", progress=progress)
+    outs = default_runner(runner).map(_run_variant, tasks, "mgbox runs")
     return _assemble(cfg, list(variants), list(variants.values()), outs, K0)
 
 

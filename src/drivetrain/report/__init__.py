@@ -8,6 +8,7 @@ from jinja2 import Environment, FileSystemLoader, select_autoescape
 from .. import __version__
 from ..errors import DrivetrainError, InputError
 from ..results import atomic_write
+from ..runner import Runner
 
 
 def examples_dir() -> Path:
@@ -42,7 +43,7 @@ def build_demo(out: str | Path, examples: str | Path | None = None, scheduler: s
     sections, failures = [], []
     for cfg in configs:
         try:
-            run = run_to_files(cfg, out / cfg.stem, scheduler=scheduler)
+            run = run_to_files(cfg, out / cfg.stem, runner=Runner(scheduler=scheduler))
         except DrivetrainError as exc:
             failures.append(f"{cfg.name}: {exc}")
             sections.append(dict(name=cfg.stem, title=cfg.name, error=str(exc), figures=[], summary=[],

@@ -12,7 +12,8 @@ import numpy as np
 import xarray as xr
 from pydantic import Field, field_validator, model_validator
 
-from .. import parallel, results
+from .. import results
+from ..runner import Runner, default_runner
 from ..config import StrictModel
 from ..errors import InputError
 from ..mechanics.lumped import Element, LumpedModel
@@ -211,8 +212,7 @@ def zoom_grids(model: LumpedModel, cfg: UncertaintyStudy, modes: list[int]) -> l
     return grids
 
 
-def run_uncertainty(cfg: UncertaintyStudy, scheduler: str | None = None, workers: int | None = None,
-                    progress: bool = True) -> xr.Dataset:
+def run_uncertainty(cfg: UncertaintyStudy, runner: Runner | None = None) -> xr.Dataset:
     """FRF bounds of every method at every level, pole samples and variances, as one Dataset."""
     model = build_model(cfg)
     omega = cfg.frequency.grid()
@@ -235,8 +235,7 @@ def run_uncertainty(cfg: UncertaintyStudy, scheduler: str | None = None, workers
     tasks = [dict(model=model, level=u, j=j, k=k, kind=cfg.frf.kind, uncertain=mask, grids=grids,
                   methods=methods, samples=cfg.uncertainty.samples, distribution=cfg.uncertainty.distribution,
                   seed=int(level_seeds[i])) for i, u in enumerate(levels)]
-    outs = parallel.map(_level_task, tasks, scheduler=scheduler, workers=workers,
-                        description="uncertainty levels", progress=progress)
+    outs = default_runner(runner).map(_level_task, tasks, "uncertainty levels")
     return _assemble(cfg, model, omega, grids[1:], modes, methods, outs, S0)
 
 
