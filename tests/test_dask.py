@@ -49,3 +49,25 @@ def test_dask_pmg_positions_equal_local_pool(cluster):
     remote = run_pmg(cfg, Runner(scheduler=cluster.scheduler_address, progress=False))
     np.testing.assert_array_equal(local.scan_torque_sun.values, remote.scan_torque_sun.values)
     assert float(local.T_sun_max) == float(remote.T_sun_max)
+
+
+def test_dask_dct_batch_equals_local_pool(cluster):
+    """Done-when: a DCT batch over Dask equals the local pool (every variant, every variable)."""
+    import tomllib
+
+    from conftest import EXAMPLES
+    from drivetrain.dct.study import DCTStudy, run_dct
+    d = tomllib.loads((EXAMPLES / "dct_sedan.toml").read_text())
+    d["manoeuvre"]["t_end"] = 1.5
+    d["batch"] = {"parameter": "inertia.gear_2", "scale_percent": [-7.0, 7.0]}
+    cfg = validate(DCTStudy, d)
+    local = run_dct(cfg, Runner(workers=2, progress=False))
+    remote = run_dct(cfg, Runner(scheduler=cluster.scheduler_address, progress=False))
+    assert list(local.variant.values) == list(remote.variant.values)
+    for name in local.data_vars:
+        if name in ("wall_time", "real_time_factor"):
+            continue
+        if local[name].dtype.kind in "fi":
+            np.testing.assert_array_equal(local[name].values, remote[name].values, err_msg=name)
+        else:
+            assert (local[name].values == remote[name].values).all(), name

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, ValidationError, ValidationInfo
 
 from .errors import InputError
 
@@ -65,14 +65,25 @@ def format_validation_error(exc: ValidationError) -> InputError:
     return InputError(_loc_to_field(loc), msg)
 
 
-def validate(model: type[M], data: dict[str, Any]) -> M:
-    """Validate a mapping against a model; raise InputError with the dotted field path on failure."""
+def _resolve_path(value: str, info: ValidationInfo) -> str:
+    base = (info.context or {}).get("base_dir")
+    p = Path(value).expanduser()
+    return str(p if p.is_absolute() or base is None else Path(base) / p)
+
+
+ConfigPath = Annotated[str, AfterValidator(_resolve_path)]
+"""A file path in a config: relative paths are read from the config file's folder."""
+
+
+def validate(model: type[M], data: dict[str, Any], base_dir: str | Path | None = None) -> M:
+    """Validate a mapping against a model; raise InputError with the dotted field path on failure.
+    ``base_dir``: the folder relative paths in the config are read from (the config file's)."""
     try:
-        return model.model_validate(data)
+        return model.model_validate(data, context={"base_dir": None if base_dir is None else str(base_dir)})
     except ValidationError as exc:
         raise format_validation_error(exc) from None
 
 
 def load_config(path: str | Path, model: type[M]) -> M:
-    """Read and validate a TOML config file."""
-    return validate(model, read_toml(path))
+    """Read and validate a TOML config file (relative paths in it are taken from its folder)."""
+    return validate(model, read_toml(path), base_dir=Path(path).resolve().parent)

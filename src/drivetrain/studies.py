@@ -71,7 +71,7 @@ def run_to_files(config_path: str | Path, out: str | Path, *, expect: str | None
     data.setdefault("study", expect)
     study = study_of(data)
     Model, run, summarise, plot = study.load()
-    cfg = validate(Model, data)
+    cfg = validate(Model, data, base_dir=Path(config_path).resolve().parent)
     ds = run(cfg, default_runner(runner))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

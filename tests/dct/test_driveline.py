@@ -1,6 +1,9 @@
 """DCT driveline (§3.3, §3.5): locked-gear ratios, the default manoeuvre end to end with its energy
-balance, the friction regularisation's convergence, bad configurations."""
+balance and bearing loads, the clutch control's targets, the friction regularisation's convergence,
+recorded inputs, bad configurations."""
+import copy
 import json
+import math
 import tomllib
 
 import numpy as np
@@ -9,16 +12,17 @@ import pytest
 from conftest import EXAMPLES
 from drivetrain.config import validate
 from drivetrain.dct import study as S
-from drivetrain.dct.driveline import D, GEARS, NB, WHEEL, DCTModel, simulate
-from drivetrain.dct.inputs import ManoeuvreInputs
+from drivetrain.dct.driveline import D, E, GEARS, WHEEL, build, initial_state
+from drivetrain.dct.inputs import ManoeuvreInputs, ShiftPlan
+from drivetrain.dct.network import simulate
 from drivetrain.errors import InputError
 from drivetrain.runner import Runner
 
 BASE = tomllib.loads((EXAMPLES / "dct_sedan.toml").read_text())
+RPM = 30 / math.pi
 
 
 def cfg(**sections):
-    import copy
     d = copy.deepcopy(BASE)
     for sec, vals in sections.items():
         d.setdefault(sec, {}).update(vals)
@@ -26,7 +30,6 @@ def cfg(**sections):
 
 
 def constant_inputs(gear: str, t_end: float, engine=40.0, plan=None):
-    from drivetrain.dct.inputs import ShiftPlan
     t = np.linspace(0.0, t_end, 11)
     fork, side = (plan or ShiftPlan()).of(gear)
     odd = gear in "1357R"
@@ -39,22 +42,24 @@ def constant_inputs(gear: str, t_end: float, engine=40.0, plan=None):
 
 @pytest.mark.parametrize("gear", ["2", "5", "R"])
 def test_locked_clutch_and_gear_give_the_gear_ratio(gear):
-    """Done-when: all clutches locked, one gear engaged: engine/wheel speed = the overall ratio
+    """Done-when: the clutch locked, one gear engaged: engine/wheel speed = the overall ratio
     (the turned angles over the last second, so the elastic deflections cancel to their drift)."""
     c = cfg()
     p = S.build_params(c)
-    model = DCTModel(p, constant_inputs(gear, 2.0))
+    dct = build(p, constant_inputs(gear, 2.0))            # recorded inputs: the clutches open loop
     V0 = 8.0 if gear != "R" else -3.0
-    y0 = S.initial_state(model, gear, vehicle_speed=V0)
-    res = simulate(model, y0, 2.0)
-    sel = res.t >= 1.0
-    th_e, th_w = res.y[0, sel], res.y[WHEEL, sel]
+    y0 = initial_state(dct, gear, vehicle_speed=V0)
+    ts = np.linspace(0.0, 2.0, 1001)
+    run = simulate(dct.net, y0, 2.0, ts, dct.on_event)
+    sel = run.t >= 1.0
+    th_e, th_w = run.y[E, sel], run.y[WHEEL, sel]
     ratio = (th_e[-1] - th_e[0]) / (th_w[-1] - th_w[0])
     expected = c.layout.overall_ratio(gear) * (-1 if gear == "R" else 1)
     assert ratio == pytest.approx(expected, rel=2e-4)
     # and the configured ratio is the kinematic one of the layout's pitch radii
     assert p.layout.ratios[GEARS.index(gear)] == pytest.approx(expected, rel=1e-3)
-    assert np.max(np.abs(res.y[NB + D, sel] - res.y[NB + 0, sel])) < 1.0      # DMF: no slip, small twist
+    nq = dct.net.nq
+    assert np.max(np.abs(run.y[nq + D, sel] - run.y[nq + E, sel])) < 1.0      # DMF: no slip, small twist
 
 
 @pytest.fixture(scope="module")
@@ -62,29 +67,31 @@ def manoeuvre(tmp_path_factory):
     from drivetrain.studies import run_to_files
     out = tmp_path_factory.mktemp("dct")
     run = run_to_files(EXAMPLES / "dct_sedan.toml", out, runner=Runner(progress=False))
-    return run, out
+    from drivetrain import results
+    return run, out, results.load(out / "dct.nc").isel(variant=0)
 
 
 def test_default_manoeuvre_end_to_end(manoeuvre):
     """Done-when: the default manoeuvre runs with the gear sequence 1,2,3,4,3,2,1, a plausible vehicle
-    speed, and an energy balance closed within 1 %; the files of the CLI are written."""
-    run, out = manoeuvre
+    speed and an energy balance closed within 0.01 %; the files of the CLI are written."""
+    run, out, ds = manoeuvre
     s = json.loads((out / "summary.json").read_text())
     assert s["gear_sequence"] == ["1", "2", "3", "4", "3", "2", "1"]
-    assert s["energy_balance_error_percent"] < 1.0
+    assert s["energy_balance_error_percent"] < 0.01
     assert 20.0 < s["max_vehicle_speed_kmh"] < 80.0            # 20 % pedal in 1st-4th
     assert s["simulated_time_s"] == pytest.approx(28.0, abs=1e-6)
-    for k in ("wall_time_s", "real_time_factor"):
-        assert s[k] > 0
-    from drivetrain import results
-    ds = results.load(out / "dct.nc")
-    assert float(ds.vehicle_speed[-1]) > 0.5                    # still rolling at the end
+    assert s["samples"] == ds.sizes["time"] and s["jit_compile_s"] >= 0
+    assert s["engine_speed_max_rpm"] == pytest.approx(float(ds.speed.sel(body="engine").max()) * RPM)
+    # braked to a stop with the engine idling, not stalled: the anti-stall opened the last clutch
+    assert abs(float(ds.vehicle_speed[-1])) < 0.05
+    assert float(ds.speed.sel(body="engine")[-1]) * RPM == pytest.approx(BASE["engine"]["idle_rpm"], abs=100.0)
+    assert "anti_stall" in list(ds.event_name.values)
     # every synchronisation ends with equal speeds of idle gear and hub (the phase event is located)
-    assert list(ds.event_name.values).count("synchronised") >= 5
+    assert list(ds.event_name.values).count("synchronised") >= 6
     assert {"gear_vehicle_speed.png", "synchronisation.png", "bearing_forces.png", "shaft_speeds.png",
-            "sync_backlash.png"} <= {f.name for f in out.glob("*.png")}
-    # bearing forces exist for the eight bearings and follow the drive: the secondary shaft that
-    # carries 1st gear is loaded in 1st, the other in 2nd (Fig. 3.15)
+            "sync_backlash.png", "energy.png", "clutch_control.png"} <= {f.name for f in out.glob("*.png")}
+    # bearing forces follow the drive: the secondary shaft that carries 1st gear is loaded in 1st,
+    # the other in 2nd (Fig. 3.15)
     Fr = np.hypot(ds.bearing_force.sel(axis="y"), ds.bearing_force.sel(axis="z"))
     assert set(ds.bearing.values) == set("ABCDEFGH")
     first = ds.gear_engaged.values == "1"
@@ -93,21 +100,45 @@ def test_default_manoeuvre_end_to_end(manoeuvre):
     si = (Fr.sel(bearing="C") + Fr.sel(bearing="D")).values
     assert np.median(ss[first]) > 3 * np.median(si[first])
     assert np.median(si[second]) > 3 * np.median(ss[second])
+    # layout data are variables indexed by gear, not strings
+    assert ds.gear_shaft.sel(gear="1").item() == "SS" and int(ds.gear_sync.sel(gear="2")) == 3
+    assert float(ds.overall_ratio.sel(gear="1")) == pytest.approx(3.78 * 74 / 20, rel=1e-3)
+
+
+def test_clutch_control_meets_its_targets(manoeuvre):
+    """The targets documented in drivetrain.dct.control: no flare during the launch (engine within
+    150 rpm above launch_rpm while K1 slips), every inertia phase locks within inertia_phase_s + 0.25 s,
+    and in an upshift the engine never runs more than 100 rpm above the off-going primary shaft."""
+    _, _, ds = manoeuvre
+    c = cfg()
+    t = ds.time.values
+    we = ds.speed.sel(body="engine").values * RPM
+    names, times = ds.event_name.values, ds.event_time.values
+    lock = [times[i] for i in range(len(names)) if names[i] == "lock_up"]
+    launch_lock = lock[0]
+    slipping = (t > c.control.launch_time_s) & (t < launch_lock)
+    assert we[slipping].max() < c.control.launch_rpm + 150.0
+    inertia = [times[i] for i in range(len(names)) if names[i] == "inertia_phase"]
+    assert len(inertia) == 6
+    for t0 in inertia:
+        after = [x for x in lock if x > t0]
+        assert after and after[0] - t0 < c.control.inertia_phase_s + 0.25
+    for ts, off in ((4.0, "PS1"), (8.0, "PS2"), (12.0, "PS1")):
+        m = (t >= ts) & (t <= ts + 1.0)
+        flare = we[m] - ds.speed.sel(body=off).values[m] * RPM
+        assert flare.max() < 100.0
 
 
 def test_friction_regularisation_converges():
-    """The clutch friction is tanh(slip / w_tol): the launch converges as w_tol shrinks (the lock-up
-    time of K1 changes by less between 0.05 and 0.0125 rad/s than between 0.2 and 0.05)."""
-    from drivetrain.dct.inputs import thesis_manoeuvre
+    """The clutch friction is tanh(slip / w_tol): the open-loop launch converges as w_tol shrinks (the
+    lock-up time of K1 changes by less between 0.05 and 0.0125 rad/s than between 0.2 and 0.05)."""
     lock = {}
     for tol in (0.2, 0.05, 0.0125):
-        c = cfg(solver={"clutch_w_tol": tol})
-        p = S.build_params(c)
-        inp, _ = thesis_manoeuvre(stroke_mm=9.52, t_end=3.2)
-        model = DCTModel(p, inp)
-        res = simulate(model, S.initial_state(model), 3.2)
-        slip = res.y[NB + D] - res.y[NB + 2]
-        lock[tol] = float(res.t[np.argmax(np.abs(slip) < 1.0)])
+        c = cfg(solver={"clutch_w_tol": tol}, control={"mode": "open_loop"}, manoeuvre={"t_end": 3.2})
+        out = S.run_variant(dict(cfg=c))
+        slip = out["clutch_slip"][0]
+        t = out["t"]
+        lock[tol] = float(t[np.argmax((np.abs(slip) < 1.0) & (t > 0.6))])
     assert abs(lock[0.05] - lock[0.0125]) < abs(lock[0.2] - lock[0.05]) + 1e-3
     assert abs(lock[0.05] - lock[0.0125]) < 0.01
 
@@ -115,6 +146,9 @@ def test_friction_regularisation_converges():
 @pytest.mark.parametrize("section, values, field", [
     ("inertia", {"PS1": -0.001}, "inertia.PS1"),
     ("stiffness", {"mesh": 0.0}, "stiffness.mesh"),
+    ("synchroniser", {"x_dog": 2e-3}, "synchroniser.x_dog"),
+    ("solver", {"sample_ms": 0.01}, "solver.sample_ms"),
+    ("output", {"windows": [[2.0, 1.0]]}, "output.windows"),
 ])
 def test_bad_parameters(section, values, field):
     with pytest.raises(InputError) as exc:
@@ -123,7 +157,6 @@ def test_bad_parameters(section, values, field):
 
 
 def test_ratio_table_must_match_the_layout():
-    import copy
     d = copy.deepcopy(BASE)
     d["layout"]["gears"]["3"]["ratio"] = 1.6
     with pytest.raises(InputError, match="does not match") as exc:
@@ -139,13 +172,19 @@ def test_ratio_table_must_match_the_layout():
         validate(S.DCTStudy, d)
 
 
-def test_inputs_from_a_csv_file(tmp_path):
-    """The manoeuvre can come from recorded time histories (CSV here; TDMS reads the same way)."""
+def test_inputs_from_a_csv_file_relative_to_the_config(tmp_path):
+    """The manoeuvre can come from recorded time histories (CSV here; TDMS reads the same way); a
+    relative path in the config is read from the config file's folder, not the working directory."""
     from drivetrain.dct.inputs import thesis_manoeuvre, write_inputs
-    inp, _ = thesis_manoeuvre(stroke_mm=9.52, t_end=3.0)
-    path = write_inputs(tmp_path / "run.csv", inp)
-    ds = S.run_dct(cfg(manoeuvre={"inputs": str(path), "t_end": 3.0}), Runner(progress=False))
-    assert ds.attrs["gear_sequence"] == "1"
-    assert float(ds.vehicle_speed[-1]) > 1.0
+    from drivetrain.studies import run_to_files
+    inp = thesis_manoeuvre(stroke_mm=9.52, t_end=3.0).inputs
+    (tmp_path / "data").mkdir()
+    write_inputs(tmp_path / "data" / "run.csv", inp)
+    text = (EXAMPLES / "dct_sedan.toml").read_text()
+    assert "\nt_end = 28.0\n" in text
+    (tmp_path / "cfg.toml").write_text(text.replace("\nt_end = 28.0\n", '\ninputs = "data/run.csv"\nt_end = 3.0\n'))
+    run = run_to_files(tmp_path / "cfg.toml", tmp_path / "out", runner=Runner(progress=False))
+    assert run.summary["gear_sequence"] == ["1"]
+    assert run.summary["max_vehicle_speed_kmh"] > 3.6
     with pytest.raises(InputError, match="file not found"):
         S.run_dct(cfg(manoeuvre={"inputs": str(tmp_path / "none.csv")}), Runner(progress=False))

@@ -8,7 +8,8 @@ from drivetrain.errors import InputError
 
 @pytest.fixture(scope="module")
 def manoeuvre():
-    return thesis_manoeuvre()
+    m = thesis_manoeuvre()
+    return m.inputs, m.sequence
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".tdms"])
@@ -61,6 +62,16 @@ def test_thesis_manoeuvre_commands_the_gear_sequence(manoeuvre):
     full = max(inp.values["clutch1_torque"].max(), inp.values["clutch2_torque"].max())
     assert np.all(np.minimum(inp.values["clutch1_torque"], inp.values["clutch2_torque"]) < 0.51 * full)
     assert inp.values["brake_pressure"].max() == pytest.approx(12e5)
+    # the engine idles until the launch, then carries the pedal torque
+    t, Te = inp.t, inp.values["engine_torque"]
+    assert np.all(Te[t < 0.5] == 0.0) and Te[(t > 0.8) & (t < 16.0)].min() == pytest.approx(50.0)
+
+
+def test_thesis_manoeuvre_lists_the_shifts_for_the_clutch_control():
+    m = thesis_manoeuvre(t_end=20.0)
+    assert [(g0, g1) for _, g0, g1 in m.shifts] == [("1", "2"), ("2", "3"), ("3", "4"), ("4", "3")]
+    assert [t for t, _, _ in m.shifts] == [4.0, 8.0, 12.0, 18.5]
+    assert m.T_drive == pytest.approx(0.2 * 250.0)
 
 
 def test_bad_inputs(tmp_path, manoeuvre):

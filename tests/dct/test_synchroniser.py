@@ -1,6 +1,9 @@
-"""Synchroniser engagement (§3.3.2): synchronisation time from Eq. 3.4, phases, momentum, blocking."""
+"""Synchroniser engagement (§3.3.2) with the component and state machine of the driveline:
+synchronisation time from Eq. 3.4, momentum, dog alignment and the second bump, block-through,
+compiled against the NumPy reference path, bad input."""
 import math
 
+import numpy as np
 import pytest
 
 from drivetrain.dct.synchroniser import PHASES, SynchroniserParams, engage
@@ -14,54 +17,84 @@ def hold(t):
     return U_HOLD
 
 
+def ramped(t):
+    """A piston moving at 0.1 m/s to 11 mm: the sleeve reaches the ring and the dogs gently."""
+    return min(U_HOLD, 0.1 * t)
+
+
 def test_synchronisation_time_from_cone_torque():
-    """Done-when: with the sleeve blocked the fork force is constant, F = k_f (u - x_ring - clearance);
-    the cone torque of Eq. 3.4 then brings the two inertias together in t = J_eff dw / T_s."""
+    """Done-when: sleeve at rest on the ring, piston held: the fork force is constant and, in series with
+    the chamfer contact (axial stiffness k_c sin^2(theta)), F = k_eff (u - x_ring - clearance); the cone
+    torque of Eq. 3.4, T_s = F d_r mu / (2 sin alpha), brings the two inertias together in
+    t = J_eff dw / T_s (closed form)."""
     Jg, Jh, wg, wh = 0.012, 0.8, 260.0, 180.0
-    e = engage(P, hold, J_gear=Jg, J_hub=Jh, omega_gear0=wg, omega_hub0=wh)
-    t_block = e.phase_start("sync")
-    t_sync = e.phase_start("ring_index")
-    F = P.fork_stiffness * (U_HOLD - P.x_ring - P.finger_clearance)
+    e = engage(P, hold, J_gear=Jg, J_hub=Jh, omega_gear0=wg, omega_hub0=wh, x0=P.x_ring - 1e-7)
+    t_block = next(ev["t"] for ev in e.events if ev["name"] == "ring_contact")
+    t_sync = next(ev["t"] for ev in e.events if ev["name"] == "synchronised")
+    k_axial = P.contact_stiffness * math.sin(P.theta) ** 2
+    F = (U_HOLD - P.x_ring - P.finger_clearance) / (1 / P.fork_stiffness + 1 / k_axial)
     Ts = F * 2 * P.cone_mean_radius * P.cone_mu / (2 * math.sin(math.radians(P.cone_half_angle_deg)))
     J_eff = Jg * Jh / (Jg + Jh)
-    assert t_sync - t_block == pytest.approx(J_eff * (wg - wh) / Ts, rel=1e-6)
-    assert [ev["name"] for ev in e.events][:2] == ["ring_contact", "synchronised"]
+    assert t_sync - t_block == pytest.approx(J_eff * (wg - wh) / Ts, rel=1e-3)
+    assert [ev["name"] for ev in e.events][:3] == ["ring_contact", "synchronised", "ring_passed"]
     assert not e.block_through
     # no external torque: the angular momentum of gear + hub is kept through cone, cams and dogs
-    w_final = (Jg * wg + Jh * wh) / (Jg + Jh)
-    assert e.omega_gear[-1] == pytest.approx(w_final, rel=1e-9)
-    assert e.omega_hub[-1] == pytest.approx(w_final, rel=1e-9)
-    assert e.x[-1] == pytest.approx(P.x_end)
-    # phases in order, each entered once
-    starts = [e.phase_start(name) for name in PHASES]
-    seen = [s for s in starts if s is not None]
-    assert seen == sorted(seen) and e.phase[-1] == PHASES.index("engaged")
+    # (a linear invariant, which the BDF integrator and its dense output keep to rounding)
+    L0 = Jg * wg + Jh * wh
+    L = Jg * e.omega_gear + Jh * e.omega_hub
+    assert np.max(np.abs(L / L0 - 1)) < 1e-9
+    # at the end the sleeve rests on the end stop, pressed by the fork (compression F / k_c)
+    F_end = P.fork_stiffness * (U_HOLD - P.x_end - P.finger_clearance)
+    assert e.x[-1] == pytest.approx(P.x_end + F_end / P.contact_stiffness, abs=2e-6)
+    # the phases come in their order and the last one is "engaged"
+    first = [e.phase_start(name) for name in ("free", "blocked", "ring_index", "free_fly")]
+    assert first == sorted(first) and e.phase[-1] == PHASES.index("engaged")
 
 
 def test_double_bump_depends_on_dog_alignment():
-    """Dogs met inside the backlash: no second bump; met on a chamfer: a dog impact and indexing."""
-    # the dogs' angle relative to the sleeve integrates the slip until free flight and does not act
-    # before: shifting the initial angle shifts the offset at the dogs by the same amount
+    """Dogs met inside the backlash: they pass (no second bump); met on a chamfer: a dog impact (the
+    second bump: an axial force peak several times the end-stop one) and the cam turns the gear."""
     kw = dict(J_gear=0.01, J_hub=1.0, omega_gear0=200.0, omega_hub0=150.0)
-    e0 = engage(P, hold, phi0=0.0, **kw)
+    e0 = engage(P, ramped, **kw)
     off0 = next(ev["offset"] for ev in e0.events if ev["name"] in ("dog_pass", "dog_contact"))
+    # the dogs' angle relative to the sleeve integrates the motion until free flight and the initial
+    # angle does not act before: shifting phi0 shifts the offset at the dogs by the same amount
     aligned = -off0
-    e1 = engage(P, hold, phi0=aligned, **kw)
+    e1 = engage(P, ramped, phi0=aligned, **kw)
     names1 = [ev["name"] for ev in e1.events]
     assert "dog_pass" in names1 and "dog_contact" not in names1
-    e2 = engage(P, hold, phi0=aligned + 0.05, **kw)
+    e2 = engage(P, ramped, phi0=aligned + 0.05, **kw)
     contact = [ev for ev in e2.events if ev["name"] == "dog_contact"]
-    assert contact and contact[0]["offset"] == pytest.approx(0.05, abs=2e-3) and contact[0]["impulse"] > 0
-    # after indexing the sleeve teeth sit at the edge of the dog backlash
-    assert abs(e2.dog_index) == pytest.approx(math.radians(P.dog_backlash_deg) / 2, abs=1e-3)
-    assert e2.phase_start("dog_index") is not None
+    assert contact and contact[0]["offset"] == pytest.approx(0.05, abs=2e-3)
+    assert "dogs_indexed" in [ev["name"] for ev in e2.events]
+    assert e2.phase_start("dog_index") is not None and e1.phase_start("dog_index") is None
+    assert e2.axial_force.max() > 2 * e1.axial_force.max()
+    # once the dogs are in, the sleeve teeth stay within the dog backlash
+    assert abs(e2.dog_index) <= P.dog_half * (1 + 1e-6)
 
 
 def test_block_through_when_the_cone_cannot_block():
     weak = SynchroniserParams(cone_mu=0.01)      # T_s/F = 2.8e-3 m < T_i/F = 1.5e-2 m
-    assert weak.cone_torque(1.0) < weak.index_torque(1.0)
-    e = engage(weak, hold, J_gear=0.01, J_hub=1.0, omega_gear0=200.0, omega_hub0=150.0)
+    assert weak.cone_torque(1.0) < weak.index_torque(1.0) and not weak.blocks
+    e = engage(weak, ramped, J_gear=0.01, J_hub=1.0, omega_gear0=200.0, omega_hub0=150.0)
     assert e.block_through and "block_through" in [ev["name"] for ev in e.events]
+    assert "synchronised" not in [ev["name"] for ev in e.events]
+
+
+def test_compiled_and_reference_paths_agree():
+    """The same engagement through the numba kernels + compiled BDF and through the NumPy kernels +
+    SciPy's BDF: the same events, at the same times (within 10 us), the same final speeds."""
+    kw = dict(J_gear=0.01, J_hub=1.0, omega_gear0=200.0, omega_hub0=150.0, t_end=0.12)
+    a = engage(P, ramped, kernel="compiled", **kw)
+    b = engage(P, ramped, kernel="reference", **kw)
+    assert [ev["name"] for ev in a.events] == [ev["name"] for ev in b.events]
+    np.testing.assert_allclose([ev["t"] for ev in a.events], [ev["t"] for ev in b.events], atol=1e-5)
+    # up to the dogs the histories agree closely; after, the gear rattles in its dog backlash
+    t_dog = next(ev["t"] for ev in a.events if ev["name"] in ("dog_pass", "dog_contact"))
+    before = a.t < t_dog
+    np.testing.assert_allclose(a.omega_gear[before], b.omega_gear[before], rtol=1e-4)
+    np.testing.assert_allclose(a.x[before], b.x[before], atol=2e-6)
+    assert a.omega_hub[-1] == pytest.approx(b.omega_hub[-1], rel=1e-6)
 
 
 def test_bad_parameters_and_short_stroke():
@@ -69,6 +102,8 @@ def test_bad_parameters_and_short_stroke():
         SynchroniserParams(x_dog=2e-3)
     with pytest.raises(InputError, match="synchroniser.cone_half_angle_deg"):
         SynchroniserParams(cone_half_angle_deg=0.0)
+    with pytest.raises(InputError, match="synchroniser.contact_stiffness"):
+        SynchroniserParams(contact_stiffness=-1.0)
     with pytest.raises(InputError, match="synchroniser.inertia"):
         engage(P, hold, J_gear=-1.0, J_hub=1.0, omega_gear0=1.0, omega_hub0=0.0)
     with pytest.raises(SolverError, match="not engaged"):

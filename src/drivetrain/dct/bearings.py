@@ -142,26 +142,50 @@ def split_axial_x_mounted(Fr_left, Fr_right, K, Y_left: float = 1.6, Y_right: fl
 
 
 def bearing_forces(geo: GearboxGeometry, torques_b: dict[str, np.ndarray],
-                   half_shaft_torque: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                   half_shaft_torque: np.ndarray | None = None,
+                   axial_loads: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """Reaction forces of every bearing on its shaft, (3, n_t) as (F_x, F_y, F_z) in N (Eq. 3.6).
     F_x is the signed axial reaction (the X-mounted pair's split, :func:`split_axial_x_mounted`,
     with the sign of the direction it pushes the shaft); F_y, F_z balance the gear forces and moments.
-    With ``half_shaft_torque`` (N m) the differential bearings also take A_hs of Eq. 3.7 each."""
-    loads = gear_loads(geo, torques_b)
+    With ``half_shaft_torque`` (N m) the differential bearings also take A_hs of Eq. 3.7 each.
+    ``axial_loads`` (N, +x, by shaft) are further axial forces on a shaft that act all round its axis
+    (a synchroniser sleeve pressing on a ring or a gear: no moment): they join the axial load K."""
+    # Every gear force is linear in (F_t, R, A) of its mesh (Eq. 3.5), so the force and moment sums of
+    # each shaft are one matrix product over all meshes and samples (the same sums as gear_loads).
+    for m in geo.meshes:
+        if m.name not in torques_b:
+            raise InputError(f"mesh_torques.{m.name}", "missing (every mesh needs its torque time history)")
+    n_t = np.size(torques_b[geo.meshes[0].name]) if geo.meshes else \
+        (0 if half_shaft_torque is None else np.size(half_shaft_torque))
+    G = np.empty((3 * len(geo.meshes), n_t))
+    for i, m in enumerate(geo.meshes):
+        G[3 * i], G[3 * i + 1], G[3 * i + 2] = mesh_forces(m, torques_b[m.name])
     out = {}
     for name, shaft in geo.shafts.items():
-        items = loads[name]
-        n_t = items[0][0].shape[1] if items else (0 if half_shaft_torque is None else np.size(half_shaft_torque))
-        F = np.zeros((3, n_t))
-        M = np.zeros((3, n_t))
-        for Fi, p in items:
-            F += Fi
-            M += np.cross(np.broadcast_to(p[:, None], Fi.shape), Fi, axis=0)
+        Cm = np.zeros((6, G.shape[0]))
+        for i, m in enumerate(geo.meshes):
+            if name not in (m.shaft_a, m.shaft_b):
+                continue
+            e_r, e_t = geo.frame(m.name)
+            # force on gear b per unit F_t, R, A (global x, y, z); gear a carries the opposite
+            unit = np.array([[0.0, e_t[0], e_t[1]], [0.0, e_r[0], e_r[1]], [1.0, 0.0, 0.0]])
+            for sign, shaft_of, p in ((1.0, m.shaft_b, np.array([m.x_b, -m.r_b * e_r[0], -m.r_b * e_r[1]])),
+                                      (-1.0, m.shaft_a, np.array([m.x_a, m.r_a * e_r[0], m.r_a * e_r[1]]))):
+                if shaft_of != name:
+                    continue
+                for k in range(3):
+                    f = sign * unit[k]
+                    Cm[:3, 3 * i + k] += f
+                    Cm[3:, 3 * i + k] += np.cross(p, f)
+        FM = Cm @ G
+        F, M = FM[:3], FM[3:]
         l = shaft.span
         # moment about the left bearing: M + (l e_x) x F_B = 0 -> F_B,y = -M_z / l, F_B,z = M_y / l
         FBy, FBz = -M[2] / l, M[1] / l
         FAy, FAz = -F[1] - FBy, -F[2] - FBz
         K = F[0]                                        # external axial load on the shaft (+x)
+        if axial_loads and name in axial_loads:
+            K = K + np.asarray(axial_loads[name], float)
         Fr_A, Fr_B = np.hypot(FAy, FAz), np.hypot(FBy, FBz)
         aA, aB = split_axial_x_mounted(Fr_A, Fr_B, K, *shaft.Y)
         if name == geo.differential and half_shaft_torque is not None and geo.bevel is not None:

@@ -1,60 +1,47 @@
-"""Nonlinear lumped torsional model of a 7-speed dry DCT in a vehicle (thesis §3.1-3.3, Fig. 3.1-3.5).
+"""The 7-speed dry DCT in a vehicle as a network of components (thesis §3.1-3.3, Fig. 3.1-3.5).
 
-Bodies (rotational DOFs, angles and speeds): engine + DMF primary mass, DMF secondary mass + clutch
+Bodies (rotations in rad, translations in m): engine + DMF primary mass, DMF secondary mass + clutch
 drum, the K1 and K2 driven discs, the primary shafts PS1 (odd pinions) and PS2 (even pinions), the
 eight idle gears (1-7, R), the upper (SS) and lower (SI) secondary shafts with their synchroniser hubs
-and final-drive pinions, the differential with its crown, the driven wheels. Angles of the secondary
-side are counted in their own sense of drive (an external mesh turns them the other way): every speed is
-positive in forward drive. Plus the four synchroniser sleeves (axial position and speed), the vehicle
-speed, the transient tyre slip, and energy accumulators.
+and final-drive pinions, the differential with its crown, the driven wheels, the four synchroniser
+sleeves (axial) and the vehicle (longitudinal). Angles of the secondary side are counted in their own
+sense of drive (an external mesh turns them the other way): every speed is positive in forward drive.
+First-order states: the transient tyre slip and the integrators of the two clutch controllers.
 
-Connections: DMF arc spring (stiffness rising with speed, Eq. of the table in dct_sedan.toml) and
-damper; the two dry clutches, friction torque C(t) tanh(slip / w_tol) with the transmissible torque C(t)
-an input (a regularised Coulomb law: |T| <= C always, zero when open, no chattering; the convergence
-in w_tol is part of the tests); splined hubs with angular clearance, stiffness and contact damping;
-every gear mesh (and the two final drives) with backlash, mesh stiffness and damping along the line of
-action; the synchronisers (see ``Sync``), half shafts (two in parallel), the Pacejka longitudinal tyre
-with a relaxation length, the brakes (Eq. 3.12) and the vehicle (Eq. 3.1-3.3, aero drag ~ V^2).
-
-Integration: scipy's LSODA (stiff/non-stiff switching) between located events; an event is a
-synchroniser phase change (ring contact, synchronism, end of ring indexing, dog contact, end stop,
-release). Backlash contacts and friction are continuous (no events needed).
+Components (:mod:`drivetrain.dct.components`): DMF arc spring (stiffness rising with speed) and damper;
+the two dry clutches with their control (:mod:`drivetrain.dct.control`); splined hubs with angular
+clearance; eight meshes (7 + R) and two final drives with backlash, mesh stiffness and damping along
+the line of action; half shafts (two in parallel); bearing losses and idle-gear drag; front and rear
+brakes (Eq. 3.12); the Pacejka tyre with relaxation length; the road load (Eq. 3.1-3.3, aero ~ V^2);
+four forks with shift-finger clearance; four synchronisers (:mod:`drivetrain.dct.synchroniser`).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
-from ..errors import SolverError
-from .inputs import ManoeuvreInputs
-from .synchroniser import deadzone, wrap_to_pitch
+from ..errors import InputError
+from . import components as C
+from .control import ClutchUnit, ControlParams, clutch_z
+from .inputs import CHANNELS, ManoeuvreInputs
+from .network import Network
+from .synchroniser import ANGLE_RAMP, FORK_RAMP, MESH_RAMP, SyncUnit, SynchroniserParams, sync_z
 
 GEARS = ("1", "2", "3", "4", "5", "6", "7", "R")
 # body indices
 E, D, K1, K2, P1, P2 = 0, 1, 2, 3, 4, 5
 G0 = 6                        # idle gears 6..13 in the order of GEARS
 SS, SI, DIFF, WHEEL = 14, 15, 16, 17
-NB = 18
+NB = 18                       # rotational bodies
+SLEEVE0 = 18                  # sleeves 18..21
+VEHICLE = 22
 BODY_NAMES = ("engine", "drum", "disc_K1", "disc_K2", "PS1", "PS2") + tuple(f"gear_{g}" for g in GEARS) + \
     ("SS", "SI", "differential", "wheels")
-# synchroniser modes
-FREE, BLOCKED, INDEX, FLY, DOG, END = range(6)
-SYNC_MODES = ("free", "blocked", "ring_index", "free_fly", "dogs", "end_stop")
-HOLD_FORCE = 5.0              # N (est.): pull needed to move a sleeve off the ring or the end stop (back taper)
-
-
-MESH_RAMP = 1e-9              # m: contact damping fades in over this penetration (continuous force)
-ANGLE_RAMP = 1e-8             # rad: the same for splines and dogs
-FORK_RAMP = 1e-5              # m: and for the shift finger in the fork gate
-
-
-def ramp(dz: float, length: float) -> float:
-    """Contact damping factor min(|dz| / length, 1): the damping force starts from zero at contact."""
-    a = abs(dz) / length
-    return a if a < 1.0 else 1.0
+ACC_NAMES = ("engine_work", "clutch_loss", "damper_loss", "bearing_loss", "sync_loss", "tyre_loss", "road_loss",
+             "brake_loss", "fork_work", "sleeve_loss")
 
 
 @dataclass
@@ -78,12 +65,17 @@ class Layout:
         fd = np.where(self.secondary == SS, self.r_crown / self.r_fd_pinion[0], self.r_crown / self.r_fd_pinion[1])
         return self.direction * self.r_wheel / self.r_pinion * fd
 
-    def __post_init__(self):
-        self._lookup = {(int(self.sync[g]), int(self.side[g])): g for g in range(len(self.sync))}
+    @cached_property
+    def _lookup(self) -> dict:
+        return {(int(self.sync[g]), int(self.side[g])): g for g in range(len(self.sync))}
 
     def gear_on(self, sync: int, side: int) -> int:
         """Index of the gear that synchroniser ``sync`` (0..3) engages on ``side`` (+1/-1), or -1."""
         return self._lookup.get((sync, side), -1)
+
+    def hub(self, sync: int) -> int:
+        g = np.flatnonzero(self.sync == sync)
+        return int(self.secondary[g[0]]) if g.size else SS
 
 
 @dataclass
@@ -110,10 +102,9 @@ class Params:
     bearing_loss: np.ndarray           # (18,) constant loss torques, N m
     gear_drag: float                   # N m s/rad on each idle gear (churning)
     gear_drag_torque: float            # N m, constant part (needle bearing, seals)
-    sync: object                       # SynchroniserParams
+    sync: SynchroniserParams
     dog_k: float                       # N m/rad
     dog_c: float
-    cone_stick_w_tol: float            # rad/s: cone static friction after synchronism (regularised)
     mass: float
     wheel_radius: float
     Fz_driven: float                   # N, load on the two driven wheels together
@@ -134,533 +125,182 @@ class Params:
     brake_w_tol: float
     idle_speed: float                  # rad/s, idle governor target
     idle_gain: float                   # N m s/rad
+    idle_torque_max: float = 20.0      # N m, idle governor limit
+    control: ControlParams = field(default_factory=ControlParams)
 
 
 @dataclass
-class SyncState:
-    mode: int = FREE
-    side: int = 0                      # gear side being engaged or engaged
-    slip_sign: float = 0.0
-    gap_centre: float = 0.0            # dog gap centre angle (rad) of gear - hub when the dogs met
-    ring_used: bool = False            # the ring has been passed in this engagement
+class DCT:
+    """The built network with its state machines."""
+
+    net: Network
+    params: Params
+    syncs: list[SyncUnit]
+    clutches: list[ClutchUnit]
+    compiled: bool = True              # which path the state machines evaluate the network with
+
+    def on_event(self, k: int, t: float, y: np.ndarray, z: np.ndarray) -> dict:
+        """Dispatch guard k to its synchroniser or clutch state machine."""
+        for u in self.syncs:
+            if u.guard <= k < u.guard + 2:
+                return u.on_event(k - u.guard, t, y, z)
+        for c in self.clutches:
+            if c.guard <= k < c.guard + 2:
+                from .network import rhs
+
+                model = self._model
+                rhs(model, t, y, z, compiled=self.compiled)
+                cap = float(model[20][c.rec_capacity])
+                slip = float(y[self.net.nq + c.engine] - y[self.net.nq + c.disc])
+                return c.on_event(k - c.guard, t, y, z, cap, slip)
+        raise IndexError(f"no state machine owns guard {k}")
+
+    @cached_property
+    def _model(self):
+        return self.net.model()
 
 
-@dataclass
-class Result:
-    t: np.ndarray
-    y: np.ndarray                     # (n_states, n_t)
-    sync_mode: np.ndarray             # (4, n_t)
-    sync_side: np.ndarray             # (4, n_t)
-    sync_gap: np.ndarray              # (4, n_t) dog gap centres (rad)
-    events: list[dict] = field(default_factory=list)
-    impact_loss: float = 0.0
-    rhs_calls: int = 0
-
-
-class DCTModel:
-    """State vector: theta (18), omega (18), sleeve x (4), sleeve v (4), V, kappa, energy accumulators."""
-
-    N_ACC = 10  # engine work, clutch slip, dampers, bearings + gear drag, synchroniser cones and dogs, tyre
-    #             slip, road (aero, viscous, rolling, slope), brakes, fork work on the sleeves, sleeve losses
-    ACC_NAMES = ("engine_work", "clutch_loss", "damper_loss", "bearing_loss", "sync_loss", "tyre_loss", "road_loss",
-                 "brake_loss", "fork_work", "sleeve_loss")
-
-    def __init__(self, p: Params, inputs: ManoeuvreInputs):
-        self.p = p
-        self.inputs = inputs
-        self._tab = inputs.table()
-        dts = np.diff(inputs.t)
-        self._dt = float(dts[0]) if np.allclose(dts, dts[0], rtol=1e-9, atol=0) else 0.0
-        self.n = 2 * NB + 8 + 2 + self.N_ACC
-        lay = p.layout
-        self.mesh_p = np.concatenate([lay.primary, [SS, SI]]).astype(int)
-        self.mesh_g = np.concatenate([G0 + np.arange(8), [DIFF, DIFF]]).astype(int)
-        self.mesh_rp = np.concatenate([lay.r_pinion, lay.r_fd_pinion])
-        self.mesh_rg = np.concatenate([lay.r_wheel, [lay.r_crown, lay.r_crown]])
-        self.mesh_s = np.concatenate([lay.direction, [1.0, 1.0]])
-        self.mesh_k = np.array([p.mesh_k] * 8 + [p.fd_k] * 2)
-        self.mesh_c = np.array([p.mesh_c] * 8 + [p.fd_c] * 2)
-        self.mesh_b = np.array([p.mesh_backlash] * 8 + [p.fd_backlash] * 2)
-        self.syncs = [SyncState() for _ in range(4)]
-        sp = p.sync
-        tf = math.tan(math.radians(sp.detent_flank_deg))
-        self._det = (sp.detent_preload, sp.detent_stiffness * tf, (tf + sp.detent_mu) / (1 - sp.detent_mu * tf), sp.x_pop)
-        self.hub = np.array([SS, SS, SI, SI])     # filled from the layout below
-        for s in range(4):
-            g = np.flatnonzero(lay.sync == s)
-            if g.size:
-                self.hub[s] = lay.secondary[g[0]]
-        self.pitch = 2 * math.pi / p.sync.teeth
-        self.dog_half = 0.5 * math.radians(p.sync.dog_backlash_deg)
-
-    # ------------------------------------------------------------------ inputs
-    def _detent(self, x: float) -> float:
-        """SynchroniserParams.detent_force for one sleeve (scalar, for the right-hand side)."""
-        F0, kt, f, x_pop = self._det
-        ax = abs(x)
-        return -math.tanh(x / 1e-4) * (F0 + kt * ax) * f if ax < x_pop else 0.0
-
-    def u(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Input channels at t in CHANNELS order (SI), and their time derivatives (linear interpolation,
-        held outside the record)."""
-        tt = self.inputs.t
-        if self._dt:
-            k = int((t - tt[0]) / self._dt)
-            k = 0 if k < 0 else (tt.size - 2 if k > tt.size - 2 else k)
-        else:
-            k = int(np.clip(np.searchsorted(tt, t) - 1, 0, tt.size - 2))
-        w = (t - tt[k]) / (tt[k + 1] - tt[k])
-        w = 0.0 if w < 0.0 else (1.0 if w > 1.0 else w)
-        a, b = self._tab[:, k], self._tab[:, k + 1]
-        return a + (b - a) * w, (b - a) / (tt[k + 1] - tt[k])
-
-    # ------------------------------------------------------------------ pieces of the right-hand side
-    def fork_force(self, s: int, x: float, v: float, u: np.ndarray, du: np.ndarray) -> float:
-        sp = self.p.sync
-        d = u[3 + s] - x
-        if abs(d) <= sp.finger_clearance:
-            return 0.0
-        dz = d - math.copysign(sp.finger_clearance, d)
-        return sp.fork_stiffness * dz + sp.fork_damping * ramp(dz, FORK_RAMP) * (du[3 + s] - v)
-
-    def sync_torque(self, s: int, st: SyncState, th, w, F_fork: float) -> tuple[int, float]:
-        """(gear index, torque on the gear; the hub gets minus it) of synchroniser s in its mode."""
-        if st.side == 0:
-            return -1, 0.0
-        g = self.p.layout.gear_on(s, st.side)
-        if g < 0:
-            return -1, 0.0
-        bg, bh = G0 + g, self.hub[s]
-        sp = self.p.sync
-        if st.mode == BLOCKED:
-            F = max(F_fork * st.side, 0.0)
-            return g, -st.slip_sign * float(sp.cone_torque(F))
-        if st.mode == INDEX:
-            F = max(F_fork * st.side, 0.0)
-            cap = float(sp.cone_torque(max(F, 1.0)))
-            return g, -cap * math.tanh((w[bg] - w[bh]) / self.p.cone_stick_w_tol)
-        if st.mode in (DOG, END):
-            rel = th[bg] - th[bh] - st.gap_centre
-            dz = rel - math.copysign(self.dog_half, rel) if abs(rel) > self.dog_half else 0.0
-            T = -self.p.dog_k * dz - self.p.dog_c * ramp(dz, ANGLE_RAMP) * (w[bg] - w[bh])
-            return g, T
-        return g, 0.0
-
-    def tyre(self, kappa: float) -> float:
-        """Magic-formula longitudinal force (N) of the driven wheels at the transient slip kappa."""
-        p = self.p
-        Bk = p.tyre_B * kappa
-        return p.tyre_D * math.sin(p.tyre_C * math.atan(Bk - p.tyre_E * (Bk - math.atan(Bk))))
-
-    def rhs(self, t: float, y: np.ndarray, detail: bool = False):
-        p = self.p
-        th, w = y[:NB], y[NB:2 * NB]
-        xs, vs = y[2 * NB:2 * NB + 4], y[2 * NB + 4:2 * NB + 8]
-        V, kappa = y[2 * NB + 8], y[2 * NB + 9]
-        u, du = self.u(t)
-        T = np.zeros(NB)
-        # engine with idle governor, DMF
-        Te = u[0] + max(0.0, p.idle_gain * (p.idle_speed - w[E]))
-        T[E] += Te
-        k_dmf = p.dmf_k0 * (1.0 + p.dmf_k_speed * w[E] ** 2)
-        T_dmf = k_dmf * (th[E] - th[D]) + p.dmf_c * (w[E] - w[D])
-        T[E] -= T_dmf
-        T[D] += T_dmf
-        # clutches (regularised Coulomb with the transmissible torque as input)
-        T_k1 = u[1] * math.tanh((w[D] - w[K1]) / p.clutch_w_tol)
-        T_k2 = u[2] * math.tanh((w[D] - w[K2]) / p.clutch_w_tol)
-        T[D] -= T_k1 + T_k2
-        T[K1] += T_k1
-        T[K2] += T_k2
-        # splined hubs
-        P_damp = p.dmf_c * (w[E] - w[D]) ** 2
-        for a, b in ((K1, P1), (K2, P2)):
-            d = th[a] - th[b]
-            if abs(d) > p.spline_clearance:
-                dzs = d - math.copysign(p.spline_clearance, d)
-                cs = p.spline_c * ramp(dzs, ANGLE_RAMP)
-                Ts = p.spline_k * dzs + cs * (w[a] - w[b])
-                P_damp += cs * (w[a] - w[b]) ** 2
-                T[a] -= Ts
-                T[b] += Ts
-        # gear meshes and final drives (vectorised): delta along the line of action
-        ip, ig = self.mesh_p, self.mesh_g
-        delta = self.mesh_rp * th[ip] - self.mesh_s * self.mesh_rg * th[ig]
-        ddelta = self.mesh_rp * w[ip] - self.mesh_s * self.mesh_rg * w[ig]
-        dz = deadzone(delta, self.mesh_b)
-        contact = np.minimum(np.abs(dz) / MESH_RAMP, 1.0)       # damping fades in over the first um
-        Fm = self.mesh_k * dz + self.mesh_c * ddelta * contact
-        P_damp += float(np.sum(self.mesh_c * ddelta ** 2 * contact))
-        T -= np.bincount(ip, weights=Fm * self.mesh_rp, minlength=NB)
-        T += np.bincount(ig, weights=self.mesh_s * Fm * self.mesh_rg, minlength=NB)
-        # synchronisers
-        dx = np.zeros(4)
-        P_sync = P_fork = P_sleeve = 0.0
-        sp = p.sync
-        for s in range(4):
-            st = self.syncs[s]
-            F = self.fork_force(s, xs[s], vs[s], u, du)
-            g, Tg = self.sync_torque(s, st, th, w, F)
-            if g >= 0 and Tg != 0.0:
-                bg, bh = G0 + g, self.hub[s]
-                T[bg] += Tg
-                T[bh] -= Tg
-                if st.mode in (BLOCKED, INDEX):
-                    P_sync += -Tg * (w[bg] - w[bh])
-                else:                     # dog contact damping
-                    rel = th[bg] - th[bh] - st.gap_centre
-                    dzd = rel - math.copysign(self.dog_half, rel) if abs(rel) > self.dog_half else 0.0
-                    P_sync += p.dog_c * ramp(dzd, ANGLE_RAMP) * (w[bg] - w[bh]) ** 2
-            if st.mode in (BLOCKED, END):
-                dx[s] = 0.0
-            else:
-                Fd = self._detent(xs[s]) if st.mode == FREE else 0.0
-                dx[s] = (F + Fd - sp.sleeve_damping * vs[s]) / sp.sleeve_mass
-                P_fork += F * vs[s]
-                P_sleeve += (sp.sleeve_damping * vs[s] - Fd) * vs[s]
-        # half shafts, bearing losses, gear drag
-        T_hs = p.hs_k * (th[DIFF] - th[WHEEL]) + p.hs_c * (w[DIFF] - w[WHEEL])
-        P_damp += p.hs_c * (w[DIFF] - w[WHEEL]) ** 2
-        T[DIFF] -= T_hs
-        T[WHEEL] += T_hs
-        T_loss = p.bearing_loss * np.tanh(w / p.clutch_w_tol)
-        T_loss[G0:G0 + 8] += p.gear_drag * w[G0:G0 + 8] + p.gear_drag_torque * np.tanh(w[G0:G0 + 8] / p.clutch_w_tol)
-        T -= T_loss
-        P_bear = float(np.dot(T_loss, w))
-        # wheels: tyre (two driven wheels lumped), front brakes
-        Fx = self.tyre(kappa)
-        T[WHEEL] -= Fx * p.wheel_radius
-        pb = u[7]
-        T_bf = p.brake_gain * p.brake_k_front * pb * math.tanh(w[WHEEL] / p.brake_w_tol)
-        T[WHEEL] -= T_bf
-        wdot = T / p.J
-        # tyre relaxation: sigma dkappa/dt = (w r - V) - |V| kappa (floored speed at standstill)
-        slip_v = w[WHEEL] * p.wheel_radius - V
-        dkappa = (slip_v - max(abs(V), 0.5) * kappa) / p.relaxation_length
-        # vehicle (Eq. 3.1-3.3): rear brakes act through the rear wheels' rolling
-        g = 9.81
-        F_slope = p.mass * g * math.sin(math.atan(p.slope_percent / 100.0))
-        F_aero = 0.5 * p.rho_air * p.frontal_area * p.cx * V * abs(V)
-        F_roll = p.rolling_resistance * p.mass * g * math.tanh(V / 0.05)
-        F_br = p.brake_gain * p.brake_k_rear * pb / p.wheel_radius * math.tanh(V / (p.brake_w_tol * p.wheel_radius))
-        F_visc = p.viscous * V
-        Vdot = (Fx - F_slope - F_aero - F_roll - F_br - F_visc) / p.mass
-        acc = np.array([Te * w[E],
-                        T_k1 * (w[D] - w[K1]) + T_k2 * (w[D] - w[K2]),
-                        P_damp,
-                        P_bear,
-                        P_sync,
-                        Fx * slip_v,
-                        (F_aero + F_roll + F_visc) * V + F_slope * V,
-                        T_bf * w[WHEEL] + F_br * V,
-                        P_fork,
-                        P_sleeve])
-        dy = np.concatenate([w, wdot, vs, dx, [Vdot, dkappa], acc])
-        for s in range(4):               # held sleeves
-            if self.syncs[s].mode in (BLOCKED, END):
-                dy[2 * NB + s] = 0.0
-        if detail:
-            return dy, dict(Fm=Fm, T_k1=T_k1, T_k2=T_k2, T_hs=T_hs, Fx=Fx, Te=Te, T_dmf=T_dmf)
-        return dy
-
-    def jac(self, t: float, y: np.ndarray) -> np.ndarray:
-        """Analytic Jacobian of :meth:`rhs` (the energy accumulators, which feed nothing back, get zero
-        rows): every connection adds its stiffness and damping to the rotational block."""
-        p = self.p
-        n = self.n
-        Jm = np.zeros((n, n))
-        th, w = y[:NB], y[NB:2 * NB]
-        xs, vs = y[2 * NB:2 * NB + 4], y[2 * NB + 4:2 * NB + 8]
-        V, kappa = y[2 * NB + 8], y[2 * NB + 9]
-        u, du = self.u(t)
-        Kt = np.zeros((NB, NB))            # dT/dtheta
-        Ct = np.zeros((NB, NB))            # dT/domega
-
-        def sech2(z):
-            return 0.0 if abs(z) > 40 else 1.0 / math.cosh(z) ** 2
-
-        def pair(M, a, b, k, ra=1.0, rb=1.0):
-            """Connection whose generalised force k (ra th_a - rb th_b) acts as -ra on a and +rb on b."""
-            M[a, a] -= k * ra * ra
-            M[a, b] += k * ra * rb
-            M[b, a] += k * rb * ra
-            M[b, b] -= k * rb * rb
-
-        k_dmf = p.dmf_k0 * (1.0 + p.dmf_k_speed * w[E] ** 2)
-        pair(Kt, E, D, k_dmf)
-        pair(Ct, E, D, p.dmf_c)
-        dk = p.dmf_k0 * p.dmf_k_speed * 2 * w[E] * (th[E] - th[D])
-        Ct[E, E] -= dk
-        Ct[D, E] += dk
-        if p.idle_speed > w[E]:
-            Ct[E, E] -= p.idle_gain
-        for cap, a in ((u[1], K1), (u[2], K2)):
-            g = cap / p.clutch_w_tol * sech2((w[D] - w[a]) / p.clutch_w_tol) if cap > 0 else 0.0
-            pair(Ct, D, a, g)
-        for a, b in ((K1, P1), (K2, P2)):
-            d = th[a] - th[b]
-            if abs(d) > p.spline_clearance:
-                dzs = d - math.copysign(p.spline_clearance, d)
-                k_ramp = p.spline_c * (w[a] - w[b]) * math.copysign(1.0, dzs) / ANGLE_RAMP if abs(dzs) < ANGLE_RAMP else 0.0
-                pair(Kt, a, b, p.spline_k + k_ramp)
-                pair(Ct, a, b, p.spline_c * ramp(dzs, ANGLE_RAMP))
-        delta = self.mesh_rp * th[self.mesh_p] - self.mesh_s * self.mesh_rg * th[self.mesh_g]
-        dzm = deadzone(delta, self.mesh_b)
-        ddm = self.mesh_rp * w[self.mesh_p] - self.mesh_s * self.mesh_rg * w[self.mesh_g]
-        for i in np.flatnonzero(dzm != 0.0):
-            a, b, ra, rb = self.mesh_p[i], self.mesh_g[i], self.mesh_rp[i], self.mesh_s[i] * self.mesh_rg[i]
-            k_ramp = self.mesh_c[i] * ddm[i] * math.copysign(1.0, dzm[i]) / MESH_RAMP if abs(dzm[i]) < MESH_RAMP else 0.0
-            pair(Kt, a, b, self.mesh_k[i] + k_ramp, ra, rb)
-            pair(Ct, a, b, self.mesh_c[i] * ramp(dzm[i], MESH_RAMP), ra, rb)
-        for s_ in range(4):
-            st = self.syncs[s_]
-            if st.side == 0:
-                continue
-            g = p.layout.gear_on(s_, st.side)
-            if g < 0:
-                continue
-            bg, bh = G0 + g, self.hub[s_]
-            if st.mode == INDEX:
-                F = max(self.fork_force(s_, xs[s_], vs[s_], u, du) * st.side, 1.0)
-                cap = float(p.sync.cone_torque(F))
-                pair(Ct, bg, bh, cap / p.cone_stick_w_tol * sech2((w[bg] - w[bh]) / p.cone_stick_w_tol))
-            elif st.mode in (DOG, END):
-                rel = th[bg] - th[bh] - st.gap_centre
-                if abs(rel) > self.dog_half:
-                    dzd = rel - math.copysign(self.dog_half, rel)
-                    k_ramp = p.dog_c * (w[bg] - w[bh]) * math.copysign(1.0, dzd) / ANGLE_RAMP if abs(dzd) < ANGLE_RAMP else 0.0
-                    pair(Kt, bg, bh, p.dog_k + k_ramp)
-                    pair(Ct, bg, bh, p.dog_c * ramp(dzd, ANGLE_RAMP))
-        pair(Kt, DIFF, WHEEL, p.hs_k)
-        pair(Ct, DIFF, WHEEL, p.hs_c)
-        dl = p.bearing_loss / p.clutch_w_tol / np.cosh(np.clip(w / p.clutch_w_tol, -40, 40)) ** 2
-        dl[G0:G0 + 8] += p.gear_drag + p.gear_drag_torque / p.clutch_w_tol / np.cosh(
-            np.clip(w[G0:G0 + 8] / p.clutch_w_tol, -40, 40)) ** 2
-        Ct[np.arange(NB), np.arange(NB)] -= dl
-        Ct[WHEEL, WHEEL] -= p.brake_gain * p.brake_k_front * u[7] / p.brake_w_tol * sech2(w[WHEEL] / p.brake_w_tol)
-        # tyre force derivative dFx/dkappa (magic formula)
-        B, C, Dm, Ee = p.tyre_B, p.tyre_C, p.tyre_D, p.tyre_E
-        Bk = B * kappa
-        phi = Bk - Ee * (Bk - math.atan(Bk))
-        dphi = B - Ee * (B - B / (1 + Bk * Bk))
-        dFx = Dm * math.cos(C * math.atan(phi)) * C / (1 + phi * phi) * dphi
-        iw, iV, ik = NB + WHEEL, 2 * NB + 8, 2 * NB + 9
-        Jm[np.arange(NB), NB + np.arange(NB)] = 1.0
-        Jm[NB:2 * NB, :NB] = Kt / p.J[:, None]
-        Jm[NB:2 * NB, NB:2 * NB] = Ct / p.J[:, None]
-        Jm[iw, ik] = -dFx * p.wheel_radius / p.J[WHEEL]
-        # sleeves
-        sp = p.sync
-        for s_ in range(4):
-            st = self.syncs[s_]
-            ix, iv = 2 * NB + s_, 2 * NB + 4 + s_
-            if st.mode in (BLOCKED, END):
-                continue
-            Jm[ix, iv] = 1.0
-            d = u[3 + s_] - xs[s_]
-            kf, cf = ((sp.fork_stiffness, sp.fork_damping * ramp(d - math.copysign(sp.finger_clearance, d), FORK_RAMP))
-                      if abs(d) > sp.finger_clearance else (0.0, 0.0))
-            dFd = 0.0
-            if st.mode == FREE:
-                h = 1e-7
-                dFd = (self._detent(xs[s_] + h) - self._detent(xs[s_] - h)) / (2 * h)
-            Jm[iv, ix] = (-kf + dFd) / sp.sleeve_mass
-            Jm[iv, iv] = (-cf - sp.sleeve_damping) / sp.sleeve_mass
-        # vehicle and tyre relaxation
-        g = 9.81
-        dF_V = (p.rho_air * p.frontal_area * p.cx * abs(V) + p.viscous
-                + p.rolling_resistance * p.mass * g / 0.05 * sech2(V / 0.05)
-                + p.brake_gain * p.brake_k_rear * u[7] / p.wheel_radius / (p.brake_w_tol * p.wheel_radius)
-                * sech2(V / (p.brake_w_tol * p.wheel_radius)))
-        Jm[iV, ik] = dFx / p.mass
-        Jm[iV, iV] = -dF_V / p.mass
-        Vf = abs(V) if abs(V) > 0.5 else 0.5
-        Jm[ik, iw] = p.wheel_radius / p.relaxation_length
-        Jm[ik, iV] = (-1.0 - (math.copysign(kappa, V) if abs(V) > 0.5 else 0.0)) / p.relaxation_length
-        Jm[ik, ik] = -Vf / p.relaxation_length
-        return Jm
-
-    # ------------------------------------------------------------------ energies
-    def stored_energy(self, y: np.ndarray, modes: np.ndarray, sides: np.ndarray, gaps: np.ndarray) -> np.ndarray:
-        """Kinetic + elastic energy (J) along a trajectory y (n_states, n_t), with the sleeves and the dog
-        springs of the engaged synchronisers (modes, sides, gap centres: (4, n_t))."""
-        p = self.p
-        th, w = y[:NB], y[NB:2 * NB]
-        V = y[2 * NB + 8]
-        ke = 0.5 * np.sum(p.J[:, None] * w ** 2, axis=0) + 0.5 * p.mass * V ** 2
-        ke += 0.5 * p.sync.sleeve_mass * np.sum(y[2 * NB + 4:2 * NB + 8] ** 2, axis=0)
-        k_dmf = p.dmf_k0 * (1.0 + p.dmf_k_speed * w[E] ** 2)
-        pe = 0.5 * k_dmf * (th[E] - th[D]) ** 2
-        for a, b in ((K1, P1), (K2, P2)):
-            pe += 0.5 * p.spline_k * deadzone(th[a] - th[b], p.spline_clearance) ** 2
-        delta = self.mesh_rp[:, None] * th[self.mesh_p] - (self.mesh_s * self.mesh_rg)[:, None] * th[self.mesh_g]
-        pe += 0.5 * np.sum(self.mesh_k[:, None] * deadzone(delta, self.mesh_b[:, None]) ** 2, axis=0)
-        pe += 0.5 * p.hs_k * (th[DIFF] - th[WHEEL]) ** 2
-        for s in range(4):
-            on = (modes[s] == DOG) | (modes[s] == END)
-            for side in (-1, 1):
-                g = p.layout.gear_on(s, side)
-                m = on & (sides[s] == side)
-                if g >= 0 and m.any():
-                    rel = th[G0 + g] - th[self.hub[s]] - gaps[s]
-                    pe += np.where(m, 0.5 * p.dog_k * deadzone(rel, self.dog_half) ** 2, 0.0)
-        return ke + pe
-
-
-def simulate(model: DCTModel, y0: np.ndarray, t_end: float, *, rtol: float = 1e-6, max_step: float = 2e-3,
-             sample_dt: float = 1e-3, method: str = "LSODA", progress: bool = False, chunk: float = 0.5) -> Result:
-    """Integrate the model between the synchroniser events (and in chunks of ``chunk`` s of simulated
-    time, for the progress bar). Output sampled every ``sample_dt``."""
-    from ..parallel import progress_bar
-
-    bar = progress_bar(disable=not progress)
-    bar.start()
-    task = bar.add_task("dct manoeuvre (simulated s)", total=t_end)
-    try:
-        return _simulate(model, y0, t_end, rtol, max_step, sample_dt, method, chunk,
-                         lambda t: bar.update(task, completed=min(t, t_end)))
-    finally:
-        bar.stop()
-
-
-def _simulate(model, y0, t_end, rtol, max_step, sample_dt, method, chunk, report) -> Result:
-    p = model.p
+def build(p: Params, inputs: ManoeuvreInputs, clutch_actions: list[list] | None = None,
+          c_lock: list[float] | None = None) -> DCT:
+    """The DCT network for the parameters and inputs; ``clutch_actions`` the control plan of each
+    clutch (closed loop), or None: the clutch capacities are the recorded channels (open loop)."""
+    net = Network()
+    for i, name in enumerate(BODY_NAMES):
+        net.body(name, p.J[i])
+    for s in range(4):
+        net.body(f"sleeve_{s + 1}", p.sync.sleeve_mass)
+    net.body("vehicle", p.mass)
+    net.position_atol = {**{f"sleeve_{s + 1}": 1e-8 for s in range(4)}, "vehicle": 1e-3}
+    kappa = net.state("tyre_slip")
+    integ = [net.state("control_K1"), net.state("control_K2")]
+    names = list(CHANNELS)
+    net.set_inputs(inputs.t, inputs.table(), tuple(CHANNELS))      # SI values, rows in CHANNELS order
+    u_eng, u_brake = names.index("engine_torque_Nm"), names.index("brake_pressure_bar")
+    acc = net.acc
+    lay = p.layout
+    # DMF arc spring, stiffening with the engine speed
+    net.add("spring", [1.0, 1.0, p.dmf_k0, p.dmf_c, 0.0, ANGLE_RAMP, p.dmf_k_speed],
+            [E, D, E, net.out("T_dmf"), net.out("pe_dmf"), acc("damper_loss")])
+    for disc, prim, k in ((K1, P1, "K1"), (K2, P2, "K2")):
+        net.add("spring", [1.0, 1.0, p.spline_k, p.spline_c, p.spline_clearance, ANGLE_RAMP, 0.0],
+                [disc, prim, disc, net.out(f"T_spline_{k}"), net.out(f"pe_spline_{k}"), acc("damper_loss")])
+    for g, name in enumerate(GEARS):
+        net.add("spring", [lay.r_pinion[g], lay.direction[g] * lay.r_wheel[g], p.mesh_k, p.mesh_c, p.mesh_backlash,
+                           MESH_RAMP, 0.0],
+                [int(lay.primary[g]), G0 + g, G0 + g, net.out(f"F_mesh_{name}"), net.out(f"pe_mesh_{name}"),
+                 acc("damper_loss")])
+    for shaft, r, tag in ((SS, lay.r_fd_pinion[0], "SS"), (SI, lay.r_fd_pinion[1], "SI")):
+        net.add("spring", [r, lay.r_crown, p.fd_k, p.fd_c, p.fd_backlash, MESH_RAMP, 0.0],
+                [shaft, DIFF, DIFF, net.out(f"F_fd_{tag}"), net.out(f"pe_fd_{tag}"), acc("damper_loss")])
+    net.add("spring", [1.0, 1.0, p.hs_k, p.hs_c, 0.0, ANGLE_RAMP, 0.0],
+            [DIFF, WHEEL, DIFF, net.out("T_half_shaft"), net.out("pe_half_shaft"), acc("damper_loss")])
+    # losses: absolute bearings (constant torque, §3.3.1), idle-gear churning and needle bearings, brakes
+    for b in range(NB):
+        if p.bearing_loss[b] > 0:
+            net.add("loss", [p.bearing_loss[b], 0.0, p.clutch_w_tol, 0.0], [b, -1, acc("bearing_loss"),
+                                                                             net.out(f"T_bearing_{BODY_NAMES[b]}")])
+    for g, name in enumerate(GEARS):
+        net.add("loss", [p.gear_drag_torque, p.gear_drag, p.clutch_w_tol, 0.0],
+                [G0 + g, -1, acc("bearing_loss"), net.out(f"T_drag_{name}")])
+    net.add("loss", [0.0, 0.0, p.brake_w_tol, p.brake_gain * p.brake_k_front],
+            [WHEEL, u_brake, acc("brake_loss"), net.out("T_brake_front")])
+    net.add("loss", [0.0, 0.0, p.brake_w_tol * p.wheel_radius, p.brake_gain * p.brake_k_rear / p.wheel_radius],
+            [VEHICLE, u_brake, acc("brake_loss"), net.out("F_brake_rear")])
+    net.add("engine", [p.idle_speed, p.idle_gain, p.idle_torque_max], [E, u_eng, acc("engine_work"), net.out("T_engine")])
+    net.add("tyre", [p.tyre_B, p.tyre_C, p.tyre_D, p.tyre_E, p.wheel_radius, p.relaxation_length, 0.5],
+            [WHEEL, VEHICLE, kappa, acc("tyre_loss"), net.out("F_tyre")])
+    g0 = 9.81
+    net.add("road", [p.mass * g0 * math.sin(math.atan(p.slope_percent / 100.0)), p.rolling_resistance * p.mass * g0,
+                     p.viscous, 0.5 * p.rho_air * p.frontal_area * p.cx, 0.05],
+            [VEHICLE, acc("road_loss"), net.out("F_road")])
     sp = p.sync
-    t0 = 0.0
-    y = y0.copy()
-    ts, ys, events = [np.array([t0])], [y0[:, None].copy()], []
-    modes = [np.array([[st.mode] for st in model.syncs])]
-    sides = [np.array([[st.side] for st in model.syncs])]
-    gaps = [np.array([[st.gap_centre] for st in model.syncs])]
-    impact_loss, rhs_calls = 0.0, 0
-    n_ev_guard = 0
-    atol = np.full(model.n, 1e-8)
-    atol[NB:2 * NB] = 1e-6
-    atol[2 * NB:2 * NB + 8] = 1e-9
-    atol[-model.N_ACC:] = 1e-3
+    syncs = []
+    for s in range(4):
+        gm, gp = lay.gear_on(s, -1), lay.gear_on(s, 1)
+        if gm < 0 or gp < 0:
+            raise InputError("layout.gears", f"synchroniser {s + 1} needs a gear on both sides")
+        net.add("fork", [sp.fork_stiffness, sp.fork_damping, sp.finger_clearance, FORK_RAMP],
+                [SLEEVE0 + s, names.index(f"actuator{s + 1}_mm"), acc("fork_work"), net.out(f"F_fork_{s + 1}")])
+        zo = net.zslots(sync_z())
+        go = net.guards(f"sync {s + 1} a", f"sync {s + 1} b")
+        hub = lay.hub(s)
+        net.add("sync", sp.kernel_row(p.dog_k, p.dog_c),
+                [SLEEVE0 + s, hub, G0 + gm, G0 + gp, zo, acc("sync_loss"), acc("sleeve_loss"),
+                 net.out(f"F_axial_{s + 1}"), net.out(f"T_cone_{s + 1}"), net.out(f"T_dog_{s + 1}"),
+                 net.out(f"N_contact_{s + 1}"), net.out(f"pe_sync_{s + 1}"), go])
+        syncs.append(SyncUnit(f"sync {s + 1}", s + 1, sp, SLEEVE0 + s, hub, G0 + gm, G0 + gp, zo, go, 0,
+                              (GEARS[gm], GEARS[gp])))
+    cp = p.control
+    clutches = []
+    for c, (disc, tag) in enumerate(((K1, "K1"), (K2, "K2"))):
+        zo = net.zslots(clutch_z(C.INPUT if clutch_actions is None else C.OPEN))
+        go = net.guards(f"{tag} time", f"{tag} lock")
+        rc = net.out(f"C_{tag}")
+        net.add("clutch", [p.clutch_w_tol, cp.kp, cp.ki, cp.anti_windup_s, p.J[E] + p.J[D], cp.capacity_max, cp.margin,
+                           cp.lock_slip_rad_s],
+                [D, disc, E, names.index(f"clutch{c + 1}_torque_Nm"), u_eng, integ[c], zo, net.out(f"T_{tag}"), rc,
+                 acc("clutch_loss"), go])
+        unit = ClutchUnit(tag, c + 1, zo, go, D, disc, E, 0, rc, 0, cp=cp)
+        if clutch_actions is not None:
+            unit.actions = list(clutch_actions[c])
+            unit.c_lock = c_lock[c]
+            net.z0[zo + C.ZC_TNEXT] = unit.first_time()
+        clutches.append(unit)
+    for u in syncs:
+        u.nq = net.nq
+    for c, u in enumerate(clutches):
+        u.nq = net.nq
+        u.s_index = 2 * net.nq + integ[c]
+    return DCT(net, p, syncs, clutches)
 
-    def make_events():
-        """Two terminal event functions per synchroniser, their meaning set by its mode:
-        free: |x| = x_ring outwards; blocked: slip = 0, fork pulls back; ring index: |x| = x_ring + the
-        index travel; free fly: |x| = x_dog outwards, |x| = x_ring inwards; dogs: |x| = x_end outwards,
-        |x| = x_dog inwards; end stop: fork pulls back."""
-        fns = []
-        for s in range(4):
-            st = model.syncs[s]
-            ix = 2 * NB + s
 
-            def fork(t, yy, s=s):
-                val, slope = model.u(t)
-                return model.fork_force(s, yy[2 * NB + s], 0.0, val, slope)
 
-            if st.mode == FREE:
-                e1, d1, e2, d2 = (lambda t, yy, ix=ix: abs(yy[ix]) - sp.x_ring), 1, None, 0
-            elif st.mode == BLOCKED:
-                g = p.layout.gear_on(s, st.side)
-                ig, ih = NB + G0 + g, NB + model.hub[s]
-                e1, d1 = (lambda t, yy, ig=ig, ih=ih, st=st: (yy[ig] - yy[ih]) * st.slip_sign), -1
-                e2, d2 = (lambda t, yy, st=st, fork=fork: fork(t, yy) * st.side + HOLD_FORCE), -1
-            elif st.mode == INDEX:
-                e1, d1, e2, d2 = (lambda t, yy, ix=ix: abs(yy[ix]) - sp.x_ring - sp.ring_index_travel), 1, None, 0
-            elif st.mode == FLY:
-                e1, d1 = (lambda t, yy, ix=ix: abs(yy[ix]) - sp.x_dog), 1
-                e2, d2 = (lambda t, yy, ix=ix: abs(yy[ix]) - sp.x_ring), -1
-            elif st.mode == DOG:
-                e1, d1 = (lambda t, yy, ix=ix: abs(yy[ix]) - sp.x_end), 1
-                e2, d2 = (lambda t, yy, ix=ix: abs(yy[ix]) - sp.x_dog), -1
-            else:  # END
-                e1, d1 = None, 0
-                e2, d2 = (lambda t, yy, st=st, fork=fork: fork(t, yy) * st.side + HOLD_FORCE), -1
-            for fn, direction in ((e1, d1), (e2, d2)):
-                if fn is None:
-                    fn = lambda t, yy: 1.0  # noqa: E731
-                fn.terminal, fn.direction = True, direction
-                fns.append(fn)
-        return fns
-
-    while t0 < t_end - 1e-12:
-        n_ev_guard += 1
-        if n_ev_guard > 5000:
-            last = "; ".join(f"{e['t']:.4f} s sync {e['sync'] + 1} {e['name']}" for e in events[-4:])
-            raise SolverError("dct.solver", f"more than 5000 synchroniser events, the sleeves keep switching (last: {last})")
-        evs = make_events()
-        t_eval = np.arange(math.ceil(t0 / sample_dt) * sample_dt, t_end + 1e-12, sample_dt)
-        t_eval = t_eval[(t_eval > t0) & (t_eval <= t_end)]
-        t_stop = min(t_end, t0 + chunk)
-        t_eval = t_eval[t_eval < t_stop - 1e-12]
-        t_eval = np.append(t_eval, t_stop)          # the chunk's end is a sample: the restart state
-        sol = solve_ivp(model.rhs, (t0, t_stop), y, method=method, events=evs, rtol=rtol, atol=atol,
-                        max_step=max_step, t_eval=t_eval,
-                        **({"jac": model.jac} if method in ("BDF", "Radau", "LSODA") else {}))
-        if sol.status < 0:
-            raise SolverError("dct.solver", f"integration failed at t = {sol.t[-1]:.4f} s: {sol.message}")
-        rhs_calls += sol.nfev
-        sol_t, sol_y = np.asarray(sol.t, float), np.asarray(sol.y, float).reshape(model.n, -1)
-        if sol_t.size:
-            ts.append(sol_t)
-            ys.append(sol_y)
-            modes.append(np.repeat([[st.mode] for st in model.syncs], sol_t.size, axis=1))
-            sides.append(np.repeat([[st.side] for st in model.syncs], sol_t.size, axis=1))
-            gaps.append(np.repeat([[st.gap_centre] for st in model.syncs], sol_t.size, axis=1))
-        if sol.status == 0:
-            t0, y = float(sol_t[-1]), sol_y[:, -1].copy()
-            report(t0)
-            if t0 >= t_end - 1e-12:
-                break
-            continue
-        # which event fired
-        k = next(i for i, te in enumerate(sol.t_events) if te.size)
-        t0 = float(sol.t_events[k][0])
-        y = sol.y_events[k][0].copy()
-        s, kind = divmod(k, 2)
-        st = model.syncs[s]
-        x, v = y[2 * NB + s], y[2 * NB + 4 + s]
-        e0 = 0.5 * sp.sleeve_mass * v ** 2
-        extra = {}
-        if st.mode == FREE:
-            side = int(np.sign(x))
-            g = p.layout.gear_on(s, side)
-            st.side = side
-            dw = y[NB + G0 + g] - y[NB + model.hub[s]] if g >= 0 else 0.0
-            st.slip_sign = float(np.sign(dw)) or 1.0
-            if g >= 0 and abs(dw) > 1e-3 and sp.cone_torque(1.0) > sp.index_torque(1.0):
-                st.mode, name = BLOCKED, "ring_contact"
-                y[2 * NB + 4 + s] = 0.0                           # plastic impact on the ring chamfers
-            else:
-                st.mode, name = INDEX, "ring_index"
-        elif st.mode == BLOCKED:
-            if kind == 0:
-                st.mode, name = INDEX, "synchronised"
-            else:
-                st.mode, st.side, name = FREE, 0, "retract"
-        elif st.mode == INDEX:
-            st.mode, name = FLY, "ring_passed"
-        elif st.mode == FLY and kind == 0:
-            g = p.layout.gear_on(s, st.side)
-            rel = y[G0 + g] - y[model.hub[s]]
-            off = wrap_to_pitch(rel, model.pitch)
-            # the chamfers index the dogs into the backlash: the teeth start at its edge, unloaded
-            # (kinematic indexing: the gear's turn of |off| - half is not resolved here; the offset is
-            # reported as the size of the second bump, see dct.synchroniser for the resolved cam)
-            edge = max(-model.dog_half, min(model.dog_half, off))
-            st.gap_centre = rel - edge
-            st.mode, name = DOG, ("dog_contact" if abs(off) > model.dog_half else "dog_pass")
-            extra = dict(offset=float(off))
-        elif st.mode == FLY:
-            st.mode, st.side, name = FREE, 0, "released"
-        elif st.mode == DOG and kind == 0:
-            st.mode, name = END, "end_stop"
-            y[2 * NB + s] = math.copysign(sp.x_end, x)
-            y[2 * NB + 4 + s] = 0.0                               # plastic impact on the end stop
-        elif st.mode == DOG:
-            st.mode, name = FLY, "dogs_released"
-        else:
-            st.mode, name = DOG, "leave_end_stop"
-        impact_loss += e0 - 0.5 * sp.sleeve_mass * y[2 * NB + 4 + s] ** 2
-        events.append(dict(t=t0, sync=s, name=name, mode=SYNC_MODES[st.mode], side=st.side, **extra))
-    if not ts:
-        raise SolverError("dct.solver", "no output")
-    t = np.concatenate(ts)
-    Y = np.concatenate(ys, axis=1)
-    return Result(t, Y, np.concatenate(modes, axis=1), np.concatenate(sides, axis=1), np.concatenate(gaps, axis=1),
-                  events, impact_loss, rhs_calls)
+def initial_state(dct: DCT, first_gear: str = "1", vehicle_speed: float = 0.0) -> np.ndarray:
+    """First gear engaged (its sleeve at the end stop), both clutches open, the engine at idle, the
+    vehicle at rest (§3.5: "starts with the first gear engaged and both clutches open"); every
+    clearance on its drive flank, as the drag torques leave a gearbox at rest (no start-up rattle).
+    With a ``vehicle_speed`` (m/s) the driveline turns with it through the engaged gear, and the
+    engine, drum and the engaged side's disc turn with its primary shaft (a locked clutch).
+    Sets the synchroniser of the first gear engaged in ``dct.net.z0``."""
+    net, p = dct.net, dct.params
+    lay = p.layout
+    nq = net.nq
+    y = np.zeros(net.n)
+    w = np.zeros(nq)
+    w[E] = w[D] = p.idle_speed
+    g = GEARS.index(first_gear)
+    if vehicle_speed:
+        w[WHEEL] = w[DIFF] = vehicle_speed / p.wheel_radius
+        for shaft, r in zip((SS, SI), lay.r_fd_pinion):
+            w[shaft] = w[DIFF] * lay.r_crown / r
+        w[G0 + g] = w[lay.secondary[g]]
+        prim = lay.primary[g]
+        w[prim] = w[G0 + g] * lay.direction[g] * lay.r_wheel[g] / lay.r_pinion[g]
+        other = P2 if prim == P1 else P1
+        w[other] = 0.0
+        for i in range(8):
+            if i != g:
+                w[G0 + i] = w[lay.primary[i]] * lay.r_pinion[i] / (lay.direction[i] * lay.r_wheel[i])
+        disc = K1 if prim == P1 else K2
+        w[disc] = w[prim]
+        w[E] = w[D] = w[prim]
+        w[VEHICLE] = vehicle_speed
+    th = np.zeros(nq)
+    th[P1] = th[K1] - p.spline_clearance
+    th[P2] = th[K2] - p.spline_clearance
+    for i in range(8):
+        th[G0 + i] = (lay.r_pinion[i] * th[lay.primary[i]] - p.mesh_backlash) / (lay.direction[i] * lay.r_wheel[i])
+    s, side = int(lay.sync[g]), int(lay.side[g])
+    unit = dct.syncs[s]
+    hub = unit.hub
+    th[hub] = th[G0 + g] - p.sync.dog_half
+    other = SI if hub == SS else SS
+    r_fd = dict(zip((SS, SI), lay.r_fd_pinion))
+    th[DIFF] = (r_fd[hub] * th[hub] - p.fd_backlash) / lay.r_crown
+    th[other] = (lay.r_crown * th[DIFF] - p.fd_backlash) / r_fd[other]
+    th[WHEEL] = th[DIFF]
+    th[SLEEVE0 + s] = side * p.sync.x_end
+    y[:nq] = th
+    y[nq:2 * nq] = w
+    net.z0[unit.zo:unit.zo + C.NZ_SYNC] = sync_z(C.DOG, side, gap=0.0, engaged=True, x_base=p.sync.x_end)
+    return y

@@ -154,16 +154,37 @@ class ShiftPlan:
         raise InputError("manoeuvre.gear", f"gear '{gear}' is not in the shift plan")
 
 
+@dataclass
+class Manoeuvre:
+    """A generated manoeuvre: the input time histories (the clutch channels hold the open-loop ramps),
+    the gear sequence they command, the cross-shifts (time, from gear, to gear) for the clutch
+    control, and the drive torque of the pedal (N m)."""
+
+    inputs: ManoeuvreInputs
+    sequence: list[str]
+    shifts: list[tuple[float, str, str]]
+    T_drive: float
+
+
+def clutch_of(gear: str) -> int:
+    """0 (K1) for the odd gears and reverse on PS1, 1 (K2) for the even gears (§3.2)."""
+    return 0 if gear in ("1", "3", "5", "7", "R") else 1
+
+
 def thesis_manoeuvre(*, pedal: float = 0.2, engine_torque_max: float = 250.0, stroke_mm: float = 9.5,
-                     clutch_margin: float = 1.6, shift_times: tuple[float, ...] = (4.0, 8.0, 12.0, 19.0, 22.0, 25.0),
+                     clutch_margin: float = 1.6, shift_times: tuple[float, ...] = (4.0, 8.0, 12.0, 18.5, 20.7, 22.7),
                      brake_start: float = 16.0, brake_bar: float = 12.0, t_end: float = 28.0, dt: float = 1e-3,
-                     cross_shift: float = 0.3, plan: ShiftPlan = ShiftPlan()) -> tuple[ManoeuvreInputs, list[str]]:
+                     cross_shift: float = 0.3, t_launch: float = 0.5, plan: ShiftPlan = ShiftPlan()) -> Manoeuvre:
     """The manoeuvre of §3.5: first gear engaged and both clutches open, a K1 launch, clutch-to-clutch
     cross-shifts 1->2->3->4 with the next gear pre-selected on the idle primary shaft, then braking
-    with downshifts 4->3->2->1. The engine torque is ``pedal`` x ``engine_torque_max`` while driving
-    and a drag torque (-5 % of the maximum) from ``brake_start``; the on-coming clutch capacity ramps
-    to ``clutch_margin`` x the engine torque over ``cross_shift`` s while the off-going one ramps down.
-    Returns the inputs and the gear sequence they command."""
+    with downshifts 4->3->2->1 (timed for the default 8 bar so that the engine stays near idle or above
+    until the car is slow). The engine torque is ``pedal`` x ``engine_torque_max`` while driving
+    from ``t_launch`` (reached over 0.3 s; idle before) and a drag torque (-5 % of the maximum) from
+    ``brake_start``. For open-loop use the clutch channels
+    carry time ramps (the on-coming capacity to ``clutch_margin`` x the engine torque over
+    ``cross_shift`` s while the off-going one ramps down); the closed-loop clutch control
+    (:mod:`drivetrain.dct.control`) replaces them. The off-going gear is disengaged
+    ``cross_shift + 0.2`` s after the shift starts, the next one pre-selected 1 s before."""
     if not 0 < pedal <= 1:
         raise InputError("manoeuvre.pedal", f"must be in (0, 1], got {pedal}")
     if len(shift_times) != 6 or np.any(np.diff(shift_times) <= cross_shift + 0.6):
@@ -171,8 +192,8 @@ def thesis_manoeuvre(*, pedal: float = 0.2, engine_torque_max: float = 250.0, st
     t = np.arange(0.0, t_end + dt / 2, dt)
     sequence = ["1", "2", "3", "4", "3", "2", "1"]
     T_drive = pedal * engine_torque_max
-    eng = np.where(t < brake_start, T_drive, -0.05 * engine_torque_max)
-    eng = np.where(t < 0.3, T_drive * t / 0.3, eng)                     # pedal pressed in 0.3 s
+    # the driver presses the pedal over 0.3 s when the launch starts (t_launch); idle before
+    eng = np.where(t < brake_start, T_drive * np.clip((t - t_launch) / 0.3, 0.0, 1.0), -0.05 * engine_torque_max)
     cap = clutch_margin * max(T_drive, 0.05 * engine_torque_max)
     k = [np.zeros_like(t), np.zeros_like(t)]                            # K1, K2 capacities
     forks = {i: np.zeros_like(t) for i in (1, 2, 3, 4)}
@@ -180,14 +201,11 @@ def thesis_manoeuvre(*, pedal: float = 0.2, engine_torque_max: float = 250.0, st
     def ramp(t0, t1):
         return np.clip((t - t0) / (t1 - t0), 0.0, 1.0)
 
-    def clutch_of(g):
-        return 0 if g in ("1", "3", "5", "7") else 1
-
-    # launch on K1 over 1.5 s from t = 0.5 s
-    k[0] += cap * ramp(0.5, 2.0)
+    # launch on K1 over 1.5 s from t_launch (open loop)
+    k[0] += cap * ramp(t_launch, t_launch + 1.5)
     fork, side = plan.of("1")
     forks[fork] += side * stroke_mm                                     # first gear engaged at t = 0
-    engaged_until = {}
+    shifts = []
     preselect_lead = 1.0
     times = [0.0] + list(shift_times)
     for i in range(1, len(sequence)):
@@ -201,9 +219,10 @@ def thesis_manoeuvre(*, pedal: float = 0.2, engine_torque_max: float = 250.0, st
         # disengage the off-going gear after the cross-shift
         f_from, s_from = plan.of(g_from)
         forks[f_from] -= s_from * stroke_mm * ramp(ts + cross_shift + 0.2, ts + cross_shift + 0.35)
-        engaged_until[g_from] = ts
+        if ts < t_end:
+            shifts.append((float(ts), g_from, g_to))
     k = [np.maximum(v, 0.0) for v in k]
     brake = brake_bar * 1e5 * ramp(brake_start, brake_start + 0.5)
     values = {"engine_torque": eng, "clutch1_torque": k[0], "clutch2_torque": k[1],
               "brake_pressure": brake, **{f"actuator{i}": forks[i] * 1e-3 for i in forks}}
-    return ManoeuvreInputs(t, values), sequence
+    return Manoeuvre(ManoeuvreInputs(t, values), sequence, shifts, float(T_drive))

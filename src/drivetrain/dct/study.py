@@ -1,12 +1,16 @@
 """The ``dct`` study: a sequence of gearshifts of a 7-speed dry DCT in a mid-size sedan (thesis §3.5).
 
-run_dct(config) -> xarray.Dataset (shaft speeds, gear engaged, clutch slips, sleeve positions and
-synchroniser phases, backlash indices, mesh torques, bearing forces, vehicle speed, energy account);
-summary_dct(ds) -> the headline numbers. Every default below is the value of examples/dct_sedan.toml,
-where each one carries its source or rationale.
+run_dct(config, runner) -> xarray.Dataset with a ``variant`` dimension (one per entry of the
+``[batch]`` table, "nominal" without one): shaft speeds, gear engaged, clutch slips, torques and
+capacities, sleeve positions and synchroniser phases, backlash indices, mesh torques, synchroniser
+axial forces, cone and dog torques, bearing forces, vehicle speed, the energy account, events; the
+layout as variables indexed by ``gear``. summary_dct(ds) -> the headline numbers. Every default
+below is the value of examples/dct_sedan.toml, where each one carries its source or rationale.
 """
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -14,16 +18,22 @@ from typing import Literal
 
 import numpy as np
 import xarray as xr
-from pydantic import Field, model_validator
+from pydantic import Field, create_model, field_validator, model_validator
 
 from .. import results
-from ..config import StrictModel
+from ..config import ConfigPath, StrictModel
 from ..errors import InputError
+from ..runner import Runner, default_runner
 from . import bearings as brg
-from .driveline import (BODY_NAMES, D, DIFF, DOG, END, G0, GEARS, K1, K2, NB, P1, P2, SI, SS, SYNC_MODES, WHEEL, DCTModel,
-                        Layout, Params, SyncState, simulate)
-from .inputs import ManoeuvreInputs, read_inputs, thesis_manoeuvre
+from . import components as C
+from .control import ControlParams, plan_shifts
+from .driveline import (BODY_NAMES, D, DIFF, E, G0, GEARS, K1, K2, NB, P1, P2, SI, SLEEVE0, SS, VEHICLE, WHEEL, Layout,
+                        Params, build, initial_state)
+from .inputs import clutch_of, read_inputs, thesis_manoeuvre
+from .network import ACC_NAMES, INPUT_ACCS, outputs_over_time, simulate, warm_up
 from .synchroniser import SynchroniserParams
+
+SAMPLE_MS_MIN = 1.0 / 25.6     # 25.6 kHz
 
 
 class GearConfig(StrictModel):
@@ -33,7 +43,6 @@ class GearConfig(StrictModel):
     shaft: Literal["SS", "SI"]
     sync: int = Field(ge=1, le=4, description="synchroniser (fork) 1..4")
     side: Literal[1, -1]
-    inertia: float = Field(0.001, gt=0, description="idle gear, kg m^2")
     x_mm: float = Field(ge=0, description="axial position on both shafts from their left bearings")
 
 
@@ -83,6 +92,9 @@ class LayoutConfig(StrictModel):
         if np.any(np.diff(fwd) >= 0):
             raise InputError("gears", "overall ratios must fall from 1st to 7th gear, got "
                              + ", ".join(f"{r:.3f}" for r in fwd))
+        for k in ("PS", "SS", "SI", "D"):
+            if k not in self.spans_mm or not self.spans_mm[k] > 0:
+                raise InputError(f"spans_mm.{k}", "every shaft (PS, SS, SI, D) needs a bearing span > 0 mm")
         return self
 
     def final_drive(self, shaft: str) -> float:
@@ -101,6 +113,14 @@ class InertiaConfig(StrictModel):
     disc_K2: float = Field(0.005, gt=0)
     PS1: float = Field(0.0023, gt=0)
     PS2: float = Field(0.0009, gt=0)
+    gear_1: float = Field(0.001, gt=0, description="idle gears with their blocker rings, kg m^2")
+    gear_2: float = Field(0.001, gt=0)
+    gear_3: float = Field(0.001, gt=0)
+    gear_4: float = Field(0.001, gt=0)
+    gear_5: float = Field(0.001, gt=0)
+    gear_6: float = Field(0.001, gt=0)
+    gear_7: float = Field(0.001, gt=0)
+    gear_R: float = Field(0.001, gt=0)
     SS: float = Field(0.004, gt=0)
     SI: float = Field(0.004, gt=0)
     differential: float = Field(0.02, gt=0)
@@ -165,27 +185,125 @@ class BrakeConfig(StrictModel):
 class EngineConfig(StrictModel):
     idle_rpm: float = Field(800.0, gt=0)
     idle_gain: float = Field(5.0, ge=0, description="N m s/rad, idle governor")
+    idle_torque_max: float = Field(20.0, ge=0, description="N m, idle governor limit")
     torque_max: float = Field(250.0, gt=0, description="N m, for the generated manoeuvre")
 
 
+class _SynchroniserBase(StrictModel):
+    def params(self) -> SynchroniserParams:
+        try:
+            return SynchroniserParams(**self.model_dump())
+        except InputError as exc:
+            raise InputError(exc.field.removeprefix("synchroniser."), exc.message) from None
+
+    @model_validator(mode="after")
+    def _check(self):
+        self.params()              # the checks of SynchroniserParams run when the config is loaded
+        return self
+
+
+def _synchroniser_model():
+    """Pydantic model of SynchroniserParams (the same fields and defaults)."""
+    types = {"float": float, "int": int}
+    fields = {f.name: (types[f.type], Field(f.default)) for f in dataclasses.fields(SynchroniserParams)}
+    return create_model("SynchroniserConfig", __base__=_SynchroniserBase, **fields)
+
+
+SynchroniserConfig = _synchroniser_model()
+
+
+class ControlConfig(StrictModel):
+    """Clutch control of the generated manoeuvre (drivetrain.dct.control; targets in its docstring)."""
+
+    mode: Literal["closed_loop", "open_loop"] = "closed_loop"
+    launch_rpm: float = Field(1300.0, gt=0, le=8000)
+    kp: float = Field(6.0, ge=0, description="N m s/rad")
+    ki: float = Field(30.0, gt=0, description="N m/rad")
+    anti_windup_s: float = Field(0.1, gt=0)
+    torque_phase_s: float = Field(0.25, gt=0, le=2)
+    inertia_phase_s: float = Field(0.35, gt=0, le=3)
+    lock_slip_rad_s: float = Field(2.0, gt=0)
+    lock_ramp_s: float = Field(0.2, gt=0)
+    margin: float = Field(0.6, ge=0, le=5)
+    capacity_max_Nm: float = Field(400.0, gt=0)
+    launch_time_s: float = Field(0.5, ge=0, le=60, description="the driver presses the pedal, K1 starts to close")
+    stall_rpm: float = Field(650.0, ge=0, le=5000, description="a holding clutch opens below this engine speed")
+
+    def params(self) -> ControlParams:
+        return ControlParams(launch_rpm=self.launch_rpm, kp=self.kp, ki=self.ki, anti_windup_s=self.anti_windup_s,
+                             torque_phase_s=self.torque_phase_s, inertia_phase_s=self.inertia_phase_s,
+                             lock_slip_rad_s=self.lock_slip_rad_s, lock_ramp_s=self.lock_ramp_s, margin=self.margin,
+                             capacity_max=self.capacity_max_Nm, launch_time=self.launch_time_s,
+                             stall_rpm=self.stall_rpm)
+
+
 class ManoeuvreConfig(StrictModel):
-    inputs: str | None = Field(None, description="CSV/TDMS time histories; none: the §3.5 run is generated")
+    inputs: ConfigPath | None = Field(None, description="CSV/TDMS time histories; none: the §3.5 run is generated")
     pedal: float = Field(0.2, gt=0, le=1)
-    brake_bar: float = Field(8.0, ge=0)
-    t_end: float = Field(28.0, gt=0, description="s")
+    brake_bar: float = Field(8.0, ge=0, le=200)
+    t_end: float = Field(28.0, gt=0, le=3600, description="s")
 
 
 class SolverConfig(StrictModel):
-    rtol: float = Field(1e-4, gt=0, lt=1e-2)
-    max_step_ms: float = Field(2.0, gt=0)
-    clutch_w_tol: float = Field(0.05, gt=0, description="rad/s, friction regularisation of clutches and bearings")
-    cone_w_tol: float = Field(0.05, gt=0)
-    sample_ms: float = Field(2.0, gt=0)
+    kernel: Literal["compiled", "reference"] = Field("compiled", description="numba kernels + compiled BDF, "
+                                                      "or the NumPy network + SciPy's BDF")
+    rtol: float = Field(1e-4, gt=1e-10, lt=1e-2)
+    max_step_ms: float = Field(2.0, gt=0, le=100)
+    clutch_w_tol: float = Field(0.05, gt=0, le=10, description="rad/s, friction regularisation of clutches and bearings")
+    sample_ms: float = Field(2.0, ge=SAMPLE_MS_MIN * (1 - 1e-12), le=1000, description="output step (ms), "
+                             "down to 1/25.6 ms; inside output.windows when they are given")
+    max_steps: int = Field(5_000_000, ge=1000, le=10 ** 9)
+
+
+class OutputConfig(StrictModel):
+    windows: list[tuple[float, float]] = Field(default_factory=list, max_length=100,
+                                               description="[[t0, t1], ...] s: sample at solver.sample_ms only here")
+    outside_sample_ms: float = Field(2.0, gt=0, le=1000, description="output step outside the windows")
+
+    @field_validator("windows")
+    @classmethod
+    def _windows(cls, w):
+        for i, (a, b) in enumerate(w):
+            if not (math.isfinite(a) and math.isfinite(b) and 0 <= a < b):
+                raise ValueError(f"window {i} must be [t0, t1] with 0 <= t0 < t1, got [{a}, {b}]")
+        return sorted(w)
+
+
+class VariantConfig(StrictModel):
+    name: str = Field(min_length=1, max_length=80)
+    scale: dict[str, float] = Field(default_factory=dict, description="dotted config path -> factor")
+    set: dict[str, float] = Field(default_factory=dict, description="dotted config path -> value")
+
+
+class BatchConfig(StrictModel):
+    """Named parameter variants run as one batch: ``parameter`` scaled by each of ``scale_percent``
+    (e.g. inertia.gear_2 by -7, -3.5, 0, 3.5, 7 %), and/or explicit ``variants``."""
+
+    parameter: str | None = None
+    scale_percent: list[float] = Field(default_factory=list, max_length=200)
+    variants: list[VariantConfig] = Field(default_factory=list, max_length=200)
+
+    @model_validator(mode="after")
+    def _check(self):
+        if (self.parameter is None) != (not self.scale_percent):
+            raise InputError("parameter", "give parameter and scale_percent together")
+        for p in self.scale_percent:
+            if not (math.isfinite(p) and -95 <= p <= 1000):
+                raise InputError("scale_percent", f"each scale must lie in [-95, 1000] %, got {p}")
+        return self
+
+    def expand(self) -> list[VariantConfig]:
+        out = []
+        if self.parameter is not None:
+            for pc in self.scale_percent:
+                name = "nominal" if pc == 0 else f"{self.parameter} {pc:+g} %"
+                out.append(VariantConfig(name=name, scale={self.parameter: 1.0 + pc / 100.0}))
+        return out + list(self.variants)
 
 
 class DCTStudy(StrictModel):
     study: Literal["dct"] = "dct"
-    title: str = ""
+    title: str = Field("", max_length=300)
     layout: LayoutConfig
     inertia: InertiaConfig = InertiaConfig()
     stiffness: StiffnessConfig = StiffnessConfig()
@@ -194,9 +312,66 @@ class DCTStudy(StrictModel):
     tyre: TyreConfig = TyreConfig()
     brakes: BrakeConfig = BrakeConfig()
     engine: EngineConfig = EngineConfig()
-    synchroniser: dict = Field(default_factory=dict, description="fields of SynchroniserParams")
+    synchroniser: SynchroniserConfig = SynchroniserConfig()
+    control: ControlConfig = ControlConfig()
     manoeuvre: ManoeuvreConfig = ManoeuvreConfig()
     solver: SolverConfig = SolverConfig()
+    output: OutputConfig = OutputConfig()
+    batch: BatchConfig | None = None
+
+    @model_validator(mode="after")
+    def _variants(self):
+        for w in self.output.windows:
+            if w[0] >= self.manoeuvre.t_end:
+                raise InputError("output.windows", f"window [{w[0]}, {w[1]}] starts after the end of the run "
+                                 f"({self.manoeuvre.t_end} s)")
+        if self.batch is not None:
+            self.variants()            # every variant must validate now, not half-way through a batch
+        return self
+
+    def variants(self) -> list[tuple[str, "DCTStudy"]]:
+        """(name, config) of every batch variant; [("nominal", self)] without a batch."""
+        if self.batch is None:
+            return [("nominal", self)]
+        base = self.model_dump(mode="python", exclude={"batch"})
+        out, names = [], set()
+        for i, v in enumerate(self.batch.expand()):
+            if v.name in names:
+                raise InputError(f"batch.variants[{i}].name", f"'{v.name}' is used twice")
+            names.add(v.name)
+            d = copy.deepcopy(base)
+            for path, factor in v.scale.items():
+                _apply(d, path, lambda x, f=factor: x * f, f"batch.variants[{i}].scale")
+            for path, value in v.set.items():
+                _apply(d, path, lambda x, val=value: val, f"batch.variants[{i}].set")
+            try:
+                cfg = DCTStudy.model_validate(d)
+            except Exception as exc:   # pydantic ValidationError or InputError: name the variant
+                from pydantic import ValidationError
+
+                from ..config import format_validation_error
+
+                err = format_validation_error(exc) if isinstance(exc, ValidationError) else exc
+                raise InputError(f"batch.variants[{i}] ({v.name}): {getattr(err, 'field', '')}",
+                                 getattr(err, "message", str(err))) from None
+            out.append((v.name, cfg))
+        if not out:
+            raise InputError("batch", "defines no variant")
+        return out
+
+
+def _apply(d: dict, path: str, fn, field: str) -> None:
+    """Change the number at a dotted path of a config dict (inertia.gear_2, layout.gears.2.x_mm)."""
+    keys = path.split(".")
+    node = d
+    for k in keys[:-1]:
+        if not isinstance(node, dict) or k not in node:
+            raise InputError(field, f"'{path}' is not a config value (no '{k}')")
+        node = node[k]
+    k = keys[-1]
+    if not isinstance(node, dict) or k not in node or isinstance(node[k], bool) or not isinstance(node[k], (int, float)):
+        raise InputError(field, f"'{path}' is not a numeric config value")
+    node[k] = fn(node[k])
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -204,7 +379,7 @@ def build_layout(L: LayoutConfig) -> Layout:
     gs = [L.gears[g] for g in GEARS]
     return Layout(
         r_pinion=np.array([g.r_pinion_mm for g in gs]) * 1e-3, r_wheel=np.array([g.r_wheel_mm for g in gs]) * 1e-3,
-        primary=np.array([P1 if name in "1357" else P2 for name in GEARS[:7]] + [P1]),
+        primary=np.array([P1 if clutch_of(name) == 0 else P2 for name in GEARS]),
         secondary=np.array([SS if g.shaft == "SS" else SI for g in gs]),
         sync=np.array([g.sync - 1 for g in gs]), side=np.array([g.side for g in gs]),
         direction=np.array([1.0] * 7 + [-1.0]),
@@ -213,13 +388,9 @@ def build_layout(L: LayoutConfig) -> Layout:
 
 def build_params(cfg: DCTStudy) -> Params:
     I, S, V, T = cfg.inertia, cfg.stiffness, cfg.vehicle, cfg.tyre
-    try:
-        sp = SynchroniserParams(**cfg.synchroniser)
-    except TypeError as exc:
-        raise InputError("synchroniser", str(exc).replace("__init__() ", "")) from None
     J = np.zeros(NB)
     J[:6] = [I.engine, I.drum, I.disc_K1, I.disc_K2, I.PS1, I.PS2]
-    J[G0:G0 + 8] = [cfg.layout.gears[g].inertia for g in GEARS]
+    J[G0:G0 + 8] = [getattr(I, f"gear_{g}") for g in GEARS]
     J[SS], J[SI], J[DIFF], J[WHEEL] = I.SS, I.SI, I.differential, I.wheels
     loss = np.zeros(NB)
     loss[[P1, P2, SS, SI, DIFF]] = cfg.losses.bearing_torque
@@ -229,6 +400,9 @@ def build_params(cfg: DCTStudy) -> Params:
     D2 = mu * Fz
     BCD = 2 * 1000.0 * (T.BCD[0] * fz + T.BCD[1] * fz ** 2) * math.exp(-T.BCD[2] * fz)
     E_ = T.E[0] + T.E[1] * fz + T.E[2] * fz ** 2
+    if not (D2 > 0 and BCD > 0):
+        raise InputError("tyre", f"the Pacejka coefficients give a non-positive peak force or slip stiffness "
+                         f"at the wheel load ({D2:.4g} N, {BCD:.4g} N)")
     B = cfg.brakes
     return Params(
         J=J, layout=build_layout(cfg.layout), dmf_k0=math.degrees(S.dmf_Nm_per_deg), dmf_k_speed=S.dmf_speed_stiffening,
@@ -236,14 +410,15 @@ def build_params(cfg: DCTStudy) -> Params:
         spline_clearance=math.radians(S.spline_clearance_deg) / 2, mesh_k=S.mesh, mesh_c=S.mesh_damping,
         mesh_backlash=S.mesh_backlash_mm * 1e-3 / 2, fd_k=S.final_drive, fd_c=S.final_drive_damping,
         fd_backlash=S.final_drive_backlash_mm * 1e-3 / 2, hs_k=S.half_shafts, hs_c=S.half_shaft_damping,
-        bearing_loss=loss, gear_drag=cfg.losses.gear_drag, gear_drag_torque=cfg.losses.gear_drag_torque, sync=sp, dog_k=S.dog, dog_c=S.dog_damping,
-        cone_stick_w_tol=cfg.solver.cone_w_tol, mass=V.mass, wheel_radius=V.wheel_radius, Fz_driven=Fz,
-        tyre_B=BCD / (T.C * D2), tyre_C=T.C, tyre_D=D2, tyre_E=E_, relaxation_length=T.relaxation_length,
+        bearing_loss=loss, gear_drag=cfg.losses.gear_drag, gear_drag_torque=cfg.losses.gear_drag_torque,
+        sync=cfg.synchroniser.params(), dog_k=S.dog, dog_c=S.dog_damping, mass=V.mass, wheel_radius=V.wheel_radius,
+        Fz_driven=Fz, tyre_B=BCD / (T.C * D2), tyre_C=T.C, tyre_D=D2, tyre_E=E_, relaxation_length=T.relaxation_length,
         rolling_resistance=V.rolling_resistance, rho_air=V.rho_air, frontal_area=V.frontal_area, cx=V.cx,
         viscous=V.viscous, slope_percent=V.slope_percent, brake_gain=B.gain,
         brake_k_front=2 * B.mu * B.surfaces * B.piston_area_front_m2 * B.radius_front,
         brake_k_rear=2 * B.mu * B.surfaces * B.piston_area_rear_m2 * B.radius_rear, brake_w_tol=cfg.solver.clutch_w_tol,
-        idle_speed=cfg.engine.idle_rpm * math.pi / 30, idle_gain=cfg.engine.idle_gain)
+        idle_speed=cfg.engine.idle_rpm * math.pi / 30, idle_gain=cfg.engine.idle_gain,
+        idle_torque_max=cfg.engine.idle_torque_max, control=cfg.control.params())
 
 
 def bearing_geometry(L: LayoutConfig) -> brg.GearboxGeometry:
@@ -277,177 +452,269 @@ def bearing_geometry(L: LayoutConfig) -> brg.GearboxGeometry:
                                centre_tolerance=5e-4)
 
 
-def initial_state(model: DCTModel, first_gear: str = "1", vehicle_speed: float = 0.0) -> np.ndarray:
-    """First gear engaged (its sleeve at the end stop), both clutches open, the engine at idle, the
-    vehicle at rest (§3.5: "starts with the first gear engaged and both clutches open"). With a
-    ``vehicle_speed`` (m/s) the driveline turns with it through the engaged gear, and the engine, drum
-    and the engaged side's disc turn with its primary shaft (a locked clutch)."""
-    p = model.p
-    y = np.zeros(model.n)
-    y[NB + 0] = y[NB + D] = p.idle_speed
-    if vehicle_speed:
-        lay = p.layout
-        g = GEARS.index(first_gear)
-        w = np.zeros(NB)
-        w[WHEEL] = w[DIFF] = vehicle_speed / p.wheel_radius
-        for shaft, r in zip((SS, SI), lay.r_fd_pinion):
-            w[shaft] = w[DIFF] * lay.r_crown / r
-        w[G0 + g] = w[lay.secondary[g]]
-        prim = lay.primary[g]
-        w[prim] = w[G0 + g] * lay.direction[g] * lay.r_wheel[g] / lay.r_pinion[g]
-        for i in range(8):
-            if i != g:
-                w[G0 + i] = w[lay.primary[i]] * lay.r_pinion[i] / (lay.direction[i] * lay.r_wheel[i])
-        disc = K1 if prim == P1 else K2
-        w[disc] = w[prim]
-        w[0] = w[D] = w[prim]
-        y[NB:2 * NB] = w
-        y[2 * NB + 8] = vehicle_speed
-    g = GEARS.index(first_gear)
-    s, side = int(p.layout.sync[g]), int(p.layout.side[g])
-    # every clearance on its drive flank, as the drag torques leave a gearbox at rest (no start-up rattle)
-    lay = p.layout
-    th = np.zeros(NB)
-    th[P1] = th[K1] - p.spline_clearance
-    th[P2] = th[K2] - p.spline_clearance
-    for i in range(8):
-        th[G0 + i] = (lay.r_pinion[i] * th[lay.primary[i]] - p.mesh_backlash) / (lay.direction[i] * lay.r_wheel[i])
-    hub = model.hub[s]
-    th[hub] = th[G0 + g] - model.dog_half
-    other = SI if hub == SS else SS
-    r_fd = dict(zip((SS, SI), lay.r_fd_pinion))
-    th[DIFF] = (r_fd[hub] * th[hub] - p.fd_backlash) / lay.r_crown
-    th[other] = (lay.r_crown * th[DIFF] - p.fd_backlash) / r_fd[other]
-    th[WHEEL] = th[DIFF]
-    y[:NB] = th
-    model.syncs[s] = SyncState(mode=END, side=side, gap_centre=0.0)
-    y[2 * NB + s] = side * p.sync.x_end
-    return y
+def sample_grid(t_end: float, sample_ms: float, windows: list[tuple[float, float]], outside_ms: float):
+    """Output times: every sample_ms, or sample_ms inside the windows and outside_ms elsewhere; and
+    the window index of each sample (-1 outside)."""
+    def grid(a, b, dt):
+        k = np.arange(math.ceil(a / dt - 1e-9), math.floor(b / dt + 1e-9) + 1)
+        return k * dt
+
+    dt = sample_ms * 1e-3
+    if not windows:
+        t = grid(0.0, t_end, dt)
+        return t, np.full(t.size, -1, np.int16)
+    parts, idx = [], []
+    outside = grid(0.0, t_end, outside_ms * 1e-3)
+    keep = np.ones(outside.size, bool)
+    for i, (a, b) in enumerate(windows):
+        b = min(b, t_end)
+        w = grid(a, b, dt)
+        parts.append(w)
+        idx.append(np.full(w.size, i, np.int16))
+        keep &= ~((outside >= a) & (outside <= b))
+    parts.append(outside[keep])
+    idx.append(np.full(int(keep.sum()), -1, np.int16))
+    t = np.concatenate(parts)
+    k = np.concatenate(idx)
+    order = np.argsort(t, kind="stable")
+    t, k = t[order], k[order]
+    uniq = np.concatenate(([True], np.diff(t) > 1e-12))
+    return t[uniq], k[uniq]
 
 
-def run_dct(cfg: DCTStudy, runner=None) -> xr.Dataset:
-    progress = runner.progress if runner is not None else True
-    p = build_params(cfg)
-    geo = bearing_geometry(cfg.layout)
+def manoeuvre_of(cfg: DCTStudy, p: Params):
+    """Inputs and, for the generated run under closed-loop control, the clutch plan."""
     m = cfg.manoeuvre
     if m.inputs:
-        inputs = read_inputs(Path(m.inputs))
-        commanded = None
-    else:
-        inputs, commanded = thesis_manoeuvre(pedal=m.pedal, engine_torque_max=cfg.engine.torque_max,
-                                             stroke_mm=(p.sync.x_end + 0.4e-3) * 1e3, brake_bar=m.brake_bar, t_end=m.t_end)
-    t_end = min(m.t_end, float(inputs.t[-1]))
-    model = DCTModel(p, inputs)
-    y0 = initial_state(model)
-    t0 = time.perf_counter()
-    res = simulate(model, y0, t_end, rtol=cfg.solver.rtol, max_step=cfg.solver.max_step_ms * 1e-3,
-                   sample_dt=cfg.solver.sample_ms * 1e-3, progress=progress)
-    wall = time.perf_counter() - t0
-    return to_dataset(cfg, model, res, geo, inputs, wall, commanded)
+        return read_inputs(Path(m.inputs)), None, None, None
+    man = thesis_manoeuvre(pedal=m.pedal, engine_torque_max=cfg.engine.torque_max,
+                           stroke_mm=(p.sync.x_end + 0.4e-3) * 1e3, brake_bar=m.brake_bar, t_end=m.t_end,
+                           t_launch=p.control.launch_time)
+    if cfg.control.mode == "open_loop":
+        return man.inputs, None, None, man.sequence
+    eng = man.inputs.values["engine_torque"]
+    actions, c_lock = plan_shifts(man.shifts, {g: clutch_of(g) for g in GEARS},
+                                  lambda t: float(np.interp(t, man.inputs.t, eng)),
+                                  max(man.T_drive, 0.05 * cfg.engine.torque_max), p.control)
+    return man.inputs, actions, c_lock, man.sequence
 
 
-def engaged_gear(model: DCTModel, res) -> np.ndarray:
-    """The gear that carries the drive at each sample: engaged in its synchroniser (dogs/end stop) and
-    on the clutch that transmits the larger torque; '' when none."""
-    lay = model.p.layout
-    u = np.array([model.u(t)[0] for t in res.t])
-    k1, k2 = u[:, 1], u[:, 2]
-    out = np.full(res.t.size, "", dtype=object)
-    for g, name in enumerate(GEARS):
-        s, side = int(lay.sync[g]), int(lay.side[g])
-        on = (res.sync_side[s] == side) & ((res.sync_mode[s] == END) | (res.sync_mode[s] == DOG))
-        odd = lay.primary[g] == P1
-        carries = (k1 > k2) if odd else (k2 > k1)
-        out[on & carries & (np.maximum(k1, k2) > 0)] = name
-    return out.astype(str)
+def run_variant(task: dict) -> dict:
+    """One manoeuvre of one configuration, sampled and post-processed (a task of the batch)."""
+    cfg: DCTStudy = task["cfg"]
+    p = build_params(cfg)
+    inputs, actions, c_lock, commanded = manoeuvre_of(cfg, p)
+    t_end = min(cfg.manoeuvre.t_end, float(inputs.t[-1]))
+    dct = build(p, inputs, actions, c_lock)
+    dct.compiled = cfg.solver.kernel == "compiled"
+    y0 = initial_state(dct)
+    ts, win = sample_grid(t_end, cfg.solver.sample_ms, cfg.output.windows, cfg.output.outside_sample_ms)
+    bar = task.get("bar")
+    run = simulate(dct.net, y0, t_end, ts, dct.on_event, rtol=cfg.solver.rtol, max_step=cfg.solver.max_step_ms * 1e-3,
+                   kernel=cfg.solver.kernel, progress=bar, max_steps=cfg.solver.max_steps)
+    t_post = time.perf_counter()
+    out = outputs(cfg, dct, run)
+    out.update(window=win, commanded=commanded or [], post_wall_s=time.perf_counter() - t_post)
+    return out
 
 
-def to_dataset(cfg, model: DCTModel, res, geo, inputs: ManoeuvreInputs, wall: float, commanded) -> xr.Dataset:
-    p = model.p
-    t = res.t
-    Y = res.y
-    th, w = Y[:NB], Y[NB:2 * NB]
-    ds = xr.Dataset(coords={"time": ("time", t, {"units": "s"}), "body": ("body", list(BODY_NAMES)),
-                            "sync": ("sync", [1, 2, 3, 4], {"units": "1"}), "gear": ("gear", list(GEARS))})
-    ds["speed"] = (("body", "time"), w, {"units": "rad/s", "long_name": "body speeds (secondary side in its drive sense)"})
-    ds["vehicle_speed"] = (("time",), Y[2 * NB + 8], {"units": "m/s"})
-    ds["sleeve_position"] = (("sync", "time"), Y[2 * NB:2 * NB + 4] * 1e3, {"units": "mm"})
-    ds["sync_phase"] = (("sync", "time"), res.sync_mode.astype(np.int8),
-                        {"units": "1", "long_name": "0 " + ", ".join(f"{i} {n}" for i, n in enumerate(SYNC_MODES))})
-    ds["sync_side"] = (("sync", "time"), res.sync_side.astype(np.int8), {"units": "1"})
-    half = model.dog_half
-    idx = np.zeros((4, t.size))
-    for s in range(4):
-        for side in (-1, 1):
-            g = p.layout.gear_on(s, side)
-            if g < 0:
-                continue
-            on = (res.sync_side[s] == side) & ((res.sync_mode[s] == END) | (res.sync_mode[s] == DOG))
-            rel = th[G0 + g] - th[model.hub[s]] - res.sync_gap[s]
-            idx[s] = np.where(on, rel / half, idx[s])
-    ds["backlash_index"] = (("sync", "time"), idx, {"units": "1", "long_name": "dog position in the backlash: -1..1 across the play, beyond: contact deflection (Fig. 3.13)"})
-    ds["clutch_slip"] = (("clutch", "time"), np.stack([w[D] - w[K1], w[D] - w[K2]]), {"units": "rad/s"})
-    ds = ds.assign_coords(clutch=("clutch", ["K1", "K2"]))
-    # mesh torques on the idle gears and crown from the mesh forces
-    Fm = np.empty((10, t.size))
-    extra = {k: np.empty(t.size) for k in ("T_k1", "T_k2", "T_hs", "Fx", "Te")}
-    for i in range(t.size):
-        _, det = model.rhs(t[i], Y[:, i], detail=True)
-        Fm[:, i] = det["Fm"]
-        for k in extra:
-            extra[k][i] = det[k]
-    T_gear = Fm[:8] * model.mesh_rg[:8, None] * model.mesh_s[:8, None]
-    ds["mesh_torque"] = (("gear", "time"), T_gear, {"units": "N m", "long_name": "torque on each idle gear from its pinion"})
-    ds["final_drive_torque"] = (("shaft", "time"), Fm[8:] * model.mesh_rg[8:, None], {"units": "N m"})
-    ds = ds.assign_coords(shaft=("shaft", ["SS", "SI"]))
-    ds["clutch_torque"] = (("clutch", "time"), np.stack([extra["T_k1"], extra["T_k2"]]), {"units": "N m"})
-    ds["engine_torque"] = (("time",), extra["Te"], {"units": "N m"})
-    ds["half_shaft_torque"] = (("time",), extra["T_hs"], {"units": "N m"})
-    ds["tyre_force"] = (("time",), extra["Fx"], {"units": "N"})
-    # bearing forces (§3.3.3) from the mesh torques on the driven members
+def _task(task: dict) -> dict:
+    return run_variant(task)
+
+
+def outputs(cfg: DCTStudy, dct, run) -> dict:
+    """Derived outputs of a run, vectorised over all samples (NumPy path of the component kernels)."""
+    net, p = dct.net, dct.params
+    lay = p.layout
+    model = net.model()
+    rec = outputs_over_time(net, model, run.t, run.y, run.z_log, compiled=cfg.solver.kernel == "compiled")
+    R = {name: rec[i] for i, name in enumerate(net.rec_names)}
+    Y, nq = run.y, net.nq
+    th, w = Y[:nq], Y[nq:2 * nq]
+    zs = [u.zo for u in dct.syncs]
+    zc = [c.zo for c in dct.clutches]
+    mode = run.z([o + C.Z_MODE for o in zs], np.int8)
+    side = run.z([o + C.Z_SIDE for o in zs], np.int8)
+    gap = run.z([o + C.Z_GAP for o in zs])
+    # backlash index of the engaged dogs (Fig. 3.13): -1..1 across the play, beyond: contact deflection
+    idx = np.zeros((4, run.t.size))
+    for s, u in enumerate(dct.syncs):
+        for sd in (-1, 1):
+            on = (mode[s] == C.DOG) & (side[s] == sd)
+            rel = th[u.gear(sd)] - th[u.hub] - gap[s]
+            idx[s] = np.where(on, rel / p.sync.dog_half, idx[s])
+    T_gear = np.stack([R[f"F_mesh_{g}"] * lay.direction[i] * lay.r_wheel[i] for i, g in enumerate(GEARS)])
+    T_fd = np.stack([R["F_fd_SS"], R["F_fd_SI"]]) * lay.r_crown
     torques_b = {g: T_gear[i] for i, g in enumerate(GEARS)}
-    torques_b["fd_SS"], torques_b["fd_SI"] = Fm[8] * model.mesh_rg[8], Fm[9] * model.mesh_rg[9]
-    F = brg.bearing_forces(geo, torques_b, half_shaft_torque=extra["T_hs"] / 2)
-    names = sorted(F)
-    ds = ds.assign_coords(bearing=("bearing", names), axis=("axis", ["x", "y", "z"]))
-    ds["bearing_force"] = (("bearing", "axis", "time"), np.stack([F[n] for n in names]), {"units": "N"})
-    # energy account
-    acc = Y[-model.N_ACC:]
-    for k, name in enumerate(model.ACC_NAMES):
-        ds[name] = (("time",), acc[k], {"units": "J"})
-    E = model.stored_energy(Y, res.sync_mode, res.sync_side, res.sync_gap)
-    ds["stored_energy"] = (("time",), E - E[0], {"units": "J", "long_name": "kinetic + elastic, change from t = 0"})
-    W_in = acc[0] + acc[8]
-    losses = acc[1:8].sum(0) + acc[9]
-    err = (E[-1] - E[0]) - (W_in[-1] - losses[-1] - res.impact_loss)
-    ds["energy_balance_error_percent"] = ((), float(100 * abs(err) / max(abs(W_in[-1]), 1e-9)), {"units": "%"})
-    ev = res.events
-    ds = ds.assign_coords(event=("event", np.arange(len(ev)), {"units": "1"}))
-    ds["event_time"] = (("event",), np.array([e["t"] for e in ev], float), {"units": "s"})
-    ds["event_sync"] = (("event",), np.array([e["sync"] + 1 for e in ev], np.int8), {"units": "1"})
-    ds["event_name"] = (("event",), np.array([e["name"] for e in ev], dtype=str), {"units": "1"})
-    ds["event_offset"] = (("event",), np.array([e.get("offset", np.nan) for e in ev], float),
-                          {"units": "rad", "long_name": "dog offset at contact (second bump)"})
-    gear = engaged_gear(model, res)
-    ds["gear_engaged"] = (("time",), gear, {"units": "1", "long_name": "gear carrying the drive ('' none)"})
-    seq = [g for i, g in enumerate(gear) if g and (i == 0 or g != gear[i - 1])]
+    torques_b["fd_SS"], torques_b["fd_SI"] = T_fd[0], T_fd[1]
+    F_ax = np.stack([R[f"F_axial_{s + 1}"] for s in range(4)])
+    axial = {"SS": sum(F_ax[s] for s, u in enumerate(dct.syncs) if u.hub == SS),
+             "SI": sum(F_ax[s] for s, u in enumerate(dct.syncs) if u.hub == SI)}
+    Fb = brg.bearing_forces(bearing_geometry(cfg.layout), torques_b, half_shaft_torque=R["T_half_shaft"] / 2,
+                            axial_loads=axial)
+    bearings = sorted(Fb)
+    acc = Y[2 * nq + net.ns:]
+    m = np.array(net.inertia)
+    kinetic = 0.5 * np.sum(m[:, None] * w ** 2, axis=0)
+    pe = sum(R[k] for k in net.rec_names if k.startswith("pe_"))
+    E_st = kinetic + pe
+    names = list(ACC_NAMES)
+    W_in = sum(acc[names.index(k)] for k in INPUT_ACCS)
+    losses = sum(acc[i] for i, k in enumerate(names) if k not in INPUT_ACCS)
+    err = (E_st[-1] - E_st[0]) - (W_in[-1] - losses[-1])
+    T_cl = np.stack([R["T_K1"], R["T_K2"]])
+    C_cl = np.stack([R["C_K1"], R["C_K2"]])
+    gear = engaged_gear(lay, mode, side, C_cl)
+    change = np.flatnonzero(np.concatenate(([True], gear[1:] != gear[:-1])))
+    seq = [str(g) for g in gear[change] if g]
     seq = [g for i, g in enumerate(seq) if i == 0 or g != seq[i - 1]]
-    ds.attrs.update(title=cfg.title, simulated_time_s=float(t[-1] - t[0]), wall_time_s=wall,
-                    real_time_factor=wall / float(t[-1] - t[0]), gear_sequence=",".join(seq),
-                    commanded_sequence=",".join(commanded) if commanded else "", solver_rhs_calls=int(res.rhs_calls),
-                    sync_events=len(res.events), impact_loss_J=res.impact_loss,
-                    overall_ratios=",".join(f"{r:.4f}" for r in p.layout.ratios),
-                    gear_ratios=",".join(f"{cfg.layout.gears[g].ratio:.6g}" for g in GEARS),
-                    gear_shafts=",".join(cfg.layout.gears[g].shaft for g in GEARS),
-                    gears_on_SS=",".join(g for g in GEARS if cfg.layout.gears[g].shaft == "SS"),
-                    sync_gears=",".join(f"{cfg.layout.gears[g].sync}{'+' if cfg.layout.gears[g].side > 0 else '-'}:{g}"
-                                        for g in GEARS))
+    sim = float(run.t[-1] - run.t[0])
+    return dict(
+        t=run.t, speed=w[:NB], vehicle_speed=w[VEHICLE], sleeve=th[SLEEVE0:SLEEVE0 + 4] * 1e3, mode=mode, side=side,
+        backlash_index=idx, clutch_slip=np.stack([w[D] - w[K1], w[D] - w[K2]]), clutch_torque=T_cl,
+        clutch_capacity=C_cl,
+        clutch_phase=run.z([o + C.ZC_PHASE for o in zc], np.int8),
+        mesh_torque=T_gear, final_drive_torque=T_fd, engine_torque=R["T_engine"], half_shaft_torque=R["T_half_shaft"],
+        tyre_force=R["F_tyre"], sync_axial_force=F_ax, cone_torque=np.stack([R[f"T_cone_{s + 1}"] for s in range(4)]),
+        dog_torque=np.stack([R[f"T_dog_{s + 1}"] for s in range(4)]),
+        fork_force=np.stack([R[f"F_fork_{s + 1}"] for s in range(4)]),
+        bearing_names=bearings, bearing_force=np.stack([Fb[b] for b in bearings]), acc=acc, stored=E_st - E_st[0],
+        energy_error=float(100 * abs(err) / max(abs(W_in[-1]), 1e-9)), events=run.events, stats=run.stats,
+        gear=gear, sequence=seq, simulated_s=sim, wall_s=run.stats["wall_s"],
+        engine_speed_max_rpm=float(np.max(w[E]) * 30 / math.pi))
+
+
+def engaged_gear(lay: Layout, mode, side, capacity) -> np.ndarray:
+    """The gear that carries the drive at each sample: its dogs engaged and its clutch the one with the
+    larger transmissible torque (at least 1 N m); '' when none."""
+    code = np.zeros(mode.shape[1], np.int8)
+    a1, a2 = capacity[0], capacity[1]
+    for g in range(len(GEARS)):
+        s, sd = int(lay.sync[g]), int(lay.side[g])
+        on = (mode[s] == C.DOG) & (side[s] == sd)
+        carries = (a1 > a2) & (a1 > 1.0) if lay.primary[g] == P1 else (a2 > a1) & (a2 > 1.0)
+        code[on & carries] = g + 1
+    return np.array(("",) + GEARS)[code]
+
+
+def run_dct(cfg: DCTStudy, runner: Runner | None = None) -> xr.Dataset:
+    runner = default_runner(runner)
+    variants = cfg.variants()
+    jit_s = warm_up() if cfg.solver.kernel == "compiled" else 0.0
+    if len(variants) == 1:
+        from ..parallel import progress_bar
+
+        bar = progress_bar(disable=not runner.progress)
+        with bar:
+            task_id = bar.add_task("dct manoeuvre (simulated s)", total=variants[0][1].manoeuvre.t_end)
+            outs = [run_variant(dict(cfg=variants[0][1], bar=lambda t: bar.update(task_id, completed=t)))]
+    else:
+        outs = runner.map(_task, [dict(cfg=c) for _, c in variants], "dct batch variants")
+    return to_dataset(cfg, [n for n, _ in variants], outs, jit_s)
+
+
+def to_dataset(cfg: DCTStudy, names: list[str], outs: list[dict], jit_s: float) -> xr.Dataset:
+    o0 = outs[0]
+    t = o0["t"]
+    L = cfg.layout
+    st = lambda key: np.stack([o[key] for o in outs])  # noqa: E731
+    coords = {"variant": ("variant", names), "time": ("time", t, {"units": "s"}), "body": ("body", list(BODY_NAMES)),
+              "sync": ("sync", [1, 2, 3, 4], {"units": "1"}), "gear": ("gear", list(GEARS)),
+              "clutch": ("clutch", ["K1", "K2"]), "shaft": ("shaft", ["SS", "SI"]),
+              "bearing": ("bearing", o0["bearing_names"]), "axis": ("axis", ["x", "y", "z"]),
+              "energy_term": ("energy_term", list(ACC_NAMES))}
+    V, VT = ("variant",), ("variant", "time")
+    ds = xr.Dataset(coords=coords)
+    ds["window"] = (("time",), o0["window"], {"units": "1", "long_name": "output window index (-1: outside)"})
+    ds["speed"] = (("variant", "body", "time"), st("speed"), {"units": "rad/s", "long_name": "body speeds (secondary side in its drive sense)"})
+    ds["vehicle_speed"] = (VT, st("vehicle_speed"), {"units": "m/s"})
+    ds["sleeve_position"] = (("variant", "sync", "time"), st("sleeve"), {"units": "mm"})
+    ds["sync_phase"] = (("variant", "sync", "time"), st("mode"),
+                        {"units": "1", "long_name": ", ".join(f"{i} {n}" for i, n in enumerate(C.SYNC_MODES)),
+                         "flag_values": np.arange(len(C.SYNC_MODES), dtype=np.int8),
+                         "flag_meanings": " ".join(C.SYNC_MODES)})
+    ds["sync_side"] = (("variant", "sync", "time"), st("side"), {"units": "1", "long_name": "gear side engaged (+1/-1, 0 none)"})
+    ds["backlash_index"] = (("variant", "sync", "time"), st("backlash_index"),
+                            {"units": "1", "long_name": "dog position in the backlash: -1..1 across the play, beyond: contact deflection (Fig. 3.13)"})
+    ds["clutch_slip"] = (("variant", "clutch", "time"), st("clutch_slip"), {"units": "rad/s"})
+    ds["clutch_torque"] = (("variant", "clutch", "time"), st("clutch_torque"), {"units": "N m"})
+    ds["clutch_capacity"] = (("variant", "clutch", "time"), st("clutch_capacity"), {"units": "N m", "long_name": "transmissible torque"})
+    ds["clutch_phase"] = (("variant", "clutch", "time"), st("clutch_phase"),
+                          {"units": "1", "flag_values": np.arange(len(C.CLUTCH_PHASES), dtype=np.int8),
+                           "flag_meanings": " ".join(C.CLUTCH_PHASES)})
+    ds["mesh_torque"] = (("variant", "gear", "time"), st("mesh_torque"), {"units": "N m", "long_name": "torque on each idle gear from its pinion"})
+    ds["final_drive_torque"] = (("variant", "shaft", "time"), st("final_drive_torque"), {"units": "N m"})
+    ds["engine_torque"] = (VT, st("engine_torque"), {"units": "N m"})
+    ds["half_shaft_torque"] = (VT, st("half_shaft_torque"), {"units": "N m"})
+    ds["tyre_force"] = (VT, st("tyre_force"), {"units": "N"})
+    ds["sync_axial_force"] = (("variant", "sync", "time"), st("sync_axial_force"), {"units": "N", "long_name": "axial force of the synchroniser on its shaft (+x)"})
+    ds["cone_torque"] = (("variant", "sync", "time"), st("cone_torque"), {"units": "N m", "long_name": "cone torque on the gear being synchronised (Eq. 3.4)"})
+    ds["dog_torque"] = (("variant", "sync", "time"), st("dog_torque"), {"units": "N m"})
+    ds["fork_force"] = (("variant", "sync", "time"), st("fork_force"), {"units": "N"})
+    ds["bearing_force"] = (("variant", "bearing", "axis", "time"), st("bearing_force"), {"units": "N"})
+    ds["energy"] = (("variant", "energy_term", "time"), st("acc"), {"units": "J", "long_name": "energy supplied (engine, fork) or dissipated"})
+    ds["stored_energy"] = (VT, st("stored"), {"units": "J", "long_name": "kinetic + elastic, change from t = 0"})
+    ds["energy_balance_error_percent"] = (V, np.array([o["energy_error"] for o in outs]), {"units": "%"})
+    ds["gear_engaged"] = (VT, st("gear"), {"long_name": "gear carrying the drive ('' none)"})
+    ds["engine_speed_max_rpm"] = (V, np.array([o["engine_speed_max_rpm"] for o in outs]), {"units": "rpm"})
+    ds["simulated_time"] = (V, np.array([o["simulated_s"] for o in outs]), {"units": "s"})
+    ds["wall_time"] = (V, np.array([o["wall_s"] for o in outs]), {"units": "s", "long_name": "integration wall time"})
+    ds["real_time_factor"] = (V, ds.wall_time.values / ds.simulated_time.values, {"units": "1"})
+    for key in ("nfev", "njev", "nlu", "steps", "restarts"):
+        ds[f"solver_{key}"] = (V, np.array([o["stats"].get(key, 0) for o in outs], np.int64), {"units": "1"})
+    # events, padded to the longest list
+    n_ev = max(len(o["events"]) for o in outs)
+    ev_t = np.full((len(outs), n_ev), np.nan)
+    ev_kind = np.full((len(outs), n_ev), "", dtype=object)
+    ev_name = np.full((len(outs), n_ev), "", dtype=object)
+    ev_gear = np.full((len(outs), n_ev), "", dtype=object)
+    ev_unit = np.zeros((len(outs), n_ev), np.int8)
+    ev_off = np.full((len(outs), n_ev), np.nan)
+    for i, o in enumerate(outs):
+        for k, e in enumerate(o["events"]):
+            ev_t[i, k], ev_kind[i, k], ev_name[i, k], ev_unit[i, k] = e["t"], e["kind"], e["name"], e["unit"]
+            ev_gear[i, k] = e.get("gear", "")
+            ev_off[i, k] = e.get("offset", np.nan)
+    ds = ds.assign_coords(event=("event", np.arange(n_ev), {"units": "1"}))
+    ds["event_time"] = (("variant", "event"), ev_t, {"units": "s"})
+    ds["event_kind"] = (("variant", "event"), ev_kind.astype(str), {"long_name": "sync or clutch"})
+    ds["event_unit"] = (("variant", "event"), ev_unit, {"units": "1", "long_name": "synchroniser 1-4 or clutch 1-2"})
+    ds["event_name"] = (("variant", "event"), ev_name.astype(str))
+    ds["event_gear"] = (("variant", "event"), ev_gear.astype(str))
+    ds["event_offset"] = (("variant", "event"), ev_off, {"units": "rad", "long_name": "dog offset at contact (second bump)"})
+    # layout, indexed by gear
+    lay = build_layout(L)
+    ds["gear_ratio"] = (("gear",), np.array([L.gears[g].ratio for g in GEARS]), {"units": "1"})
+    ds["overall_ratio"] = (("gear",), lay.ratios, {"units": "1", "long_name": "engine / wheel speed"})
+    ds["gear_shaft"] = (("gear",), np.array([L.gears[g].shaft for g in GEARS]))
+    ds["gear_sync"] = (("gear",), np.array([L.gears[g].sync for g in GEARS], np.int8), {"units": "1"})
+    ds["gear_side"] = (("gear",), np.array([L.gears[g].side for g in GEARS], np.int8), {"units": "1"})
+    ds["gear_clutch"] = (("gear",), np.array(["K1" if clutch_of(g) == 0 else "K2" for g in GEARS]))
+    n_shift = max([len(o["sequence"]) for o in outs] + [len(o0["commanded"]), 1])
+    ds["gear_sequence"] = (("variant", "shift"), _pad([o["sequence"] for o in outs], n_shift),
+                           {"long_name": "gears in the order they carried the drive ('' pads)"})
+    ds["commanded_sequence"] = (("shift",), _pad([o0["commanded"]], n_shift)[0])
+    ds.attrs.update(title=cfg.title, jit_compile_s=float(jit_s), samples=int(t.size), kernel=cfg.solver.kernel)
     return results.stamp(ds, study="dct", inputs=cfg.model_dump(mode="json"))
 
 
+def _pad(seqs: list[list[str]], n: int) -> np.ndarray:
+    return np.array([list(s) + [""] * (n - len(s)) for s in seqs], dtype=str)
+
+
 def summary_dct(ds: xr.Dataset) -> dict:
-    return dict(simulated_time_s=float(ds.attrs["simulated_time_s"]), wall_time_s=float(ds.attrs["wall_time_s"]),
-                real_time_factor=float(ds.attrs["real_time_factor"]),
-                gear_sequence=[g for g in ds.attrs["gear_sequence"].split(",") if g],
-                energy_balance_error_percent=float(ds.energy_balance_error_percent),
-                max_vehicle_speed_kmh=float(ds.vehicle_speed.max()) * 3.6)
+    """Headline numbers of the first variant (the nominal one), and of every variant of a batch."""
+    def one(v) -> dict:
+        d = ds.sel(variant=v)
+        return dict(simulated_time_s=float(d.simulated_time), wall_time_s=float(d.wall_time),
+                    real_time_factor=float(d.real_time_factor),
+                    gear_sequence=[g for g in d.gear_sequence.values.tolist() if g],
+                    energy_balance_error_percent=float(d.energy_balance_error_percent),
+                    max_vehicle_speed_kmh=float(d.vehicle_speed.max()) * 3.6,
+                    engine_speed_max_rpm=float(d.engine_speed_max_rpm))
+    names = [str(v) for v in ds.variant.values]
+    out = one(names[0])
+    out.update(jit_compile_s=float(ds.attrs["jit_compile_s"]), samples=int(ds.attrs["samples"]))
+    if len(names) > 1:
+        out["variants"] = {v: one(v) for v in names}
+    return out

@@ -1,44 +1,49 @@
-"""Cone synchroniser engagement, phase by phase with event location (thesis §3.3.2, Fig. 3.3-3.5, Eq. 3.4).
+"""Cone synchroniser: parameters, the one state machine of its phases, and a standalone engagement
+(thesis §3.3.2, Fig. 3.3-3.5, Eq. 3.4).
 
-One side of a synchroniser (sleeve on the hub of the secondary shaft, blocker ring, idle gear) driven
-by the fork from the actuator piston displacement u(t). Axial coordinate x of the sleeve from its
-neutral detent position towards the gear (m). Phases (``PHASES``):
+The forces of each phase are the ``sync`` component of :mod:`drivetrain.dct.components` (penalty
+contacts of the sleeve chamfers on the blocker ring and on the gear dogs, cone torque, dog backlash,
+end stop, detent). This module owns what switches between them: :class:`SyncUnit.on_event` turns
+a guard crossing into the next mode, with the geometry references the new contact needs. The same
+component and the same state machine run inside the DCT driveline and in :func:`engage`, which
+builds a three-body network (idle gear, hub, sleeve) around one synchroniser.
 
-0 presync    the fork pushes the sleeve out of the detent groove (plunger ball on a V flank, preload and
-             spring, Fig. 3.5) until its chamfers meet the blocker ring, indexed by the cone drag, at
-             x_ring: plastic impact (first bump);
-1 sync       blocking: the sleeve rests on the ring chamfers and the whole fork force F presses the cone;
-             the cone torque T_s = F d_r mu / (2 sin alpha_r) (Eq. 3.4) brings the idle gear to the hub
-             speed. Blocking holds while T_s exceeds the index torque of the chamfers,
-             T_i = F r_c (1 - mu_c tan theta) / (tan theta + mu_c); if not, the sleeve turns the ring
-             before the speeds are equal ("block-through", reported);
-2 ring index Delta omega = 0: the cone sticks and the sleeve turns ring and gear back through the ring
-             play psi_r along the chamfers (frictionless cam: sleeve, gear and hub move as one
-             constrained system, contact force from the constraint);
-3 free fly   the sleeve travels to the gear's dog teeth; the idle gear drifts under its drag torque;
-4 dog index  at x_dog the sleeve teeth meet the dog teeth at the angular offset left by the drift: inside
-             the dog backlash they pass, else impact (second bump of the "double bump") and the chamfers
-             turn the gear alone to the nearest gap;
-5 lock-up    the sleeve slides over the dogs with the gear locked to the hub until the end stop x_end;
-6 engaged    sleeve at the end stop: the gear is coupled, within the dog backlash (the "index").
+Phases (``SYNC_MODES``) and their events:
 
-Contacts are plastic impacts at the located events (the axial impulse is reported: the bumps), stick (phases
-2, 5, 6) is exact: no regularisation and no chattering. The actuator is assumed to keep pushing while
-the sleeve is blocked (a retracting fork during synchronisation is not modelled). Written by hand: no maintained Python library models
-synchronisers (the open references are the Modelica TDL and Simscape blocks of dct_parameters.md).
+free        presync: the fork pushes the sleeve out of the detent groove; at x_ring the chamfers
+            meet the blocker ring ("ring_contact", first bump) -> blocked, or -> ring_index when the
+            gear already turns with the hub, or when the cone cannot block ("block_through": the
+            index torque of the chamfers exceeds the cone torque, T_i > T_s for every force);
+blocked     the cone torque of Eq. 3.4 brings the idle gear to the hub speed; slip = 0
+            ("synchronised") -> ring_index; fork pulled back ("retract") -> free;
+ring_index  the chamfer cam turns ring and gear back through the ring play psi_r over the sleeve
+            travel r_c psi_r / tan(theta) ("ring_passed") -> free_fly;
+free_fly    the sleeve travels to the dogs; the gear drifts under its drag; at x_dog the sleeve teeth
+            meet the dogs at the angular offset left by the drift: inside the dog backlash they pass
+            ("dog_pass") -> engaged, else the dog chamfers ("dog_contact", second bump) -> dog_index;
+dog_index   the cam turns the gear to the nearest gap over r_c (|offset| - backlash/2) / tan(theta)
+            ("dogs_indexed") -> engaged;
+engaged     dogs in, torsional dog backlash (the "index" of Fig. 3.13); the end stop at x_end
+            ("end_stop": lock-up complete); pulled back past the dogs ("dogs_released") -> free_fly,
+            and past the ring ("released") -> free.
 """
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from ..errors import InputError, SolverError
+from . import components as C
+from .components import BLOCKED, DOG, DOGCAM, FLY, FREE, INDEX, SYNC_MODES
 
-PHASES = ("presync", "sync", "ring_index", "free_fly", "dog_index", "lockup", "engaged")
+PHASES = SYNC_MODES
+MESH_RAMP = 1e-7          # m: contact damping of the gear meshes fades in over 0.1 um of deflection
+ANGLE_RAMP = 1e-5         # rad: the same for splines and dogs (contact deflections are ~1e-3 rad)
+FORK_RAMP = 1e-5          # m: and for the shift finger in the fork gate
+SYNC_W_TOL = 1e-3         # rad/s: a gear within this of the hub speed is already synchronous
 
 
 @dataclass(frozen=True)
@@ -46,13 +51,14 @@ class SynchroniserParams:
     """Defaults: the open Modelica synchroniser of ../shared/reference/dct_parameters.md (Modelica_TDL
     Synchronizer3: cone half angle 4.4381 deg, cone mu 0.3, mean friction radius 22 mm, roof angle 56 deg,
     27 dog teeth at 28 mm, sleeve-ring gap 3 mm, sleeve-gear gap 6.12 mm, ring indexing 7 deg, sleeve
-    50 g, detent 3.3e4 N/m, 10 N preload, friction 0.2); the rest are estimates, marked (est.)."""
+    50 g, detent 3.3e4 N/m, 10 N preload, friction 0.2, contact stiffness 1e7 to 1e8 N/m); the rest are
+    estimates, marked (est.)."""
 
     cone_half_angle_deg: float = 4.4381
     cone_mu: float = 0.3
     cone_mean_radius: float = 0.022          # m, d_r / 2
     roof_angle_deg: float = 56.0             # chamfer face vs the shaft axis (theta)
-    chamfer_mu: float = 0.1                  # (est.) steel on steel, lubricated
+    chamfer_mu: float = 0.1                  # (est.) steel on steel, lubricated (blocking check)
     teeth: int = 27
     tooth_radius: float = 0.028              # m, r_c
     x_ring: float = 3.0e-3                   # m, sleeve travel to the ring chamfers
@@ -70,20 +76,37 @@ class SynchroniserParams:
     fork_stiffness: float = 2.0e5            # N/m (est.) fork bending stiffness
     fork_damping: float = 50.0               # N s/m (est.)
     finger_clearance: float = 0.2e-3         # m (est.) shift finger in the fork gate, each side
+    contact_stiffness: float = 5.0e7         # N/m, chamfer and end-stop contacts (Modelica TDL: 1e7-1e8)
+    contact_damping: float = 600.0           # N s/m (est.) about 0.2 of critical for the sleeve mass
+    contact_ramp: float = 1.0e-6             # m (est.) contact damping fades in over 1 um of penetration
+    dog_friction: float = 0.1                # (est.) mu of the dog flanks: axial hold under torque (back taper)
+    ring_hysteresis: float = 0.5e-3          # m, a sleeve pulled this far back from the ring is released
+    dog_hysteresis: float = 0.2e-3           # m, the same for the dogs
 
     def __post_init__(self):
         for name in ("cone_mu", "cone_mean_radius", "tooth_radius", "x_ring", "sleeve_mass", "fork_stiffness",
-                     "dog_overlap"):
+                     "dog_overlap", "contact_stiffness", "detent_depth", "ring_hysteresis", "dog_hysteresis"):
             if not getattr(self, name) > 0:
                 raise InputError(f"synchroniser.{name}", f"must be > 0, got {getattr(self, name)}")
+        for name in ("contact_damping", "sleeve_damping", "fork_damping", "dog_friction", "chamfer_mu", "detent_mu",
+                     "detent_stiffness", "detent_preload", "finger_clearance", "dog_backlash_deg", "ring_play_deg"):
+            if not getattr(self, name) >= 0:
+                raise InputError(f"synchroniser.{name}", f"must be >= 0, got {getattr(self, name)}")
         if not 0 < self.cone_half_angle_deg < 45:
             raise InputError("synchroniser.cone_half_angle_deg", f"must be in (0, 45) deg, got {self.cone_half_angle_deg}")
         if not 0 < self.roof_angle_deg < 90:
             raise InputError("synchroniser.roof_angle_deg", f"must be in (0, 90) deg, got {self.roof_angle_deg}")
-        if not self.x_ring < self.x_dog:
-            raise InputError("synchroniser.x_dog", f"must exceed x_ring = {self.x_ring} m, got {self.x_dog}")
+        if not 0 < self.detent_flank_deg < 90:
+            raise InputError("synchroniser.detent_flank_deg", f"must be in (0, 90) deg, got {self.detent_flank_deg}")
+        if not self.x_ring + self.ring_index_travel < self.x_dog:
+            raise InputError("synchroniser.x_dog", f"must exceed x_ring + ring indexing travel = "
+                             f"{(self.x_ring + self.ring_index_travel) * 1e3:.3f} mm, got {self.x_dog * 1e3:.3f} mm")
         if self.teeth < 1:
             raise InputError("synchroniser.teeth", f"must be >= 1, got {self.teeth}")
+        if not math.radians(self.dog_backlash_deg) < 2 * math.pi / self.teeth:
+            raise InputError("synchroniser.dog_backlash_deg", f"must be smaller than the dog pitch {360 / self.teeth:.3f} deg")
+        if self.chamfer_mu * math.tan(self.theta) >= 1:
+            raise InputError("synchroniser.chamfer_mu", "mu tan(roof angle) must be < 1 (the chamfers would jam)")
 
     # ------------------------------------------------------------------ derived quantities
     @property
@@ -105,15 +128,33 @@ class SynchroniserParams:
     def x_end(self) -> float:
         return self.x_dog + self.dog_overlap
 
+    @property
+    def pitch(self) -> float:
+        return 2 * math.pi / self.teeth
+
+    @property
+    def dog_half(self) -> float:
+        return 0.5 * math.radians(self.dog_backlash_deg)
+
+    @property
+    def cone_factor(self) -> float:
+        """T_s / F of Eq. 3.4: d_r mu / (2 sin alpha_r) (m)."""
+        return 2 * self.cone_mean_radius * self.cone_mu / (2 * math.sin(math.radians(self.cone_half_angle_deg)))
+
     def cone_torque(self, F):
         """Eq. 3.4: T_s = F d_r mu / (2 sin alpha_r) (N m) for the axial force F (N)."""
-        return np.asarray(F) * 2 * self.cone_mean_radius * self.cone_mu / (2 * math.sin(math.radians(self.cone_half_angle_deg)))
+        return np.asarray(F) * self.cone_factor
 
     def index_torque(self, F):
         """Torque (N m) the chamfers exert to turn the ring back under the axial force F:
         T_i = F r_c (1 - mu_c tan theta) / (tan theta + mu_c) (friction on the faces opposes the turn)."""
         t = math.tan(self.theta)
         return np.asarray(F) * self.tooth_radius * (1 - self.chamfer_mu * t) / (t + self.chamfer_mu)
+
+    @property
+    def blocks(self) -> bool:
+        """The cone holds the ring against the chamfers (T_s > T_i for every force): no block-through."""
+        return float(self.cone_torque(1.0)) > float(self.index_torque(1.0))
 
     def detent_force(self, x):
         """Axial force (N) of the plunger ball on the sleeve while it climbs the V flank (|x| < x_pop):
@@ -126,7 +167,136 @@ class SynchroniserParams:
         F = -np.tanh(x / 1e-4) * N * (tf + self.detent_mu) / (1 - self.detent_mu * tf)
         return np.where(np.abs(x) < self.x_pop, F, 0.0)
 
+    def kernel_row(self, dog_k: float, dog_c: float) -> list[float]:
+        """Parameter row of the ``sync`` component (column order of components.SY_*)."""
+        tf = math.tan(math.radians(self.detent_flank_deg))
+        p = [0.0] * C.NP_SYNC
+        p[C.SY_XRING], p[C.SY_XDOG], p[C.SY_XEND] = self.x_ring, self.x_dog, self.x_end
+        p[C.SY_TRAVEL] = self.ring_index_travel
+        p[C.SY_SIN], p[C.SY_COS] = math.sin(self.theta), math.cos(self.theta)
+        p[C.SY_RC] = self.tooth_radius
+        p[C.SY_KC], p[C.SY_CC], p[C.SY_RAMPC] = self.contact_stiffness, self.contact_damping, self.contact_ramp
+        p[C.SY_CONE] = self.cone_factor
+        p[C.SY_DOGK], p[C.SY_DOGC], p[C.SY_DOGHALF], p[C.SY_DOGRAMP] = dog_k, dog_c, self.dog_half, ANGLE_RAMP
+        p[C.SY_DETF0] = self.detent_preload
+        p[C.SY_DETKT] = self.detent_stiffness * tf
+        p[C.SY_DETF] = (tf + self.detent_mu) / (1 - self.detent_mu * tf)
+        p[C.SY_XPOP], p[C.SY_XR] = self.x_pop, 1e-4
+        p[C.SY_CS] = self.sleeve_damping
+        p[C.SY_MUDOG], p[C.SY_VEPS] = self.dog_friction, 1e-3
+        p[C.SY_HRING], p[C.SY_HDOG] = self.ring_hysteresis, self.dog_hysteresis
+        return p
 
+
+def wrap_to_pitch(phi: float, pitch: float) -> float:
+    """Angle to the nearest multiple of the dog pitch, in [-pitch/2, pitch/2)."""
+    return float((phi + pitch / 2) % pitch - pitch / 2)
+
+
+def sync_z(mode: int = FREE, side: float = 0.0, gap: float = 0.0, engaged: bool = False, x_base: float = 0.0) -> list[float]:
+    z = [0.0] * C.NZ_SYNC
+    z[C.Z_MODE], z[C.Z_SIDE], z[C.Z_SLIP], z[C.Z_SIGMA] = mode, side, 1.0, 1.0
+    z[C.Z_GAP], z[C.Z_ENGAGED], z[C.Z_XBASE] = gap, float(engaged), x_base
+    return z
+
+
+@dataclass
+class SyncUnit:
+    """One synchroniser in a network: its bodies (q indices), z offset, guard slot and parameters;
+    ``on_event`` is the state machine."""
+
+    name: str                      # e.g. "sync 1"
+    number: int
+    p: SynchroniserParams
+    sleeve: int
+    hub: int
+    gear_minus: int
+    gear_plus: int
+    zo: int
+    guard: int
+    nq: int
+    gear_names: tuple[str, str] = ("", "")     # gears on side -1, +1
+
+    def gear(self, side: float) -> int:
+        return self.gear_plus if side > 0 else self.gear_minus
+
+    def on_event(self, kind: int, t: float, y: np.ndarray, z: np.ndarray) -> dict:
+        """Switch the mode for guard ``kind`` (0 or 1) at (t, y); returns the event record."""
+        p, zo, nq = self.p, self.zo, self.nq
+        mode = int(z[zo + C.Z_MODE])
+        side = float(z[zo + C.Z_SIDE])
+        x = float(y[self.sleeve])
+        extra: dict = {}
+
+        def rel(side_):
+            g = self.gear(side_)
+            return float(y[g] - y[self.hub]), float(y[nq + g] - y[nq + self.hub])
+
+        def set_(m, **kw):
+            z[zo + C.Z_MODE] = m
+            for k, v in kw.items():
+                z[zo + getattr(C, k)] = v
+
+        if mode == FREE:
+            side = 1.0 if x > 0 else -1.0
+            phi, slip = rel(side)
+            set_(FREE, Z_SIDE=side, Z_ENGAGED=0.0, Z_BT=0.0, Z_XBASE=p.x_ring, Z_TRAVEL=math.radians(p.ring_play_deg))
+            if not p.blocks:
+                set_(INDEX, Z_BT=1.0, Z_PHIREF=phi, Z_SIGMA=1.0)
+                name = "block_through"
+            elif abs(slip) <= SYNC_W_TOL:
+                set_(INDEX, Z_PHIREF=phi, Z_SIGMA=-math.copysign(1.0, slip) if slip else 1.0)
+                name = "ring_index"
+            else:
+                set_(BLOCKED, Z_SLIP=math.copysign(1.0, slip))
+                name = "ring_contact"
+            extra["slip_rad_s"] = slip
+        elif mode == BLOCKED and kind == 0:
+            phi, _ = rel(side)
+            set_(INDEX, Z_PHIREF=phi, Z_SIGMA=-z[zo + C.Z_SLIP], Z_XBASE=p.x_ring, Z_TRAVEL=math.radians(p.ring_play_deg))
+            name = "synchronised"
+        elif mode in (BLOCKED, INDEX) and kind == 1:
+            set_(FREE, Z_SIDE=0.0)
+            name = "retract"
+        elif mode == INDEX:
+            set_(FLY)
+            name = "ring_passed"
+        elif mode == FLY and kind == 0:
+            phi, _ = rel(side)
+            off = wrap_to_pitch(phi, p.pitch)
+            extra["offset"] = off
+            if abs(off) <= p.dog_half:
+                set_(DOG, Z_GAP=phi - off, Z_ENGAGED=0.0, Z_XBASE=p.x_end)
+                name = "dog_pass"
+            else:
+                set_(DOGCAM, Z_PHIREF=phi, Z_SIGMA=-math.copysign(1.0, off), Z_XBASE=p.x_dog,
+                     Z_TRAVEL=abs(off) - p.dog_half)
+                name = "dog_contact"
+        elif mode == FLY:
+            set_(FREE, Z_SIDE=0.0)
+            name = "released"
+        elif mode == DOGCAM and kind == 0:
+            phi, _ = rel(side)
+            off = wrap_to_pitch(phi, p.pitch)
+            extra["offset"] = off
+            # the gear reached the edge of the gap: the teeth enter, gap centre at phi - off
+            set_(DOG, Z_GAP=phi - off, Z_ENGAGED=0.0, Z_XBASE=p.x_end)
+            name = "dogs_indexed"
+        elif mode == DOGCAM:
+            set_(FLY)
+            name = "dogs_rejected"
+        elif mode == DOG and kind == 0:
+            set_(DOG, Z_ENGAGED=1.0)
+            name = "end_stop"
+        else:
+            set_(FLY, Z_ENGAGED=0.0)
+            name = "dogs_released"
+        side_now = float(z[zo + C.Z_SIDE]) or side
+        return dict(t=t, kind="sync", unit=self.number, name=name, mode=SYNC_MODES[int(z[zo + C.Z_MODE])],
+                    side=int(side_now), gear=self.gear_names[1 if side_now > 0 else 0], **extra)
+
+
+# --------------------------------------------------------------------------- standalone engagement
 @dataclass
 class Engagement:
     """Time histories and events of one engagement (SI units)."""
@@ -139,9 +309,11 @@ class Engagement:
     phase: np.ndarray
     cone_torque: np.ndarray
     fork_force: np.ndarray
+    axial_force: np.ndarray
     events: list[dict] = field(default_factory=list)
     block_through: bool = False
     dog_index: float = 0.0                  # final angular position of the gear within the dog backlash (rad)
+    stats: dict = field(default_factory=dict)
 
     def phase_start(self, name: str) -> float | None:
         k = PHASES.index(name)
@@ -149,202 +321,70 @@ class Engagement:
         return float(self.t[hit[0]]) if hit.size else None
 
 
-def wrap_to_pitch(phi: float, pitch: float) -> float:
-    """Angle to the nearest multiple of the dog pitch, in [-pitch/2, pitch/2)."""
-    return float((phi + pitch / 2) % pitch - pitch / 2)
+def tiny_network(p: SynchroniserParams, actuator=None, *, J_gear: float = 0.01, J_hub: float = 1.0,
+                 omega_gear0: float = 200.0, omega_hub0: float = 150.0, drag: tuple[float, float] = (0.0, 0.0),
+                 phi0: float = 0.0, x0: float = 0.0, t_end: float = 0.5, dt_input: float = 1e-4, dog_k: float = 5e4,
+                 dog_c: float = 20.0):
+    """The network of one engagement: idle gear (side +1), hub, sleeve, the fork on an actuator
+    table, a drag torque (constant N m, viscous N m s/rad) on the gear; returns (network, y0)."""
+    from .network import Network
 
-
-def deadzone(d, c):
-    """d - c sign(d) outside |d| <= c, 0 inside (a clearance of total width 2 c)."""
-    return np.where(d > c, d - c, np.where(d < -c, d + c, 0.0))
+    net = Network()
+    g = net.body("gear", J_gear)
+    h = net.body("hub", J_hub)
+    s = net.body("sleeve", p.sleeve_mass)
+    net.position_atol = {"sleeve": 1e-8}
+    tt = np.arange(0.0, t_end + dt_input, dt_input)
+    act = np.array([actuator(t) for t in tt]) if callable(actuator) else np.full(tt.size, p.x_end + 1e-3)
+    net.set_inputs(tt, act[None, :], ("actuator",))
+    acc = net.acc
+    zo = net.zslots(sync_z())
+    go = net.guards("sync 1 a", "sync 1 b")
+    net.add("sync", p.kernel_row(dog_k, dog_c),
+            [s, h, g, g, zo, acc("sync_loss"), acc("sleeve_loss"), net.out("axial"), net.out("cone"), net.out("dog"),
+             net.out("contact"), net.out("pe_sync"), go])
+    net.add("fork", [p.fork_stiffness, p.fork_damping, p.finger_clearance, FORK_RAMP],
+            [s, net.channel("actuator"), acc("fork_work"), net.out("fork")])
+    net.add("loss", [drag[0], drag[1], 0.05, 0.0], [g, -1, acc("bearing_loss"), net.out("drag")])
+    y0 = np.zeros(net.n)
+    y0[g], y0[net.nq + g], y0[net.nq + h], y0[s] = phi0, omega_gear0, omega_hub0, x0
+    unit = SyncUnit("sync 1", 1, p, s, h, g, g, zo, go, net.nq, ("", "gear"))
+    return net, y0, unit
 
 
 def engage(p: SynchroniserParams, actuator: Callable[[float], float], *, J_gear: float, J_hub: float,
-           omega_gear0: float, omega_hub0: float, drag: Callable[[float], float] = lambda w: 0.0,
-           phi0: float = 0.0, t_end: float = 0.5, max_step: float = 2e-4) -> Engagement:
-    """Simulate one engagement. ``actuator(t)``: piston displacement (m) at the fork; J_gear: inertia
-    on the idle-gear side (kg m^2, the gear and what its mesh reflects), J_hub: hub side; ``drag(omega)``
-    the drag torque on the gear side (N m, e.g. churning); ``phi0`` the initial angle of the gear dogs
-    relative to the sleeve teeth (rad, 0: sleeve teeth centred in the dog gaps). Raises SolverError if the sleeve has not engaged by t_end."""
+           omega_gear0: float, omega_hub0: float, drag: tuple[float, float] = (0.0, 0.0), phi0: float = 0.0,
+           x0: float = 0.0, t_end: float = 0.5, sample_dt: float = 2e-5, rtol: float = 1e-6,
+           kernel: str = "compiled") -> Engagement:
+    """Simulate one engagement with the synchroniser component and state machine of the driveline.
+    ``actuator(t)``: piston displacement (m) at the fork; J_gear: inertia on the idle-gear side (kg m^2,
+    the gear, its ring and what its mesh reflects), J_hub: hub side; ``drag`` = (T_c N m, c N m s/rad)
+    on the gear; ``phi0`` the initial angle of the gear dogs relative to the sleeve teeth (rad, 0:
+    sleeve teeth centred in the dog gaps), ``x0`` the initial sleeve position (m, at rest). Raises
+    SolverError if the sleeve has not engaged by t_end."""
+    from .network import simulate
+
     if J_gear <= 0 or J_hub <= 0:
         raise InputError("synchroniser.inertia", f"J_gear and J_hub must be > 0 kg m^2, got {J_gear}, {J_hub}")
-    th = p.theta
-    r_c = p.tooth_radius
-    pitch = 2 * math.pi / p.teeth
-    bl = math.radians(p.dog_backlash_deg)
-    dt_u = 1e-5
+    net, y0, unit = tiny_network(p, actuator, J_gear=J_gear, J_hub=J_hub, omega_gear0=omega_gear0,
+                                 omega_hub0=omega_hub0, drag=drag, phi0=phi0, x0=x0, t_end=t_end)
+    ts = np.linspace(0.0, t_end, int(round(t_end / sample_dt)) + 1)
 
-    def fork(t, x, v):
-        d = actuator(t) - x
-        du = (actuator(t + dt_u) - actuator(t - dt_u)) / (2 * dt_u)
-        return p.fork_stiffness * deadzone(d, p.finger_clearance) + p.fork_damping * (du - v) * (abs(d) > p.finger_clearance)
+    def on_event(k, t, y, z):
+        return unit.on_event(k - unit.guard, t, y, z)
 
-    out = {k: [] for k in ("t", "x", "v", "wg", "wh", "ph", "Ts", "Ff")}
-    events: list[dict] = []
-    state = np.array([0.0, 0.0, omega_gear0, omega_hub0, phi0])     # x, v, omega_g, omega_h, phi (gear - hub)
-    t0, phase = 0.0, 0
-    slip_sign = float(np.sign(omega_gear0 - omega_hub0)) or 1.0
-    block_through = False
-    x_mark = 0.0                  # start of an indexing travel
-    index_travel, index_sign = 0.0, 1.0
-    J_lock = J_gear + J_hub
-
-    def record(sol, ph, Ts_fun):
-        tt = sol.t
-        Y = sol.y
-        out["t"].append(tt), out["x"].append(Y[0]), out["v"].append(Y[1]), out["wg"].append(Y[2]), out["wh"].append(Y[3])
-        out["ph"].append(np.full(tt.shape, ph))
-        out["Ts"].append(np.array([Ts_fun(a, b) for a, b in zip(tt, Y.T)]))
-        out["Ff"].append(np.array([fork(a, b[0], b[1]) for a, b in zip(tt, Y.T)]))
-
-    def cam_rhs(t, y, J_side, Jh):
-        """Frictionless chamfer cam: unknowns vdot, wg_dot, wh_dot and the normal force lam."""
-        x, v, wg, wh, phi = y
-        F = fork(t, x, v)
-        a, b, k = math.sin(th), r_c * math.cos(th), math.tan(th) / r_c
-        Td = drag(wg)
-        # constraint wg_dot - wh_dot = -s k vdot with s = index_sign, solved for the contact force
-        lam = (k * F / p.sleeve_mass - index_sign * Td / J_side) / (b * (1 / J_side + 1 / Jh) + k * a / p.sleeve_mass)
-        vdot = (F - lam * a) / p.sleeve_mass
-        wg_dot = (-Td - index_sign * lam * b) / J_side
-        wh_dot = index_sign * lam * b / Jh
-        return [v, vdot, wg_dot, wh_dot, wg - wh], lam
-
-    guard = 0
-    while t0 < t_end and phase < 6:
-        guard += 1
-        if guard > 200:
-            raise SolverError("synchroniser", "too many phase changes (the sleeve keeps bouncing)")
-        if phase == 0 or phase == 3:
-            target = p.x_ring if phase == 0 else p.x_dog
-
-            def rhs(t, y):
-                x, v, wg, wh, phi = y
-                F = fork(t, x, v) + (p.detent_force(x) if phase == 0 else 0.0) - p.sleeve_damping * v
-                return [v, F / p.sleeve_mass, -drag(wg) / J_gear, 0.0, wg - wh]
-
-            def ev(t, y):
-                return y[0] - target
-            ev.terminal, ev.direction = True, 1
-            sol = solve_ivp(rhs, (t0, t_end), state, events=ev, max_step=max_step, rtol=1e-8, atol=1e-10)
-            record(sol, phase, lambda a, b: 0.0)
-            if not sol.t_events[0].size:
-                break
-            t0, state = float(sol.t_events[0][0]), sol.y_events[0][0].copy()
-            v_in = state[1]
-            if phase == 0:
-                slip = state[2] - state[3]
-                slip_sign = float(np.sign(slip)) or slip_sign
-                state[1] = 0.0
-                events.append(dict(t=t0, name="ring_contact", impulse=p.sleeve_mass * v_in))
-                phase = 1 if abs(slip) > 0 else 2
-                if phase == 2:
-                    x_mark, index_travel, index_sign = state[0], p.ring_index_travel, slip_sign
-            else:
-                # offset of the sleeve teeth from the middle of the nearest dog gap (phi = 0: centred)
-                off = wrap_to_pitch(state[4], pitch)
-                if abs(off) <= bl / 2:
-                    events.append(dict(t=t0, name="dog_pass", impulse=0.0, offset=off))
-                    phase, x_mark = 5, state[0]
-                else:
-                    index_sign = float(np.sign(off))
-                    # plastic impact on the chamfer: one normal impulse P makes the velocities obey the
-                    # cam, (w_g - w_h) = -s k v, with momentum kept (P <= 0: the gear runs off the chamfer)
-                    a, b, k = math.sin(th), r_c * math.cos(th), math.tan(th) / r_c
-                    P_n = max(0.0, (k * state[1] + index_sign * (state[2] - state[3]))
-                              / (b * (1 / J_gear + 1 / J_hub) + k * a / p.sleeve_mass))
-                    state[1] -= P_n * a / p.sleeve_mass
-                    state[2] -= index_sign * P_n * b / J_gear
-                    state[3] += index_sign * P_n * b / J_hub
-                    events.append(dict(t=t0, name="dog_contact", impulse=P_n * a, offset=off))
-                    phase, x_mark = 4, state[0]
-                    index_travel = r_c * (abs(off) - bl / 2) / math.tan(th)
-            continue
-        if phase == 1:
-            def Ts_of(t, y):
-                return float(p.cone_torque(max(fork(t, y[0], 0.0), 0.0)))
-
-            def rhs(t, y):
-                x, v, wg, wh, phi = y
-                Ts = Ts_of(t, y) * slip_sign
-                return [0.0, 0.0, (-Ts - drag(wg)) / J_gear, Ts / J_hub, wg - wh]
-
-            def ev_sync(t, y):
-                return (y[2] - y[3]) * slip_sign
-            ev_sync.terminal, ev_sync.direction = True, -1
-
-            # blocking needs T_s > T_i; both scale with F, so it holds for the whole phase or never
-            if not p.cone_torque(1.0) > p.index_torque(1.0):
-                block_through = True
-                events.append(dict(t=t0, name="block_through", impulse=0.0))
-                phase, x_mark = 2, state[0]
-                index_travel, index_sign = p.ring_index_travel, slip_sign
-                continue
-            sol = solve_ivp(rhs, (t0, t_end), state, events=ev_sync, max_step=max_step, rtol=1e-10, atol=1e-12)
-            record(sol, 1, Ts_of)
-            if not sol.t_events[0].size:
-                break
-            t0, state = float(sol.t_events[0][0]), sol.y_events[0][0].copy()
-            events.append(dict(t=t0, name="synchronised", impulse=0.0))
-            phase, x_mark = 2, state[0]
-            index_travel, index_sign = p.ring_index_travel, slip_sign
-            continue
-        if phase in (2, 4):
-            J_side = J_gear            # ring stuck on the gear cone (2) or the gear alone (4); ring inertia in J_gear
-
-            def rhs(t, y):
-                return cam_rhs(t, y, J_side, J_hub)[0]
-
-            def ev_done(t, y):
-                return (y[0] - x_mark) - index_travel
-            ev_done.terminal, ev_done.direction = True, 1
-
-            def ev_sep(t, y):
-                return cam_rhs(t, y, J_side, J_hub)[1]
-            ev_sep.terminal, ev_sep.direction = True, -1
-            sol = solve_ivp(rhs, (t0, t_end), state, events=[ev_done, ev_sep], max_step=max_step, rtol=1e-8, atol=1e-10)
-            record(sol, phase, lambda a, b: 0.0)
-            if sol.t_events[0].size:
-                t0, state = float(sol.t_events[0][0]), sol.y_events[0][0].copy()
-                if phase == 2:
-                    phase = 3
-                else:
-                    phase, x_mark = 5, state[0]
-            elif sol.t_events[1].size:     # the chamfers separate: the sleeve flies on
-                t0, state = float(sol.t_events[1][0]), sol.y_events[1][0].copy()
-                phase = 3 if phase == 2 else 5
-            else:
-                break
-            continue
-        if phase == 5:
-            w = (J_gear * state[2] + J_hub * state[3]) / J_lock     # dogs lock the gear to the hub (momentum kept)
-            state[2] = state[3] = w
-
-            def rhs(t, y):
-                x, v, wg, wh, phi = y
-                F = fork(t, x, v) - p.sleeve_damping * v
-                wd = -drag(wg) / J_lock
-                return [v, F / p.sleeve_mass, wd, wd, 0.0]
-
-            def ev_end(t, y):
-                return y[0] - p.x_end
-            ev_end.terminal, ev_end.direction = True, 1
-            sol = solve_ivp(rhs, (t0, t_end), state, events=ev_end, max_step=max_step, rtol=1e-8, atol=1e-10)
-            record(sol, 5, lambda a, b: 0.0)
-            if not sol.t_events[0].size:
-                break
-            t0, state = float(sol.t_events[0][0]), sol.y_events[0][0].copy()
-            events.append(dict(t=t0, name="end_stop", impulse=p.sleeve_mass * state[1]))
-            state[1] = 0.0
-            phase = 6
-    if phase < 6:
-        raise SolverError("synchroniser", f"not engaged after {t_end} s (stuck in phase '{PHASES[phase]}'): "
+    run = simulate(net, y0, t_end, ts, on_event, rtol=rtol, max_step=1e-3, kernel=kernel)
+    names = [e["name"] for e in run.events]
+    if "end_stop" not in names:
+        mode = SYNC_MODES[int(run.z_log[-1][1][C.Z_MODE])]
+        raise SolverError("synchroniser", f"not engaged after {t_end} s (stuck in phase '{mode}'): "
                                           "check the actuator travel (needs > x_end) and the fork force")
-    cat = {k: np.concatenate(v) for k, v in out.items()}
-    cat["t"] = np.append(cat["t"], t0)
-    for k, val in (("x", state[0]), ("v", 0.0), ("wg", state[2]), ("wh", state[3]), ("ph", 6), ("Ts", 0.0),
-                   ("Ff", fork(t0, state[0], 0.0))):
-        cat[k] = np.append(cat[k], val)
-    off = wrap_to_pitch(state[4], pitch)
-    return Engagement(cat["t"], cat["x"], cat["v"], cat["wg"], cat["wh"], cat["ph"].astype(int), cat["Ts"], cat["Ff"],
-                      events, block_through, float(off))
+    from .network import outputs_over_time
+
+    rec = outputs_over_time(net, net.model(), run.t, run.y, run.z_log, compiled=kernel == "compiled")
+    out = {n: rec[i] for i, n in enumerate(net.rec_names)}
+    g, h, s = 0, 1, 2
+    nq = net.nq
+    off = wrap_to_pitch(float(run.y[g, -1] - run.y[h, -1]), p.pitch)
+    return Engagement(run.t, run.y[s], run.y[nq + s], run.y[nq + g], run.y[nq + h], run.z([C.Z_MODE], int)[0],
+                      out["cone"], out["fork"], out["axial"], run.events, "block_through" in names, off, run.stats)

@@ -13,15 +13,9 @@ import numpy as np
 from scipy.interpolate import RegularGridInterpolator
 
 from ..errors import InputError
+from . import laws
 
 RPM = 2.0 * np.pi / 60.0
-
-
-def smooth_sign(w, w_eps: float):
-    """tanh(w / w_eps): a Coulomb sign regularised over +-w_eps rad/s (no chattering at rest)."""
-    if isinstance(w, float):
-        return math.tanh(w / w_eps)
-    return np.tanh(np.asarray(w) / w_eps)
 
 
 @dataclass(frozen=True)
@@ -54,11 +48,12 @@ class EngineMap:
             raise InputError("engine.tvo", "must be strictly increasing values within [0, 1]")
         if self.torque is not None and np.shape(self.torque) != (len(self.speed_rpm), len(self.tvo)):
             raise InputError("engine.torque", f"expected a {len(self.speed_rpm)} x {len(self.tvo)} table")
+        object.__setattr__(self, "_table", self.table())   # built once, with the (frozen) map
 
     def __call__(self, omega, tvo):
         """Torque (N m) at shaft speed omega (rad/s, clipped to the map) and throttle tvo in [0, 1]:
         linear in speed along each throttle column, then linear across the throttle columns."""
-        table = _table_cache(self)
+        table = self._table
         n = np.clip(np.asarray(omega, float) / RPM, self.speed_rpm[0], self.speed_rpm[-1])
         x = np.clip(np.asarray(tvo, float), 0.0, 1.0)
         cols = np.stack([np.interp(n, self.speed_rpm, table[:, j]) for j in range(len(self.tvo))], -1)
@@ -69,16 +64,6 @@ class EngineMap:
         hi = np.take_along_axis(cols, np.asarray(j + 1)[..., None], -1)[..., 0]
         out = lo + w * (hi - lo)
         return float(out) if out.ndim == 0 else out
-
-
-_TABLES: dict[int, np.ndarray] = {}
-
-
-def _table_cache(m: EngineMap) -> np.ndarray:
-    key = id(m)
-    if key not in _TABLES:
-        _TABLES[key] = m.table()
-    return _TABLES[key]
 
 
 @dataclass(frozen=True)
@@ -103,14 +88,16 @@ class ElectricMotor:
 
 @dataclass(frozen=True)
 class BearingLoss:
-    """Dissipative torque -T_c sign(w) - c w (N m); T_B of Eq. 7.5/7.6, sign regularised."""
+    """Dissipative torque -T_c sign(w) - c w (N m); T_B of Eq. 7.5/7.6, sign regularised: the law of
+    the DCT network's bearing losses (:func:`drivetrain.mechanics.laws.coulomb_viscous`)."""
 
     coulomb: float = 0.0     # N m
     viscous: float = 0.0     # N m s/rad
     w_eps: float = 0.05      # rad/s
 
     def __call__(self, omega):
-        return -self.coulomb * smooth_sign(omega, self.w_eps) - self.viscous * omega
+        T = laws.coulomb_viscous(omega, self.coulomb, self.viscous, self.w_eps)[0]
+        return float(T) if isinstance(omega, float) else T
 
 
 @dataclass(frozen=True)
@@ -124,8 +111,10 @@ class VehicleLoad:
     w_eps: float = 0.05
 
     def __call__(self, omega):
-        w = omega if isinstance(omega, float) else np.asarray(omega)
-        return -(self.f0 + self.bearing) * smooth_sign(w, self.w_eps) - self.f2 * w * abs(w)
+        """The law of the DCT vehicle's road load (:func:`drivetrain.mechanics.laws.road_load`) in the
+        wheel-speed coordinate."""
+        T = laws.road_load(omega, 0.0, self.f0 + self.bearing, 0.0, self.f2, self.w_eps)[0]
+        return float(T) if isinstance(omega, float) else T
 
 
 @dataclass(frozen=True)

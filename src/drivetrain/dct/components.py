@@ -1,0 +1,439 @@
+"""Components of the DCT network (thesis §3.3, Fig. 3.2-3.5): each owns a slice of the state, returns
+its generalised forces with their partial derivatives, its dissipated or supplied power and the
+outputs it reports. One source serves the compiled right-hand side, the Jacobian, the NumPy
+reference path and the derived outputs (see :mod:`drivetrain.jit`).
+
+State vector of a network: positions q (n_q bodies: rotations in rad, translations in m), velocities
+v, first-order states s (tyre slip, controller integrals), energy accumulators a (J). A kernel gets
+one row of its component table: ``p`` (parameters, floats) and ``ix`` (indices: bodies, inputs,
+first-order states, discrete-state offset, output slots, accumulators), adds forces to f[n_q + body]
+(the network divides by the inertias afterwards), rates to f[2 n_q + s] and powers to f[acc], and,
+when ``jac``, the partial derivatives to J (rows in y indexing, forces before the division).
+
+Discrete states z (floats) hold what events switch: the synchroniser mode and its geometry references,
+the clutch-control phase and its targets. The modes themselves are switched by the state machines of
+:mod:`drivetrain.dct.synchroniser` and :mod:`drivetrain.dct.control`.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..jit import add_at, add_at2, jitable, pick, sel
+from ..mechanics.laws import (coulomb_viscous, deadzone, magic_formula, penalty_contact, regularised_friction, road_load,
+                              spring_damper, tanh_sech2)
+
+# synchroniser modes (z[off + 0])
+FREE, BLOCKED, INDEX, FLY, DOGCAM, DOG = 0, 1, 2, 3, 4, 5
+SYNC_MODES = ("free", "blocked", "ring_index", "free_fly", "dog_index", "engaged")
+# synchroniser discrete state layout
+Z_MODE, Z_SIDE, Z_SLIP, Z_PHIREF, Z_TRAVEL, Z_SIGMA, Z_GAP, Z_ENGAGED, Z_BT, Z_XBASE = range(10)
+NZ_SYNC = 10
+# clutch-control phases (z[off + 0])
+OPEN, INPUT, RAMP, SPEED, HANDOVER = 0, 1, 2, 3, 4
+CLUTCH_PHASES = ("open", "input", "ramp", "speed_control", "hand_over")
+ZC_PHASE, ZC_T0, ZC_T1, ZC_C0, ZC_C1, ZC_S0, ZC_A, ZC_B, ZC_SG, ZC_TNEXT, ZC_FLOOR = range(11)
+NZ_CLUTCH = 11
+NO_TIME = 1e30          # "no scheduled event"
+
+
+@jitable(inline=True)
+def pair(f, J, jac, nq, a, b, ra, rb, F, Fd, Fdd):
+    """A connection with force F(d, d') of d = ra q_a - rb q_b: -ra F on a, +rb F on b."""
+    add_at(f, nq + a, -ra * F)
+    add_at(f, nq + b, rb * F)
+    if jac:
+        add_at2(J, nq + a, a, -ra * ra * Fd)
+        add_at2(J, nq + a, b, ra * rb * Fd)
+        add_at2(J, nq + b, a, rb * ra * Fd)
+        add_at2(J, nq + b, b, -rb * rb * Fd)
+        add_at2(J, nq + a, nq + a, -ra * ra * Fdd)
+        add_at2(J, nq + a, nq + b, ra * rb * Fdd)
+        add_at2(J, nq + b, nq + a, rb * ra * Fdd)
+        add_at2(J, nq + b, nq + b, -rb * rb * Fdd)
+
+
+# --------------------------------------------------------------------------- springs
+# P: ra, rb, k, c, clearance (half play), ramp length, speed stiffening a ((rad/s)^-2)
+# I: body a, body b, body whose speed stiffens, rec force, rec energy, acc damping loss
+SP_RA, SP_RB, SP_K, SP_C, SP_CLR, SP_RAMP, SP_A = range(7)
+SI_A, SI_B, SI_STIFF, SI_REC, SI_PE, SI_ACC = range(6)
+
+
+@jitable(inline=True)
+def k_spring(p, ix, nq, y, f, J, jac, rec):
+    """DMF arc spring (stiffness k0 (1 + a w^2) rising with the engine speed), splined hubs with
+    clearance, gear meshes and final drives with backlash along the line of action (d = r_p th_p -
+    r_g th_g, r_g negative through the reverse idler), half shafts: :func:`laws.spring_damper`."""
+    a, b, s = ix[SI_A], ix[SI_B], ix[SI_STIFF]
+    ra, rb = p[SP_RA], p[SP_RB]
+    d = ra * y[a] - rb * y[b]
+    dd = ra * y[nq + a] - rb * y[nq + b]
+    ws = y[nq + s]
+    stiff = 1.0 + p[SP_A] * ws * ws
+    F, Fd, Fdd, P, pe = spring_damper(d, dd, p[SP_K] * stiff, p[SP_C], p[SP_CLR], p[SP_RAMP])
+    pair(f, J, jac, nq, a, b, ra, rb, F, Fd, Fdd)
+    if jac:
+        dz = deadzone(d, p[SP_CLR])[0]
+        dF = p[SP_K] * 2.0 * p[SP_A] * ws * dz         # dF/dw_s of the speed stiffening
+        add_at2(J, nq + a, nq + s, -ra * dF)
+        add_at2(J, nq + b, nq + s, rb * dF)
+    rec[ix[SI_REC]] = F
+    rec[ix[SI_PE]] = pe
+    add_at(f, ix[SI_ACC], P)
+
+
+# --------------------------------------------------------------------------- losses and brakes
+# P: T_c, c, w_eps, gain of an input on T_c ; I: body, input channel (-1 none), acc, rec torque
+LO_TC, LO_C, LO_EPS, LO_GAIN = range(4)
+LI_Q, LI_U, LI_ACC, LI_REC = range(4)
+
+
+@jitable(inline=True)
+def k_loss(p, ix, nq, y, u, f, J, jac, rec):
+    """Bearing losses (constant torque, §3.3.1), idle-gear churning and needle bearings, the front
+    brakes on the wheels and the rear brakes on the vehicle (Eq. 3.12: T_c = g k p with the pressure
+    an input): :func:`laws.coulomb_viscous`, the law of the magnetic-gearbox BearingLoss."""
+    q = ix[LI_Q]
+    Tc = p[LO_TC] + p[LO_GAIN] * u[ix[LI_U]]
+    w = y[nq + q]
+    T, dT = coulomb_viscous(w, Tc, p[LO_C], p[LO_EPS])
+    add_at(f, nq + q, T)
+    if jac:
+        add_at2(J, nq + q, nq + q, dT)
+    add_at(f, ix[LI_ACC], -T * w)
+    rec[ix[LI_REC]] = T
+
+
+# --------------------------------------------------------------------------- engine
+# P: idle speed, idle governor gain, governor torque limit ; I: body, torque channel, acc (work), rec torque
+EN_IDLE, EN_GAIN, EN_TMAX = range(3)
+EI_Q, EI_U, EI_ACC, EI_REC = range(4)
+
+
+@jitable(inline=True)
+def k_engine(p, ix, nq, y, u, f, J, jac, rec):
+    """Engine torque on the DMF primary mass: the input channel plus an idle governor
+    min(max(0, g (w_idle - w)), T_gov) that keeps a declutched engine running (limited: it cannot
+    drive the car against its brakes)."""
+    q = ix[EI_Q]
+    w = y[nq + q]
+    e = p[EN_IDLE] - w
+    active = (e > 0.0) & (p[EN_GAIN] * e < p[EN_TMAX])
+    gov = sel(e > 0.0, np.minimum(p[EN_GAIN] * e, p[EN_TMAX]), 0.0)
+    T = u[ix[EI_U]] + gov
+    add_at(f, nq + q, T)
+    if jac:
+        add_at2(J, nq + q, nq + q, sel(active, -p[EN_GAIN], 0.0))
+    add_at(f, ix[EI_ACC], T * w)
+    rec[ix[EI_REC]] = T
+
+
+# --------------------------------------------------------------------------- tyre and road
+# P: B, C, D, E, wheel radius, relaxation length, floor speed ; I: wheel, vehicle, kappa state, acc, rec Fx
+TY_B, TY_C, TY_D, TY_E, TY_R, TY_SIGMA, TY_VMIN = range(7)
+TI_W, TI_V, TI_K, TI_ACC, TI_REC = range(5)
+
+
+@jitable(inline=True)
+def k_tyre(p, ix, nq, y, f, J, jac, rec):
+    """Driven wheels on the road: Pacejka longitudinal force at the transient slip kappa (a state):
+    sigma dkappa/dt = (w r - V) - max(|V|, V_min) kappa (relaxation length sigma; the floor speed
+    keeps the slip finite at standstill). -F_x r on the wheels, +F_x on the vehicle."""
+    w, V, ks = ix[TI_W], ix[TI_V], 2 * nq + ix[TI_K]
+    kappa = y[ks]
+    r, sig = p[TY_R], p[TY_SIGMA]
+    Fx, dFx = magic_formula(kappa, p[TY_B], p[TY_C], p[TY_D], p[TY_E])
+    ww, VV = y[nq + w], y[nq + V]
+    slip_v = ww * r - VV
+    fast = np.abs(VV) > p[TY_VMIN]
+    Vf = sel(fast, np.abs(VV), p[TY_VMIN])
+    add_at(f, nq + w, -Fx * r)
+    add_at(f, nq + V, Fx)
+    add_at(f, ks, (slip_v - Vf * kappa) / sig)
+    if jac:
+        add_at2(J, nq + w, ks, -dFx * r)
+        add_at2(J, nq + V, ks, dFx)
+        add_at2(J, ks, nq + w, r / sig)
+        add_at2(J, ks, nq + V, (-1.0 - sel(fast, np.sign(VV) * kappa, 0.0)) / sig)
+        add_at2(J, ks, ks, -Vf / sig)
+    add_at(f, ix[TI_ACC], Fx * slip_v)
+    rec[ix[TI_REC]] = Fx
+
+
+# P: f_const, f0, f1, f2, v_eps ; I: body (vehicle), acc, rec force
+RO_FC, RO_F0, RO_F1, RO_F2, RO_EPS = range(5)
+RI_Q, RI_ACC, RI_REC = range(3)
+
+
+@jitable(inline=True)
+def k_road(p, ix, nq, y, f, J, jac, rec):
+    """Vehicle road load, Eq. 3.1-3.3: slope, rolling resistance, viscous and aerodynamic drag
+    (:func:`laws.road_load`, the law of the magnetic-gearbox VehicleLoad)."""
+    q = ix[RI_Q]
+    V = y[nq + q]
+    F, dF = road_load(V, p[RO_FC], p[RO_F0], p[RO_F1], p[RO_F2], p[RO_EPS])
+    add_at(f, nq + q, F)
+    if jac:
+        add_at2(J, nq + q, nq + q, dF)
+    add_at(f, ix[RI_ACC], -F * V)
+    rec[ix[RI_REC]] = F
+
+
+# --------------------------------------------------------------------------- fork and shift finger
+# P: fork stiffness, damping, finger clearance (each side), ramp ; I: sleeve, actuator channel, acc, rec force
+FO_K, FO_C, FO_CLR, FO_RAMP = range(4)
+FI_Q, FI_U, FI_ACC, FI_REC = range(4)
+
+
+@jitable(inline=True)
+def k_fork(p, ix, nq, y, u, du, f, J, jac, rec):
+    """Shift fork driven by the actuator piston displacement u(t) through the bending stiffness of its
+    arms and the clearance of the shift finger in the fork gate: F = k dz + c r(dz) (u' - v) with dz the
+    deadzone of u - x. Its work on the sleeve enters the energy account as input."""
+    q = ix[FI_Q]
+    x, v = y[q], y[nq + q]
+    F, Fd, Fdd, P, pe = spring_damper(u[ix[FI_U]] - x, du[ix[FI_U]] - v, p[FO_K], p[FO_C], p[FO_CLR], p[FO_RAMP])
+    add_at(f, nq + q, F)
+    if jac:
+        add_at2(J, nq + q, q, -Fd)
+        add_at2(J, nq + q, nq + q, -Fdd)
+    add_at(f, ix[FI_ACC], F * v)
+    rec[ix[FI_REC]] = F
+
+
+# --------------------------------------------------------------------------- synchroniser
+# P columns
+(SY_XRING, SY_XDOG, SY_XEND, SY_TRAVEL, SY_SIN, SY_COS, SY_RC, SY_KC, SY_CC, SY_RAMPC, SY_CONE, SY_DOGK, SY_DOGC,
+ SY_DOGHALF, SY_DOGRAMP, SY_DETF0, SY_DETKT, SY_DETF, SY_XPOP, SY_XR, SY_CS, SY_MUDOG, SY_VEPS, SY_HRING,
+ SY_HDOG) = range(25)
+NP_SYNC = 25
+# I columns: sleeve, hub, gear on side -1, gear on side +1, z offset, acc sync, acc sleeve,
+# rec axial force on the shaft, rec cone torque, rec dog torque, rec contact force, rec energy, guard slot
+(YI_X, YI_HUB, YI_GM, YI_GP, YI_Z, YI_ACC, YI_ACCS, YI_RAX, YI_RCONE, YI_RDOG, YI_RN, YI_PE, YI_G) = range(13)
+
+
+@jitable(inline=True)
+def k_sync(p, ix, nq, y, z, f, J, jac, rec):
+    """Cone synchroniser (§3.3.2, Fig. 3.3-3.5, Eq. 3.4) on the hub of a secondary shaft, between two
+    idle gears; sleeve axial position x (+ towards the gear on side +1). In every mode the plunger ball
+    detent and the oil film act on the sleeve; the mode (a discrete state) says which contact is live:
+
+    blocked     the sleeve chamfers press on the blocker ring (held at its index stop): a penalty
+                contact of normal penetration (s x - x_ring) sin(theta) (s the side, theta the roof
+                angle); the axial part of the normal force presses the cone, T_s = F d_r mu /
+                (2 sin alpha_r) (Eq. 3.4), sliding against the slip (its sign fixed at ring contact);
+    ring_index  after synchronism the chamfer cam turns ring and gear (stuck on the cone) back through
+                the ring play: penetration (s x - x_ring) sin(theta) - sigma r_c (phi - phi_ref) cos(theta)
+                with phi = theta_gear - theta_hub, so the sleeve pushes the gear round and the gear
+                pushes the sleeve back (the index torque of the chamfers);
+    free_fly    free travel to the gear's dog teeth;
+    dog_index   the sleeve teeth met the dog chamfers off the gaps: the same cam with x_dog, turning the
+                gear alone to the nearest gap (the second bump of the "double bump");
+    engaged     the dogs are in: torsional contact with the dog backlash around the gap centre, axial
+                end stop at x_end, and a friction hold mu_dog |T_dog| / r_c against pulling out under
+                load (the back taper of the dog teeth).
+    Contacts are penalty springs with damping faded in over a ramp (continuous forces: the bumps and
+    the dog impacts are force histories for the bearings). Reported: the axial force on the shaft (all
+    forces of the shaft-side parts on the sleeve, reversed: goes to the bearings), cone torque, dog
+    torque, contact normal force, elastic energy."""
+    xq, hub, zo = ix[YI_X], ix[YI_HUB], ix[YI_Z]
+    mode = z[zo + Z_MODE]
+    side = z[zo + Z_SIDE]
+    slip_sign = z[zo + Z_SLIP]
+    g = sel(side > 0.0, ix[YI_GP], ix[YI_GM])
+    x, v = y[xq], y[nq + xq]
+    phi = pick(y, g) - y[hub]
+    dphi = pick(y, nq + g) - y[nq + hub]
+    # plunger ball detent (laws of SynchroniserParams.detent_force) and oil film
+    th, dth = tanh_sech2(x, p[SY_XR])
+    ax = np.abs(x)
+    inside = ax < p[SY_XPOP]
+    Nb = p[SY_DETF0] + p[SY_DETKT] * ax
+    F_det = sel(inside, -th * Nb * p[SY_DETF], 0.0)
+    dF_det = sel(inside, -(dth * Nb + th * p[SY_DETKT] * np.sign(x)) * p[SY_DETF], 0.0)
+    F_oil = -p[SY_CS] * v
+    # axial contact of the live mode: penetration d = a_x x + a_phi phi + const
+    blocked = mode == BLOCKED
+    cam = ((mode == INDEX) & (z[zo + Z_BT] == 0.0)) | (mode == DOGCAM)
+    engaged = mode == DOG
+    live = blocked | cam | engaged
+    base = z[zo + Z_XBASE]
+    sx = sel(engaged, 1.0, p[SY_SIN])
+    a_x = side * sx
+    a_phi = sel(cam, -z[zo + Z_SIGMA] * p[SY_RC] * p[SY_COS], 0.0)
+    d = sel(live, (side * x - base) * sx + a_phi * (phi - z[zo + Z_PHIREF]), -1.0)
+    dd = a_x * v + a_phi * dphi
+    N, dN, dNd, P_c, pe_c = penalty_contact(d, dd, p[SY_KC], p[SY_CC], p[SY_RAMPC])
+    # cone torque while blocked (Eq. 3.4): on the gear -slip_sign T_s, on the hub +slip_sign T_s
+    kc = sel(blocked, p[SY_CONE] * p[SY_SIN], 0.0)
+    Ts = kc * N
+    # dogs: torsional backlash contact around the gap centre, and the friction hold
+    mdog = sel(engaged, 1.0, 0.0)
+    Td, dTd, dTdd, P_d, pe_d = spring_damper(phi - z[zo + Z_GAP], dphi, p[SY_DOGK] * mdog, p[SY_DOGC] * mdog,
+                                             p[SY_DOGHALF], p[SY_DOGRAMP])
+    tv, dtv = tanh_sech2(v, p[SY_VEPS])
+    hold = p[SY_MUDOG] / p[SY_RC] * mdog
+    F_fr = -hold * np.abs(Td) * tv
+    # forces
+    Tg = -slip_sign * Ts - Td - N * a_phi
+    add_at(f, nq + xq, F_det + F_oil + F_fr - N * a_x)
+    add_at(f, nq + g, Tg)
+    add_at(f, nq + hub, -Tg)
+    if jac:
+        # contact: gradient of d over (x, theta_g, theta_hub) = (a_x, a_phi, -a_phi)
+        for (r, cr) in ((xq, a_x), (g, a_phi), (hub, -a_phi)):
+            for (c, cc) in ((xq, a_x), (g, a_phi), (hub, -a_phi)):
+                add_at2(J, nq + r, c, -cr * cc * dN)
+                add_at2(J, nq + r, nq + c, -cr * cc * dNd)
+        # cone torque on the gear -slip_sign kc N(d, d') and on the hub the opposite
+        for (c, cc) in ((xq, a_x), (g, a_phi), (hub, -a_phi)):
+            add_at2(J, nq + g, c, -slip_sign * kc * dN * cc)
+            add_at2(J, nq + g, nq + c, -slip_sign * kc * dNd * cc)
+            add_at2(J, nq + hub, c, slip_sign * kc * dN * cc)
+            add_at2(J, nq + hub, nq + c, slip_sign * kc * dNd * cc)
+        # dogs: -Td on the gear, +Td on the hub (d = phi)
+        add_at2(J, nq + g, g, -dTd)
+        add_at2(J, nq + g, hub, dTd)
+        add_at2(J, nq + hub, g, dTd)
+        add_at2(J, nq + hub, hub, -dTd)
+        add_at2(J, nq + g, nq + g, -dTdd)
+        add_at2(J, nq + g, nq + hub, dTdd)
+        add_at2(J, nq + hub, nq + g, dTdd)
+        add_at2(J, nq + hub, nq + hub, -dTdd)
+        # sleeve: detent, oil, friction hold
+        add_at2(J, nq + xq, xq, dF_det)
+        add_at2(J, nq + xq, nq + xq, -p[SY_CS] - hold * np.abs(Td) * dtv)
+        sgn = -hold * np.sign(Td) * tv
+        add_at2(J, nq + xq, g, sgn * dTd)
+        add_at2(J, nq + xq, hub, -sgn * dTd)
+        add_at2(J, nq + xq, nq + g, sgn * dTdd)
+        add_at2(J, nq + xq, nq + hub, -sgn * dTdd)
+    add_at(f, ix[YI_ACC], P_c + P_d + slip_sign * Ts * dphi - F_fr * v)
+    add_at(f, ix[YI_ACCS], -(F_det + F_oil) * v)
+    rec[ix[YI_RAX]] = N * a_x - F_det - F_oil - F_fr
+    rec[ix[YI_RCONE]] = -slip_sign * Ts
+    rec[ix[YI_RDOG]] = Td
+    rec[ix[YI_RN]] = N
+    rec[ix[YI_PE]] = pe_c + pe_d
+
+
+@jitable(inline=True)
+def g_sync(p, ix, nq, y, z, g):
+    """Guards of one synchroniser (fire when they cross zero upwards), by mode:
+    free: ring contact; blocked: synchronism, retract; ring_index: ring passed, retract; free_fly:
+    dog contact, released; dog_index: dogs in, pushed back; engaged: end stop (once), dogs released.
+    Hysteresis (h_ring, h_dog) keeps a bouncing sleeve from switching back and forth."""
+    zo = ix[YI_Z]
+    mode = z[zo + Z_MODE]
+    side = z[zo + Z_SIDE]
+    gq = sel(side > 0.0, ix[YI_GP], ix[YI_GM])
+    x = y[ix[YI_X]]
+    sx = side * x
+    slip = pick(y, nq + gq) - y[nq + ix[YI_HUB]]
+    back_ring = p[SY_XRING] - p[SY_HRING] - sx
+    back_dog = p[SY_XDOG] - p[SY_HDOG] - sx
+    # the cams end when the gear has turned through the angle they must turn it (Z_TRAVEL, rad): the
+    # ring aligned with the sleeve teeth, the dogs at the edge of a gap; a block-through passes the
+    # ring by the axial travel of its chamfers
+    turned = z[zo + Z_SIGMA] * (pick(y, gq) - y[ix[YI_HUB]] - z[zo + Z_PHIREF]) - z[zo + Z_TRAVEL]
+    passed = sx - z[zo + Z_XBASE] - p[SY_TRAVEL]
+    g0 = sel(mode == FREE, np.abs(x) - p[SY_XRING],
+             sel(mode == BLOCKED, -z[zo + Z_SLIP] * slip,
+                 sel(mode == INDEX, sel(z[zo + Z_BT] > 0.0, passed, turned),
+                     sel(mode == FLY, sx - p[SY_XDOG],
+                         sel(mode == DOGCAM, turned,
+                             sel(z[zo + Z_ENGAGED] > 0.0, -1.0, sx - p[SY_XEND]))))))
+    g1 = sel(mode == FREE, -1.0, sel((mode == BLOCKED) | (mode == INDEX) | (mode == FLY), back_ring, back_dog))
+    g[ix[YI_G]] = g0
+    g[ix[YI_G] + 1] = g1
+
+
+# --------------------------------------------------------------------------- clutch with its control
+# P: w_tol, Kp, Ki, anti-windup time, J engine side, C_max, margin (hand-over), w_lock
+CL_WTOL, CL_KP, CL_KI, CL_TAW, CL_JE, CL_CMAX, CL_MARGIN, CL_WLOCK = range(8)
+# I: drum, disc, engine, capacity channel, engine torque channel, integrator state, z offset,
+#    rec torque, rec capacity, acc, guard slot
+(CI_D, CI_K, CI_E, CI_U, CI_UE, CI_S, CI_Z, CI_REC, CI_RECC, CI_ACC, CI_G) = range(11)
+
+
+@jitable
+def ramp01(t, t0, t1):
+    """0 before t0, 1 after t1, linear between."""
+    return np.minimum(np.maximum((t - t0) / (t1 - t0), 0.0), 1.0)
+
+
+@jitable(inline=True)
+def k_clutch(p, ix, nq, t, y, u, z, f, J, jac, rec):
+    """Dry clutch between the drum and a driven disc: T = C tanh(slip / w_tol) (bounded by the
+    transmissible torque C, zero when open, no chattering), C from the clutch-control phase:
+
+    open 0; input: the recorded channel (open loop); ramp: C0 -> C1 over [t0, t1] (torque phase of the
+    on-coming clutch, lock-up); hand-over: the off-going clutch keeps (1 + m) (|T_e| - C_on)+ so the
+    engine torque is always carried while the on-coming ramp C_on takes it over; speed control: the
+    engine-speed controller of launch and inertia phase,
+        C = sg (T_e + J_e s0 / (t1 - t0) [t < t1] + Kp e + Ki I),  e = w_e - w_target,
+        w_target = A + B w_disc + s0 (1 - ramp(t; t0, t1)),
+    clipped to [0, C_max] with back-calculation anti-windup dI/dt = e + (sg C - u) / (Ki T_aw)
+    (sg = +1 when the engine must be held down or pulled down, -1 when the clutch must pull it up)."""
+    dq, kq, eq, zo, si = ix[CI_D], ix[CI_K], ix[CI_E], ix[CI_Z], 2 * nq + ix[CI_S]
+    ph = z[zo + ZC_PHASE]
+    t0, t1 = z[zo + ZC_T0], z[zo + ZC_T1]
+    C0, C1, s0, sg = z[zo + ZC_C0], z[zo + ZC_C1], z[zo + ZC_S0], z[zo + ZC_SG]
+    Te = u[ix[CI_UE]]
+    rr = ramp01(t, t0, t1)
+    C_ramp = C0 + (C1 - C0) * rr
+    C_hand = (1.0 + p[CL_MARGIN]) * np.maximum(np.abs(Te) - C_ramp, 0.0)
+    # speed control
+    we, wk = y[nq + eq], y[nq + kq]
+    Ii = y[si]
+    e = we - (z[zo + ZC_A] + z[zo + ZC_B] * wk + s0 * (1.0 - rr))
+    ff = sel(t < t1, p[CL_JE] * s0 / (t1 - t0), 0.0)
+    uu = Te + ff + p[CL_KP] * e + p[CL_KI] * Ii
+    Craw = sg * uu
+    Csp = np.minimum(np.maximum(Craw, 0.0), p[CL_CMAX])
+    sat = (Craw < 0.0) | (Craw > p[CL_CMAX])
+    speed = ph == SPEED
+    C = sel(ph == INPUT, u[ix[CI_U]], sel(ph == RAMP, C_ramp, sel(ph == HANDOVER, C_hand, sel(speed, Csp, 0.0))))
+    slip = y[nq + dq] - wk
+    T, dTs, dTC = regularised_friction(C, slip, p[CL_WTOL])
+    add_at(f, nq + dq, -T)
+    add_at(f, nq + kq, T)
+    aw = 1.0 / (p[CL_KI] * p[CL_TAW])
+    add_at(f, si, sel(speed, e + (sg * Csp - uu) * aw, 0.0))
+    if jac:
+        add_at2(J, nq + dq, nq + dq, -dTs)
+        add_at2(J, nq + dq, nq + kq, dTs)
+        add_at2(J, nq + kq, nq + dq, dTs)
+        add_at2(J, nq + kq, nq + kq, -dTs)
+        # dC/d(w_e, w_disc, I) in speed control, not saturated
+        live = speed & np.logical_not(sat)
+        dCe = sel(live, sg * p[CL_KP], 0.0)
+        dCk = sel(live, -sg * p[CL_KP] * z[zo + ZC_B], 0.0)
+        dCI = sel(live, sg * p[CL_KI], 0.0)
+        for (col, dc) in ((nq + eq, dCe), (nq + kq, dCk), (si, dCI)):
+            add_at2(J, nq + dq, col, -dTC * dc)
+            add_at2(J, nq + kq, col, dTC * dc)
+        # integrator: d/dy of e + (sg C_sat - u) aw
+        de_e, de_k = 1.0, -z[zo + ZC_B]
+        m = sel(speed, 1.0, 0.0)
+        fs = sel(sat, -aw, 0.0)            # saturated: d(sg C) = 0, -du/dy aw remains
+        add_at2(J, si, nq + eq, m * (de_e + fs * p[CL_KP]))
+        add_at2(J, si, nq + kq, m * (de_k - fs * p[CL_KP] * z[zo + ZC_B]))
+        add_at2(J, si, si, m * fs * p[CL_KI])
+    add_at(f, ix[CI_ACC], T * slip)
+    rec[ix[CI_REC]] = T
+    rec[ix[CI_RECC]] = C
+
+
+@jitable(inline=True)
+def g_clutch(p, ix, nq, t, y, z, g):
+    """Guards of one clutch control: its next scheduled time; in speed control the slip falling below
+    w_lock (the clutch has caught the engine: lock-up); while it holds the engine, the engine speed
+    falling below the stall floor (anti-stall: the clutch lets go)."""
+    zo = ix[CI_Z]
+    slip = y[nq + ix[CI_D]] - y[nq + ix[CI_K]]
+    floor = z[zo + ZC_FLOOR]
+    g[ix[CI_G]] = t - z[zo + ZC_TNEXT]
+    g[ix[CI_G] + 1] = sel(z[zo + ZC_PHASE] == SPEED, p[CL_WLOCK] - np.abs(slip),
+                          sel((z[zo + ZC_PHASE] == RAMP) & (floor > 0.0), floor - y[nq + ix[CI_E]], -1.0))
+
