@@ -81,7 +81,7 @@ def main() -> None:
                     f"{out['post_wall_s']:.2f}", str(out["t"].size), str(out["stats"]["nfev"]),
                     str(out["stats"].get("steps", 0) or "-"), str(len(out["events"])),
                     f"{out['energy_error']:.2g}", ",".join(out["sequence"]))
-    con = Console()
+    con = Console(width=170)
     con.print(tab)
     lo, hi = best["compiled, 2 ms output"][0], best["compiled, 25.6 kHz output"][0]
     con.print(f"compile: {t_cold:.1f} s cold (empty cache), {t_warm:.2f} s from the disk cache")

@@ -18,6 +18,7 @@ Events switch discrete states through the state machines of :mod:`drivetrain.dct
 """
 from __future__ import annotations
 
+import mmap
 import time
 from dataclasses import dataclass, field
 
@@ -241,6 +242,22 @@ class Network:
 
 
 # --------------------------------------------------------------------------- evaluation helpers
+def big_empty(shape, dtype=np.float64) -> np.ndarray:
+    """An uninitialised array; above 32 MB in memory advised for transparent huge pages, so the first
+    touch costs a few hundred page faults instead of ~80 000 (measured on this machine: 1.0 s -> 0.04 s
+    for the 340 MB of a whole manoeuvre sampled at 25.6 kHz)."""
+    nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
+    if nbytes < 32 << 20 or not hasattr(mmap, "MADV_HUGEPAGE"):
+        return np.empty(shape, dtype)
+    m = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    try:
+        m.madvise(mmap.MADV_HUGEPAGE)
+    except OSError:
+        pass
+    return np.frombuffer(m, dtype=dtype).reshape(shape)
+
+
+
 def rhs(net_model: tuple, t: float, y: np.ndarray, z: np.ndarray, jac: bool = False, compiled: bool = True):
     """f (and J) at one state, by the compiled or the NumPy path."""
     n = y.size
@@ -269,7 +286,7 @@ def outputs_over_time(net: Network, net_model: tuple, t: np.ndarray, Y: np.ndarr
     """Component outputs (n_rec, n_t) of every sample (Y: (n, n_t)), segment by segment of constant
     discrete states (``z_log``: the (time, z) of every event): compiled, a loop over the samples; or the
     NumPy kernels vectorised over the samples of each segment in chunks (the reference)."""
-    rec = np.zeros((len(net.rec_names), t.size))
+    rec = big_empty((len(net.rec_names), t.size))
     ts = np.ascontiguousarray(t, float)
     for a, b, z in segments(z_log, ts):
         if compiled:
@@ -369,7 +386,7 @@ def simulate(net: Network, y0: np.ndarray, t_end: float, sample_times: np.ndarra
     ts = np.ascontiguousarray(sample_times, float)
     if ts.size and (ts[0] < 0 or ts[-1] > t_end or np.any(np.diff(ts) <= 0)):
         raise ValueError("sample times must increase strictly within [0, t_end]")
-    Y = np.empty((n, ts.size))                 # a column per sample: rows of a state are contiguous
+    Y = big_empty((n, ts.size))                # a column per sample: rows of a state are contiguous
     k0 = int(np.searchsorted(ts, 0.0, side="right"))
     Y[:, :k0] = y[:, None]
     events: list[dict] = []
