@@ -35,6 +35,7 @@ _STUDY_HELP = {
     "mgbox": "Magnetic gearbox driveline (thesis §5.3, ch. 7): PMG driveline, analytic upshift, gearshift tests.",
     "pmg": "Coaxial magnetic gear by 2D nonlinear FEM (thesis §5.1, ch. 6): peak torques, ripple, masses.",
     "dct": "Dual clutch transmission (thesis ch. 3): gearshift manoeuvre, synchronisers, bearing forces.",
+    "nvh": "Gearshift noise (thesis §3.4-3.6): housing acceleration, shift events, clunk metrics, sensitivity.",
 }
 
 

@@ -36,6 +36,7 @@ STUDIES: dict[str, Study] = {
     "mgbox": Study("mgbox", "drivetrain.mgbox.study", "MgboxStudy", "drivetrain.mgbox.plots"),
     "pmg": Study("pmg", "drivetrain.magnetics.study", "PMGStudy", "drivetrain.magnetics.plots"),
     "dct": Study("dct", "drivetrain.dct.study", "DCTStudy", "drivetrain.dct.plots"),
+    "nvh": Study("nvh", "drivetrain.nvh.study", "NVHStudy", "drivetrain.nvh.plots"),
 }
 
 
