@@ -71,3 +71,22 @@ def test_dask_dct_batch_equals_local_pool(cluster):
             np.testing.assert_array_equal(local[name].values, remote[name].values, err_msg=name)
         else:
             assert (local[name].values == remote[name].values).all(), name
+
+
+def test_dask_optimisation_equals_local_pool(cluster, tmp_path):
+    """The optimisation's scans (one batch of designs) and weighted-sum runs go through the runner:
+    on Dask they give the local pool's numbers."""
+    from conftest import example_data
+    from drivetrain.optimize.study import OptimizeStudy, run_optimize
+
+    d = example_data("pmg_optimisation.toml")
+    d["scans"]["points"] = 9
+    d["weighted_sum"].update(alphas=[0.0, 0.5, 1.0], starts=1)
+    d["weighted_sum"]["runs"] = d["weighted_sum"]["runs"][:1]
+    d["nsga2"]["generations"] = 0
+    d["verify"].update(alphas=[], front_points=0)
+    cfg = validate(OptimizeStudy, d)
+    local = run_optimize(cfg, Runner(workers=2, progress=False, cache_path=None))
+    remote = run_optimize(cfg, Runner(scheduler=cluster.scheduler_address, progress=False, cache_path=None))
+    for name in ("scan1_T_sun", "scan2_J_eq", "ws_x", "ws_objective", "ws_history"):
+        np.testing.assert_array_equal(local[name].values, remote[name].values, err_msg=name)

@@ -106,5 +106,34 @@ class Cache:
         self.put(key, value, namespace)
         return value
 
+    def get_many(self, namespace: str, payloads: list[Any]) -> tuple[list[str], list[Any | None]]:
+        """Keys of many payloads and their cached values (None on a miss), in one query per 500."""
+        keys = [make_key(namespace, p) for p in payloads]
+        found: dict[str, Any] = {}
+        conn = self._connect()
+        for i in range(0, len(keys), 500):
+            chunk = keys[i:i + 500]
+            marks = ",".join("?" * len(chunk))
+            for k, v in conn.execute(f"SELECT key, value FROM entries WHERE key IN ({marks})", chunk):
+                found[k] = pickle.loads(v)
+        values = [found.get(k) for k in keys]
+        self.hits += sum(v is not None for v in values)
+        self.misses += sum(v is None for v in values)
+        return keys, values
+
+    def put_many(self, items: list[tuple[str, Any]], namespace: str = "") -> None:
+        """Store many (key, value) pairs in one transaction."""
+        if not items:
+            return
+        rows = [(k, namespace, pickle.dumps(v, protocol=pickle.HIGHEST_PROTOCOL)) for k, v in items]
+        conn = self._connect()
+        conn.execute("BEGIN")
+        try:
+            conn.executemany("INSERT OR REPLACE INTO entries (key, namespace, value) VALUES (?, ?, ?)", rows)
+            conn.execute("COMMIT")
+        except BaseException:
+            conn.execute("ROLLBACK")
+            raise
+
     def __len__(self) -> int:
         return self._connect().execute("SELECT COUNT(*) FROM entries").fetchone()[0]

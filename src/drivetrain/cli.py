@@ -36,6 +36,7 @@ _STUDY_HELP = {
     "pmg": "Coaxial magnetic gear by 2D nonlinear FEM (thesis §5.1, ch. 6): peak torques, ripple, masses.",
     "dct": "Dual clutch transmission (thesis ch. 3): gearshift manoeuvre, synchronisers, bearing forces.",
     "nvh": "Gearshift noise (thesis §3.4-3.6): housing acceleration, shift events, clunk metrics, sensitivity.",
+    "optimize": "Magnetic-gear design optimisation (thesis §5.2): analytical model, weighted sums, NSGA-II front, FEM check.",
 }
 
 

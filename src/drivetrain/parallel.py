@@ -62,18 +62,22 @@ def _one_blas_thread() -> None:
 
 
 def map(fn: Callable[[T], R], tasks: Iterable[T], *, scheduler: str | None = None,
-        workers: int | None = None, description: str = "tasks", progress: bool = True) -> list[R]:
+        workers: int | None = None, description: str = "tasks", progress: bool = True,
+        on_result: Callable[[int, Any], None] | None = None) -> list[R]:
     """Evaluate ``fn`` on every task; results in task order.
 
     scheduler: None for the local pool, or the address of a dask.distributed scheduler.
     workers: local pool size (default :func:`default_workers`); 1 runs in this process.
+    on_result: called in this process as ``on_result(index, result)`` as each task finishes (for
+    example to checkpoint it, so an interrupted map loses no finished work).
     """
+    done = on_result or (lambda i, r: None)
     tasks = list(tasks)
     if not tasks:
         return []
     if scheduler:
         _check_scheduler(scheduler)
-        return _map_dask(fn, tasks, scheduler, description, progress)
+        return _map_dask(fn, tasks, scheduler, description, progress, done)
     n = default_workers() if workers is None else workers
     if n < 1:
         raise InputError("workers", f"must be >= 1, got {n}")
@@ -84,19 +88,22 @@ def map(fn: Callable[[T], R], tasks: Iterable[T], *, scheduler: str | None = Non
         if n == 1:
             for i, t in enumerate(tasks):
                 results[i] = fn(t)
+                done(i, results[i])
                 bar.advance(tid)
             return results
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
         with ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_one_blas_thread) as pool:
             futures = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
             for fut in as_completed(futures):
-                results[futures[fut]] = fut.result()
+                i = futures[fut]
+                results[i] = fut.result()
+                done(i, results[i])
                 bar.advance(tid)
     return results
 
 
 def _map_dask(fn: Callable[[T], R], tasks: Sequence[T], address: str, description: str,
-              progress: bool) -> list[R]:
+              progress: bool, done: Callable[[int, Any], None]) -> list[R]:
     try:
         from distributed import Client, as_completed as dask_as_completed
     except ImportError:
@@ -112,6 +119,8 @@ def _map_dask(fn: Callable[[T], R], tasks: Sequence[T], address: str, descriptio
         with progress_bar(disable=not progress) as bar:
             tid = bar.add_task(f"{description} (dask)", total=len(tasks))
             for fut in dask_as_completed(futures):
-                results[index[fut.key]] = fut.result()
+                i = index[fut.key]
+                results[i] = fut.result()
+                done(i, results[i])
                 bar.advance(tid)
         return results

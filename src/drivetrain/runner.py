@@ -1,9 +1,10 @@
 """The one study protocol: every ``run_<study>(config, runner)`` receives a :class:`Runner`.
 
 A runner carries what is not physics: where independent tasks run (the local process pool or a
-dask.distributed scheduler), how many local workers, where the content-addressed cache lives, and
-whether progress bars are shown. The CLI, the report and the tests build one and pass it on, so a
-study never reads these from anywhere else (ARCHITECTURE.md: "the runner carries scheduler, workers,
+dask.distributed scheduler), how many local workers, where the content-addressed cache lives,
+whether progress bars are shown, and where a long study keeps the checkpoints it resumes from.
+The CLI, the report and the tests build one and pass it on, so a study never reads these from
+anywhere else (ARCHITECTURE.md: "the runner carries scheduler, workers,
 cache and progress, the same for every study").
 """
 from __future__ import annotations
@@ -22,11 +23,14 @@ class Runner:
     workers: int | None = None          # local pool size (None: DRIVETRAIN_WORKERS or all cores)
     cache_path: str | None = "default"  # SQLite cache file; "default": drivetrain.cache.default_path(); None: off
     progress: bool = True
+    state_dir: str | None = None        # where long studies keep checkpoints to resume from (None: none)
 
-    def map(self, fn: Callable[[Any], Any], tasks: Iterable[Any], description: str = "tasks") -> list[Any]:
-        """``[fn(t) for t in tasks]`` on the local pool or the Dask cluster, with one progress bar."""
+    def map(self, fn: Callable[[Any], Any], tasks: Iterable[Any], description: str = "tasks",
+            on_result: Callable[[int, Any], None] | None = None) -> list[Any]:
+        """``[fn(t) for t in tasks]`` on the local pool or the Dask cluster, with one progress bar;
+        ``on_result(i, result)`` runs here as each task finishes."""
         return parallel.map(fn, tasks, scheduler=self.scheduler, workers=self.workers,
-                            description=description, progress=self.progress)
+                            description=description, progress=self.progress, on_result=on_result)
 
     def n_workers(self) -> int:
         """Workers the local pool would use (the Dask cluster decides its own)."""

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import importlib
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +37,7 @@ STUDIES: dict[str, Study] = {
     "pmg": Study("pmg", "drivetrain.magnetics.study", "PMGStudy", "drivetrain.magnetics.plots"),
     "dct": Study("dct", "drivetrain.dct.study", "DCTStudy", "drivetrain.dct.plots"),
     "nvh": Study("nvh", "drivetrain.nvh.study", "NVHStudy", "drivetrain.nvh.plots"),
+    "optimize": Study("optimize", "drivetrain.optimize.study", "OptimizeStudy", "drivetrain.optimize.plots"),
 }
 
 
@@ -73,8 +74,11 @@ def run_to_files(config_path: str | Path, out: str | Path, *, expect: str | None
     study = study_of(data)
     Model, run, summarise, plot = study.load()
     cfg = validate(Model, data, base_dir=Path(config_path).resolve().parent)
-    ds = run(cfg, default_runner(runner))
     out = Path(out)
+    runner = default_runner(runner)
+    if runner.state_dir is None:      # checkpoints of long studies live beside their results
+        runner = replace(runner, state_dir=str(out / "checkpoints"))
+    ds = run(cfg, runner)
     out.mkdir(parents=True, exist_ok=True)
     nc = results.save(ds, out / f"{study.name}.nc")
     figures = plot(ds, out)

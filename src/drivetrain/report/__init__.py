@@ -24,6 +24,8 @@ def _fmt(v) -> str:
     if isinstance(v, float):
         return f"{v:.6g}"
     if isinstance(v, list):
+        if len(v) > 12:      # long series (a Pareto front): the ends and the count, the rest is in summary.json
+            return "[" + ", ".join(_fmt(x) for x in v[:4]) + f", ... ({len(v)} items) ..., " + _fmt(v[-1]) + "]"
         return "[" + ", ".join(_fmt(x) for x in v) + "]"
     if isinstance(v, dict):
         return "; ".join(f"{k}: {_fmt(x)}" for k, x in v.items())

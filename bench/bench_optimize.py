@@ -1,0 +1,85 @@
+"""Benchmark of the analytical magnetic-gear model and the design optimisation (thesis §5.2).
+
+Prints, on this machine: ms per analytical peak-torque evaluation (linear; with the yoke-saturation
+correction) against one nonlinear FEM position, and the wall time of the whole two-algorithm alpha
+sweep (21 alphas x SLSQP and pattern search x 3 starts, Table 5.2 reference), cold cache.
+Targets (issue): < 5 ms per analytical evaluation, sweep < 60 s.
+
+    python bench/bench_optimize.py [--workers N]
+"""
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+
+def best_of(fn, n=3):
+    ts = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return min(ts)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--workers", type=int, default=None)
+    args = ap.parse_args()
+    from drivetrain.config import read_toml, validate
+    from drivetrain.magnetics.analytic import peak_torques
+    from drivetrain.magnetics.fem import solve
+    from drivetrain.magnetics.geometry import design_from_mm, table_6_5
+    from drivetrain.magnetics.materials import Magnet, Steel
+    from drivetrain.magnetics.mesh import GearMesh
+    from drivetrain.optimize.study import OptimizeStudy, run_optimize
+    from drivetrain.runner import Runner
+
+    rng = np.random.default_rng(0)
+    designs = []
+    while len(designs) < 50:
+        x = rng.uniform([6, 6, 4, 2, 2], [14, 14, 12, 12, 12])
+        if x.sum() < 62.5 - 3 - 1:
+            designs.append(design_from_mm(th_pm_s_mm=x[0], th_pm_r_mm=x[1], th_poles_mm=x[2], th_yoke_s_mm=x[3],
+                                          th_yoke_r_mm=x[4], gap_inner_mm=1.5, gap_outer_mm=1.5, R_ext_mm=62.5,
+                                          L_mm=200, n_s=5, n_r=13, q=18))
+    peak_torques(designs[0])
+    lin = best_of(lambda: [peak_torques(d) for d in designs]) / len(designs) * 1e3
+    st = Steel()
+    sat = best_of(lambda: [peak_torques(d, saturation=st) for d in designs[:20]]) / 20 * 1e3
+    d = table_6_5()
+    gm = GearMesh.build(d, 3)
+    a = gm.at(0.0, 0.0, 0.12)
+    fem = best_of(lambda: solve(a, Steel(), Magnet())) * 1e3
+    mesh = best_of(lambda: GearMesh.build(d, 1), 1) * 1e3
+
+    cfg_d = read_toml(Path(__file__).resolve().parents[1] / "examples" / "pmg_optimisation.toml")
+    cfg_d["scans"]["points"] = 0
+    cfg_d["nsga2"]["generations"] = 0
+    cfg_d["verify"].update(alphas=[], front_points=0)
+    cfg_d["weighted_sum"]["runs"] = cfg_d["weighted_sum"]["runs"][:1]
+    cfg = validate(OptimizeStudy, cfg_d)
+    with tempfile.TemporaryDirectory() as tmp:
+        ds = run_optimize(cfg, Runner(workers=args.workers, cache_path=str(Path(tmp) / "c.sqlite"), progress=False))
+    sweep = float(ds.sweep_wall_s)
+
+    t = Table(title="PMG analytical model and optimisation")
+    for c in ("quantity", "measured", "target"):
+        t.add_column(c)
+    t.add_row("analytical peak torque, linear (ms per design, 12-angle scan + peak)", f"{lin:.2f}", "< 5")
+    t.add_row("analytical peak torque, yoke saturation (ms per design)", f"{sat:.2f}", "")
+    t.add_row("nonlinear FEM, one position, level 3 (ms)", f"{fem:.0f}", "")
+    t.add_row("FEM mesh, level 1 (ms)", f"{mesh:.0f}", "")
+    t.add_row(f"weighted-sum sweep: {ds.alpha.size} alphas x 2 algorithms x {ds.start.size} starts (s)", f"{sweep:.1f}", "< 60")
+    t.add_row("  evaluations requested / solved", f"{int(ds.n_evaluations)} / {int(ds.n_solved)}", "")
+    Console(width=130).print(t)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,206 @@
+"""Objectives of the PMG design optimisation (thesis §5.2) and the evaluators that compute them.
+
+Design vector x (mm), in the order of Table 5.2: th_pm_s, th_pm_r, th_poles, th_yoke_s, th_yoke_r.
+The other dimensions are fixed (Table 5.1 with the agreed outer radius R_ext = 62.5 mm, L = 200 mm,
+air gaps 1.5 mm, 5/13/18). Per design:
+
+    T_sun   peak sun torque T_sc,max (N m): analytical subdomain model (``magnetics.analytic``) or
+            the nonlinear FEM at the analytical peak angle (one solve, ``kind = "fem"``)
+    mass    total mass of the active parts (kg), J_eq (kg m^2) reduced to the sun with the carrier
+            fixed, both from ``PMGDesign.mass_properties`` as the FEM study reports them:
+            J_eq = J_s + J_r/G^2 (kinetic energy; ``j_eq = "eq513"``: J_s + J_r/|G| as Eq. 5.13 is
+            printed)
+    T_rho   = |T_sun|/mass (N m/kg)
+    bore    R_ext minus the radial stack (mm): feasibility bore >= min_bore_mm (constraint)
+
+Weighted sum, Eq. (5.14), maximised:  of = alpha T_rho/T_rho,ref - (1 - alpha) J_eq/J_eq,ref.
+"""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from .. import cache as cache_mod
+from ..errors import InputError
+from ..magnetics.geometry import PMGDesign, design_from_mm
+from ..runner import Runner
+
+VARIABLES = ("th_pm_s", "th_pm_r", "th_poles", "th_yoke_s", "th_yoke_r")
+LABELS = {"th_pm_s": "sun PM", "th_pm_r": "ring PM", "th_poles": "steel poles", "th_yoke_s": "sun yoke",
+          "th_yoke_r": "ring yoke"}
+QUANTITIES = ("T_sun", "T_carrier", "T_ring", "theta_r_peak", "mass", "J_eq", "T_rho", "bore_mm")
+_MIN_BORE_EVAL_MM = 0.05     # designs with less bore are evaluated shrunk to this bore (see Evaluator)
+
+
+def _fingerprint(*modules: str) -> str:
+    """Hash of the sources that compute an evaluation (cached values are reused only by that code)."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for m in modules:
+        h.update((root / m).read_bytes())
+    return h.hexdigest()[:16]
+
+
+_CODE = {"analytic": _fingerprint("magnetics/analytic.py", "magnetics/geometry.py", "optimize/objectives.py"),
+         "fem": _fingerprint("magnetics/analytic.py", "magnetics/geometry.py", "magnetics/fem.py", "magnetics/mesh.py",
+                             "magnetics/materials.py", "optimize/objectives.py")}
+
+
+def weighted_objective(T_rho, J_eq, alpha: float, T_rho_ref: float, J_eq_ref: float):
+    """Eq. (5.14), to be maximised."""
+    return alpha * np.asarray(T_rho) / T_rho_ref - (1 - alpha) * np.asarray(J_eq) / J_eq_ref
+
+
+@dataclass(frozen=True)
+class Evaluator:
+    """Evaluates designs x (mm, shape (n, 5)) to the quantities of the module docstring, through
+    ``drivetrain.cache`` (a design solved once is never solved again, by any process) and, for
+    batches worth it, ``drivetrain.parallel`` via the runner.
+
+    fixed: design_from_mm keywords of the fixed dimensions (``*_mm`` and the rest).
+    kind: "analytic" (subdomain model; steel_mu_r None = ideal iron, or the yokes' linear mu_r;
+    ``saturation`` a Steel to correct for yoke saturation, ``analytic.peak_torques``) or
+    "fem" (nonlinear FEM, mesh ``fem_level``, one solve at the analytical peak angle).
+    Designs with a bore below 0.05 mm (allowed to be visited by SLSQP's line search) are evaluated
+    with their five thicknesses scaled down to that bore, so the objective stays defined and
+    continuous; the constraint sees the true bore."""
+
+    fixed: dict
+    kind: Literal["analytic", "fem"] = "analytic"
+    steel_mu_r: float | None = None
+    saturation: object | None = None  # analytic: a magnetics.materials.Steel to correct for yoke saturation
+    fem_level: int = 1
+    j_eq: Literal["kinetic", "eq513"] = "kinetic"
+    min_bore_mm: float = 1.0
+    scan_points: int = 12
+    cache_path: str | None = None
+    runner: Runner = field(default_factory=lambda: Runner(progress=False))
+    parallel_min: int = 64           # analytic batches at least this big go through the runner
+
+    # ------------------------------------------------------------ geometry
+    def bore_mm(self, X: np.ndarray) -> np.ndarray:
+        f = self.fixed
+        return f["R_ext_mm"] - f["gap_inner_mm"] - f["gap_outer_mm"] - np.sum(np.atleast_2d(X), axis=1)
+
+    def design(self, x_mm) -> PMGDesign:
+        x = np.asarray(x_mm, float)
+        bore = self.bore_mm(x[None])[0]
+        if bore < _MIN_BORE_EVAL_MM:
+            f = self.fixed
+            room = f["R_ext_mm"] - f["gap_inner_mm"] - f["gap_outer_mm"] - _MIN_BORE_EVAL_MM
+            x = x * room / x.sum()
+        kw = dict(self.fixed, **{f"{v}_mm": float(xi) for v, xi in zip(VARIABLES, x)})
+        return design_from_mm(**kw, field_name="design")
+
+    def _payload(self, x) -> dict:
+        d = self.design(x)
+        key = {k: v for k, v in d.__dict__.items() if k != "field_name"}
+        if self.kind == "analytic":
+            sat = None if self.saturation is None else [list(self.saturation.B), list(self.saturation.H)]
+            return dict(design=key, steel_mu_r=self.steel_mu_r, scan=self.scan_points, saturation=sat)
+        return dict(design=key, level=self.fem_level, scan=self.scan_points)
+
+    # ------------------------------------------------------------ evaluation
+    def torques(self, X: np.ndarray) -> tuple[list[dict], int]:
+        """Peak torques of each design (dicts with sun, carrier, ring, theta_r_peak) and how many
+        were computed (not found in the cache)."""
+        X = np.atleast_2d(np.asarray(X, float))
+        ns = f"optimize.{self.kind}.{_CODE[self.kind]}"
+        payloads = [self._payload(x) for x in X]
+        store = cache_mod.Cache(self.cache_path) if self.cache_path else None
+        if store is not None:
+            keys, values = store.get_many(ns, payloads)
+        else:
+            keys, values = [None] * len(X), [None] * len(X)
+        miss = [i for i, v in enumerate(values) if v is None]
+        if miss:
+            tasks = [dict(kind=self.kind, x=X[i], ev=self) for i in miss]
+            if self.kind == "fem" or len(miss) >= self.parallel_min:
+                n_chunks = max(1, min(len(tasks), 4 * self.runner.n_workers()))
+                bounds = np.linspace(0, len(tasks), n_chunks + 1).astype(int)
+                chunks = [tasks[a:b] for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+                got = [r for c in self.runner.map(_evaluate_chunk, chunks, f"{self.kind} evaluations") for r in c]
+            else:
+                got = _evaluate_chunk(tasks)
+            for i, r in zip(miss, got):
+                values[i] = r
+            if store is not None:
+                store.put_many([(keys[i], values[i]) for i in miss], ns)
+        if store is not None:
+            store.close()
+        return values, len(miss)
+
+    def __call__(self, X: np.ndarray) -> tuple[dict[str, np.ndarray], int]:
+        """Quantities (arrays over designs) of :data:`QUANTITIES` and the number computed."""
+        X = np.atleast_2d(np.asarray(X, float))
+        values, computed = self.torques(X)
+        out = {k: np.empty(len(X)) for k in QUANTITIES}
+        for i, (x, v) in enumerate(zip(X, values)):
+            mp = self.design(x).mass_properties()
+            out["T_sun"][i], out["T_carrier"][i], out["T_ring"][i] = v["sun"], v["carrier"], v["ring"]
+            out["theta_r_peak"][i] = v["theta_r_peak"]
+            out["mass"][i] = mp["mass_kg"]
+            out["J_eq"][i] = mp["J_eq_kgm2"] if self.j_eq == "kinetic" else mp["J_eq_eq513_kgm2"]
+        out["T_rho"] = np.abs(out["T_sun"]) / out["mass"]
+        out["bore_mm"] = self.bore_mm(X)
+        return out, computed
+
+
+def _evaluate_chunk(tasks: list[dict]) -> list[dict]:
+    """Peak torques of a chunk of designs (runs in a pool worker or here)."""
+    from ..magnetics.analytic import peak_torques
+
+    out = []
+    for t in tasks:
+        ev: Evaluator = t["ev"]
+        d = ev.design(t["x"])
+        if ev.kind == "analytic":
+            p = peak_torques(d, ev.steel_mu_r, scan_points=ev.scan_points, saturation=ev.saturation)
+        else:
+            p = peak_torques(d, scan_points=ev.scan_points)
+        if ev.kind == "fem":
+            p = fem_torques(d, ev.fem_level, p["theta_r_peak"], nonlinear=True, fit=False)
+        out.append(p)
+    return out
+
+
+def fem_torques(d: PMGDesign, level: int, theta_r: float, nonlinear: bool = True, fit: bool = True,
+                linear_mu_r: float = 1e4) -> dict[str, float]:
+    """Torques (N m) of a design by the 2D FEM at theta_s = theta_c = 0 near the ring angle theta_r.
+
+    fit=False: one solve at theta_r. fit=True: the peak located by the fundamental through three
+    solves at theta_r and theta_r +- pi/(4 n_r) (T = c + A cos y + B sin y, y = n_r (x - theta_r):
+    B = (f+ - f-)/(2 sin phi), A = (f0 - (f+ + f-)/2)/(1 - cos phi), peak at y* = atan2(B, A)), then
+    solved there; warm starts between the solves (the mesh turns rigidly)."""
+    from ..magnetics.fem import Factorisation, solve, torques
+    from ..magnetics.materials import Magnet, Steel
+    from ..magnetics.mesh import GearMesh
+
+    if not 1 <= level <= 6:
+        raise InputError("fem_level", f"must be 1..6, got {level}")
+    gm = GearMesh.build(d, level)
+    steel = Steel() if nonlinear else Steel(mu_r=linear_mu_r)
+    mag = Magnet(d.Br, d.mu_r_pm)
+    A_prev, lu = None, Factorisation()
+
+    def at(th):
+        nonlocal A_prev
+        sol = solve(gm.at(0.0, 0.0, th), steel, mag, A0=A_prev, lu=lu)
+        A_prev = sol.A
+        return torques(sol, d.L)
+
+    if not fit:
+        return dict(at(theta_r), theta_r_peak=theta_r)
+    phi = np.pi / 4
+    dx = phi / d.n_r
+    f0 = at(theta_r)["sun"]
+    fp = at(theta_r + dx)["sun"]
+    fm = at(theta_r - dx)["sun"]
+    B = (fp - fm) / (2 * np.sin(phi))
+    A = (f0 - 0.5 * (fp + fm)) / (1 - np.cos(phi))
+    th = theta_r + np.arctan2(B, A) / d.n_r
+    return dict(at(th), theta_r_peak=float(th))

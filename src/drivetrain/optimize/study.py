@@ -1,0 +1,521 @@
+"""The ``optimize`` study: PMG design optimisation (thesis §5.2, Tables 5.1-5.3, Fig. 5.9-5.25).
+
+Stages, each optional:
+1. two-variable scans of T_rho, J_eq and T_sun (Fig. 5.9: PM thickness (sun = ring) x pole
+   thickness; Fig. 5.10: sun x ring yoke thickness; the other dimensions at Table 5.1);
+2. weighted-sum optimisation, Eq. (5.14), for each alpha, by SLSQP and pattern search from several
+   starts (the reference point first), for each listed run (first: Table 5.2, one reference;
+   second: Table 5.3, one reference per algorithm);
+3. the (T_rho, J_eq) front by NSGA-II, compared with the weighted-sum points;
+4. FEM verification of the chosen optima and of front points (linear and nonlinear steel).
+
+Every design evaluation goes through the evaluator (``drivetrain.cache``; batches through the
+runner, Dask with ``--scheduler``); finished weighted-sum runs and every NSGA-II generation are
+checkpointed in the runner's state folder, so an interrupted study resumes with nothing lost and
+nothing solved twice; the checkpoints are removed when the study completes.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import time
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import xarray as xr
+from pydantic import Field, field_validator, model_validator
+
+from .. import cache as cache_mod
+from .. import results
+from ..config import StrictModel
+from ..errors import InputError
+from ..runner import Runner, default_runner
+from .objectives import QUANTITIES, VARIABLES, Evaluator, fem_torques, weighted_objective
+from .search import Space, dominated_by, nsga2, weighted_run
+
+ALGORITHMS = ("slsqp", "pattern")
+
+
+class FixedConfig(StrictModel):
+    """Dimensions kept fixed (Table 5.1; R_ext as agreed in ARCHITECTURE.md: 62.5 mm)."""
+
+    R_ext_mm: float = Field(62.5, gt=0, le=5000)
+    L_mm: float = Field(200.0, gt=0, le=10000)
+    gap_inner_mm: float = Field(1.5, gt=0, le=100)
+    gap_outer_mm: float = Field(1.5, gt=0, le=100)
+    n_s: int = Field(5, ge=1, le=200)
+    n_r: int = Field(13, ge=1, le=200)
+    q: int = Field(18, ge=2, le=400)
+    pole_arc_ratio: float = Field(0.5, gt=0, lt=1)
+    Br: float = Field(1.28, gt=0, le=2.0, description="T")
+    mu_r_pm: float = Field(1.05, ge=1, le=10)
+    min_bore_mm: float = Field(1.0, ge=0, description="feasibility: bore radius >= this")
+
+    def design_kwargs(self) -> dict:
+        return self.model_dump(exclude={"min_bore_mm"})
+
+
+Bound = tuple[float, float]
+
+
+class BoundsConfig(StrictModel):
+    """Lower and upper bounds (mm) of the design variables (Table 5.2)."""
+
+    th_pm_s_mm: Bound = (6.0, 14.0)
+    th_pm_r_mm: Bound = (6.0, 14.0)
+    th_poles_mm: Bound = (4.0, 12.0)
+    th_yoke_s_mm: Bound = (2.0, 12.0)
+    th_yoke_r_mm: Bound = (2.0, 12.0)
+
+    @field_validator("*")
+    @classmethod
+    def _ordered(cls, v: Bound) -> Bound:
+        lo, hi = v
+        if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi <= 1000):
+            raise ValueError(f"expected [lower, upper] with 0 < lower < upper <= 1000 mm, got {list(v)}")
+        return v
+
+    def space(self) -> Space:
+        b = [getattr(self, f"{v}_mm") for v in VARIABLES]
+        return Space(tuple(x[0] for x in b), tuple(x[1] for x in b))
+
+
+class PointConfig(StrictModel):
+    th_pm_s_mm: float = Field(gt=0)
+    th_pm_r_mm: float = Field(gt=0)
+    th_poles_mm: float = Field(gt=0)
+    th_yoke_s_mm: float = Field(gt=0)
+    th_yoke_r_mm: float = Field(gt=0)
+
+    def x(self) -> np.ndarray:
+        return np.array([getattr(self, f"{v}_mm") for v in VARIABLES])
+
+
+TABLE_5_2_REF = PointConfig(th_pm_s_mm=6.5, th_pm_r_mm=13.5, th_poles_mm=11.5, th_yoke_s_mm=2.5, th_yoke_r_mm=11.5)
+
+
+class EvaluatorConfig(StrictModel):
+    kind: Literal["analytic", "fem"] = "analytic"
+    saturation: Literal["none", "yokes"] = Field("none", description="analytic: yoke saturation correction")
+    steel_mu_r: float | None = Field(None, ge=1, description="analytic, saturation none: linear yokes (None: ideal)")
+    fem_level: int = Field(1, ge=1, le=4, description="kind fem: mesh level of the search")
+    scan_points: int = Field(12, ge=4, le=96, description="ring angles of the peak scan")
+
+
+class ScansConfig(StrictModel):
+    points: int = Field(21, ge=0, le=201, description="grid points per axis (0: no scans)")
+    base: PointConfig = PointConfig(th_pm_s_mm=8, th_pm_r_mm=8, th_poles_mm=8, th_yoke_s_mm=10, th_yoke_r_mm=10)
+
+
+class RunConfig(StrictModel):
+    name: str = Field(pattern=r"^[A-Za-z0-9_\-]{1,32}$")
+    reference: PointConfig | dict[Literal["slsqp", "pattern"], PointConfig] = TABLE_5_2_REF
+
+
+class WeightedSumConfig(StrictModel):
+    alphas: list[float] = Field(default_factory=lambda: [round(0.05 * i, 2) for i in range(21)], max_length=201)
+    algorithms: list[Literal["slsqp", "pattern"]] = Field(default_factory=lambda: list(ALGORITHMS), min_length=1)
+    starts: int = Field(3, ge=1, le=50, description="the reference point, then seeded Latin-hypercube points")
+    seed: int = Field(1, ge=0)
+    max_evals: int = Field(3000, ge=10, le=10 ** 6, description="pattern search budget per run")
+    xtol: float = Field(1e-4, gt=0, lt=0.5, description="pattern search: step tolerance in the unit cube")
+    fd_step: float = Field(1e-6, gt=0, lt=0.1, description="SLSQP forward-difference step in the unit cube")
+    runs: list[RunConfig] = Field(default_factory=lambda: [RunConfig(name="first")], max_length=10)
+
+    @field_validator("alphas")
+    @classmethod
+    def _alphas(cls, v: list[float]) -> list[float]:
+        if any(not (0 <= a <= 1) for a in v):
+            raise ValueError(f"every alpha must be in [0, 1], got {v}")
+        if len(set(v)) != len(v):
+            raise ValueError("alphas must be distinct")
+        return sorted(v)
+
+    @model_validator(mode="after")
+    def _runs(self):
+        names = [r.name for r in self.runs]
+        if len(set(names)) != len(names):
+            raise ValueError(f"run names must be distinct, got {names}")
+        for r in self.runs:
+            if isinstance(r.reference, dict):
+                missing = [a for a in self.algorithms if a not in r.reference]
+                if missing:
+                    raise ValueError(f"run '{r.name}': no reference for {', '.join(missing)}")
+        return self
+
+
+class NSGA2Config(StrictModel):
+    population: int = Field(60, ge=4, le=10000)
+    generations: int = Field(60, ge=0, le=10000, description="0: no NSGA-II")
+    seed: int = Field(1, ge=0)
+
+
+class VerifyConfig(StrictModel):
+    fem_level: int = Field(2, ge=1, le=5)
+    alphas: list[float] = Field(default_factory=lambda: [0.1, 0.5, 0.9], max_length=21)
+    front_points: int = Field(6, ge=0, le=100)
+    linear_mu_r: float = Field(1e4, ge=100, le=1e7, description="linear-steel FEM (the analytic model's assumption)")
+
+
+class OptimizeStudy(StrictModel):
+    study: Literal["optimize"] = "optimize"
+    title: str = ""
+    fixed: FixedConfig = FixedConfig()
+    bounds: BoundsConfig = BoundsConfig()
+    j_eq: Literal["kinetic", "eq513"] = "kinetic"
+    evaluator: EvaluatorConfig = EvaluatorConfig()
+    scans: ScansConfig = ScansConfig()
+    weighted_sum: WeightedSumConfig | None = WeightedSumConfig()
+    nsga2: NSGA2Config | None = NSGA2Config()
+    verify: VerifyConfig | None = VerifyConfig()
+
+    @model_validator(mode="after")
+    def _feasible(self):
+        f, sp = self.fixed, self.bounds.space()
+        room = f.R_ext_mm - f.gap_inner_mm - f.gap_outer_mm - f.min_bore_mm
+        if sum(sp.lower) >= room:
+            raise InputError("bounds", f"even the lower bounds ({sum(sp.lower):.2f} mm in total) leave no bore of "
+                             f"{f.min_bore_mm} mm inside R_ext = {f.R_ext_mm} mm")
+        refs = []
+        for r in (self.weighted_sum.runs if self.weighted_sum else []):
+            refs += list(r.reference.values()) if isinstance(r.reference, dict) else [r.reference]
+        for p in refs:
+            x = p.x()
+            if np.any(x < sp.lo - 1e-9) or np.any(x > sp.lo + sp.span + 1e-9):
+                raise InputError("weighted_sum.runs.reference", f"{x.tolist()} mm lies outside the bounds")
+            if x.sum() > room + 1e-9:
+                raise InputError("weighted_sum.runs.reference", f"{x.tolist()} mm leaves a bore below {f.min_bore_mm} mm")
+        if self.verify is not None and self.verify.alphas:
+            have = self.weighted_sum.alphas if self.weighted_sum else []
+            missing = [a for a in self.verify.alphas if not any(abs(a - b) < 1e-9 for b in have)]
+            if missing:
+                raise InputError("verify.alphas", f"{missing} are not among weighted_sum.alphas")
+        if self.evaluator.kind == "fem" and self.scans.points > 11:
+            raise InputError("scans.points", "FEM-evaluated scans are limited to 11 x 11 points (set 0 to skip)")
+        return self
+
+
+# ---------------------------------------------------------------------------- helpers
+def _evaluator(cfg: OptimizeStudy, runner: Runner) -> Evaluator:
+    from ..magnetics.materials import Steel
+
+    e = cfg.evaluator
+    return Evaluator(fixed=cfg.fixed.design_kwargs(), kind=e.kind, steel_mu_r=e.steel_mu_r, fem_level=e.fem_level,
+                     saturation=Steel() if (e.kind == "analytic" and e.saturation == "yokes") else None,
+                     j_eq=cfg.j_eq, min_bore_mm=cfg.fixed.min_bore_mm, scan_points=e.scan_points,
+                     cache_path=runner.cache_file(), runner=runner.quiet())
+
+
+def _starts(space: Space, ev: Evaluator, x_ref: np.ndarray, n: int, seed: int) -> np.ndarray:
+    """The reference point, then n - 1 seeded Latin-hypercube points inside the feasible region."""
+    from scipy.stats import qmc
+
+    pts = [x_ref]
+    if n > 1:
+        sample = space.to_x(qmc.LatinHypercube(d=5, seed=seed).random(64 * n))
+        feasible = sample[ev.bore_mm(sample) >= ev.min_bore_mm + 1e-6]
+        pts += list(feasible[:n - 1])
+    if len(pts) < n:
+        raise InputError("weighted_sum.starts", f"found only {len(pts)} feasible starting points")
+    return np.array(pts)
+
+
+def _state_dir(runner: Runner, cfg: OptimizeStudy) -> Path | None:
+    if runner.state_dir is None:
+        return None
+    h = hashlib.sha256(json.dumps(cfg.model_dump(mode="json", exclude={"title"}), sort_keys=True).encode())
+    from .objectives import _CODE
+    h.update(_CODE[cfg.evaluator.kind].encode())
+    d = Path(runner.state_dir) / f"optimize-{h.hexdigest()[:16]}"
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def _save_json(path: Path, obj) -> None:
+    results.atomic_write(path, lambda p: p.write_text(json.dumps(obj)))
+
+
+def _jsonable(r: dict) -> dict:
+    out = dict(r)
+    out["x"] = np.asarray(r["x"]).tolist()
+    out["history"] = np.asarray(r["history"]).tolist()
+    return out
+
+
+def _verify_task(t: dict) -> dict:
+    """FEM torques of one design (linear and nonlinear steel, peak by the 3-point fit), cached."""
+    from ..magnetics.analytic import peak_torques
+    from ..magnetics.materials import Steel
+
+    ev: Evaluator = t["ev"]
+    d = ev.design(t["x"])
+    store = cache_mod.Cache(ev.cache_path) if ev.cache_path else None
+    payload = dict(design={k: v for k, v in d.__dict__.items() if k != "field_name"}, level=t["level"],
+                   mu=t["linear_mu_r"], scan=ev.scan_points)
+
+    def compute():
+        lin = peak_torques(d, scan_points=ev.scan_points)
+        sat = peak_torques(d, scan_points=ev.scan_points, saturation=Steel())
+        fl = fem_torques(d, t["level"], lin["theta_r_peak"], nonlinear=False, linear_mu_r=t["linear_mu_r"])
+        fn = fem_torques(d, t["level"], lin["theta_r_peak"], nonlinear=True)
+        return dict(analytic_linear=lin["sun"], analytic_saturated=sat["sun"], fem_linear=fl["sun"],
+                    fem_nonlinear=fn["sun"], fem_nonlinear_ring=fn["ring"], fem_nonlinear_carrier=fn["carrier"])
+
+    from .objectives import _CODE
+    out = compute() if store is None else store.get_or_compute(f"optimize.verify.{_CODE['fem']}", payload, compute)
+    if store is not None:
+        store.close()
+    return out
+
+
+# ---------------------------------------------------------------------------- the study
+def run_optimize(cfg: OptimizeStudy, runner: Runner | None = None) -> xr.Dataset:
+    runner = default_runner(runner)
+    ev = _evaluator(cfg, runner)
+    space = cfg.bounds.space()
+    state = _state_dir(runner, cfg)
+    ds = xr.Dataset(coords={"variable": ("variable", list(VARIABLES), {"units": "1"})})
+    counts = dict(requested=0, solved=0)
+
+    # 0. speed of one evaluation, measured on distinct designs outside the cache
+    from scipy.stats import qmc
+    probe = space.to_x(qmc.LatinHypercube(d=5, seed=12345).random(40))
+    probe = probe[ev.bore_mm(probe) >= ev.min_bore_mm][:20 if cfg.evaluator.kind == "analytic" else 2]
+    timing_ev = Evaluator(**{**ev.__dict__, "cache_path": None, "parallel_min": 10 ** 9})
+    t0 = time.perf_counter()
+    timing_ev(probe)
+    ms_per_eval = (time.perf_counter() - t0) / len(probe) * 1e3
+
+    # 1. scans (Fig. 5.9, 5.10)
+    n = cfg.scans.points
+    if n:
+        base = cfg.scans.base.x()
+        lo, hi = space.lo, space.lo + space.span
+        pm = np.linspace(min(lo[0], lo[1]), max(hi[0], hi[1]), n)
+        poles = np.linspace(lo[2], hi[2], n)
+        ys = np.linspace(lo[3], hi[3], n)
+        yr = np.linspace(lo[4], hi[4], n)
+        X1 = np.array([[a, a, b, base[3], base[4]] for a in pm for b in poles])
+        X2 = np.array([[base[0], base[1], base[2], a, b] for a in ys for b in yr])
+        X = np.vstack([X1, X2])
+        ok = ev.bore_mm(X) >= ev.min_bore_mm
+        q, solved = ev(X[ok])
+        counts["requested"] += int(ok.sum())
+        counts["solved"] += solved
+        full = {k: np.full(len(X), np.nan) for k in ("T_rho", "J_eq", "T_sun", "mass")}
+        for k in full:
+            full[k][ok] = q[k]
+        ds = ds.assign_coords(scan_pm=("scan_pm", pm, {"units": "mm", "long_name": "PM thickness (sun = ring)"}),
+                              scan_poles=("scan_poles", poles, {"units": "mm", "long_name": "steel pole thickness"}),
+                              scan_yoke_s=("scan_yoke_s", ys, {"units": "mm", "long_name": "sun yoke thickness"}),
+                              scan_yoke_r=("scan_yoke_r", yr, {"units": "mm", "long_name": "ring yoke thickness"}))
+        units = dict(T_rho="N m/kg", J_eq="kg m^2", T_sun="N m", mass="kg")
+        for k, u in units.items():
+            ds[f"scan1_{k}"] = (("scan_pm", "scan_poles"), full[k][:n * n].reshape(n, n), {"units": u})
+            ds[f"scan2_{k}"] = (("scan_yoke_s", "scan_yoke_r"), full[k][n * n:].reshape(n, n), {"units": u})
+
+    # 2. weighted sum
+    ws = cfg.weighted_sum
+    ws_points = np.zeros((0, 2))
+    sweep_wall = 0.0
+    ws_best: dict = {}
+    if ws is not None and ws.alphas:
+        runs = [r.name for r in ws.runs]
+        refs = {}
+        for r in ws.runs:
+            for a in ws.algorithms:
+                p = r.reference[a] if isinstance(r.reference, dict) else r.reference
+                q, solved = ev(p.x()[None])
+                counts["requested"] += 1
+                counts["solved"] += solved
+                refs[(r.name, a)] = (p.x(), float(q["T_rho"][0]), float(q["J_eq"][0]))
+        tasks, keys = [], []
+        for r in ws.runs:
+            for a in ws.algorithms:
+                x_ref, T_ref, J_ref = refs[(r.name, a)]
+                starts = _starts(space, ev, x_ref, ws.starts, ws.seed)
+                for ia, alpha in enumerate(ws.alphas):
+                    for s, x0 in enumerate(starts):
+                        keys.append((r.name, a, ia, s))
+                        tasks.append(dict(ev=Evaluator(**{**ev.__dict__, "runner": runner.serial().quiet()}),
+                                          space=space, alpha=alpha, algorithm=a, x0=x0, ref=(T_ref, J_ref),
+                                          seed=ws.seed + s, max_evals=ws.max_evals, xtol=ws.xtol, fd_step=ws.fd_step))
+        done: dict = {}
+        if state is not None:
+            for i, k in enumerate(keys):
+                f = state / f"ws-{k[0]}-{k[1]}-{k[2]}-{k[3]}.json"
+                if f.exists():
+                    try:
+                        done[i] = json.loads(f.read_text())
+                    except (OSError, ValueError):
+                        pass
+        todo = [i for i in range(len(tasks)) if i not in done]
+        ds.attrs["ws_runs_resumed"] = len(tasks) - len(todo)
+        todo_set = set(todo)
+
+        def keep(j, res):
+            i = todo[j]
+            done[i] = _jsonable(res)
+            if state is not None:
+                k = keys[i]
+                _save_json(state / f"ws-{k[0]}-{k[1]}-{k[2]}-{k[3]}.json", done[i])
+
+        t0 = time.perf_counter()
+        runner.map(weighted_run, [tasks[i] for i in todo], f"weighted-sum runs ({len(todo)} of {len(tasks)})",
+                   on_result=keep)
+        sweep_wall = time.perf_counter() - t0
+        shape = (len(runs), len(ws.algorithms), len(ws.alphas), ws.starts)
+        X = np.full(shape + (5,), np.nan)
+        Q = {k: np.full(shape, np.nan) for k in QUANTITIES}
+        OF = np.full(shape, np.nan)
+        NE = np.zeros(shape, int)
+        IT = np.zeros(shape, int)
+        hist_len = max(len(done[i]["history"]) for i in range(len(tasks)))
+        H = np.full(shape + (hist_len, 5), np.nan)
+        for i, (rn, a, ia, s) in enumerate(keys):
+            r = done[i]
+            idx = (runs.index(rn), ws.algorithms.index(a), ia, s)
+            X[idx] = r["x"]
+            for k in QUANTITIES:
+                Q[k][idx] = r["quantities"][k]
+            OF[idx] = r["objective"]
+            NE[idx] = r["n_evals"]
+            IT[idx] = r["iterations"]
+            h = np.asarray(r["history"])
+            H[idx][:len(h)] = h
+            H[idx][len(h):] = h[-1]
+            counts["requested"] += r["n_evals"]
+            counts["solved"] += r["n_computed"] if i in todo_set else 0
+        ds = ds.assign_coords(run=("run", runs, {"units": "1"}), algorithm=("algorithm", list(ws.algorithms), {"units": "1"}),
+                              alpha=("alpha", np.array(ws.alphas), {"units": "1", "long_name": "weight of T_rho, Eq. 5.14"}),
+                              start=("start", np.arange(ws.starts), {"units": "1", "long_name": "0: reference point"}),
+                              iteration=("iteration", np.arange(hist_len), {"units": "1"}))
+        dims = ("run", "algorithm", "alpha", "start")
+        ds["ws_x"] = (dims + ("variable",), X, {"units": "mm", "long_name": "optimum of each start"})
+        ds["ws_objective"] = (dims, OF, {"units": "1", "long_name": "Eq. 5.14 at the optimum"})
+        ds["ws_n_evals"] = (dims, NE, {"units": "1"})
+        ds["ws_iterations"] = (dims, IT, {"units": "1"})
+        ds["ws_history"] = (dims + ("iteration", "variable"), H, {"units": "mm", "long_name": "current best design per iteration"})
+        units = dict(T_sun="N m", T_carrier="N m", T_ring="N m", theta_r_peak="rad", mass="kg", J_eq="kg m^2",
+                     T_rho="N m/kg", bore_mm="mm")
+        for k in QUANTITIES:
+            ds[f"ws_{k}"] = (dims, Q[k], {"units": units[k]})
+        best = np.nanargmax(OF, axis=3)
+        ds["ws_best_start"] = (dims[:3], best, {"units": "1", "long_name": "start with the best objective"})
+        for name in ["x"] + list(QUANTITIES) + ["objective"]:
+            v = ds[f"ws_{name}"]
+            ds[f"best_{name}"] = v.isel(start=xr.DataArray(best, dims=dims[:3])).drop_vars("start", errors="ignore")
+        ds["ref_x"] = (("run", "algorithm", "variable"), np.array([[refs[(r, a)][0] for a in ws.algorithms] for r in runs]),
+                       {"units": "mm", "long_name": "reference point (first iterate), Tables 5.2-5.3"})
+        ds["ref_T_rho"] = (("run", "algorithm"), np.array([[refs[(r, a)][1] for a in ws.algorithms] for r in runs]), {"units": "N m/kg"})
+        ds["ref_J_eq"] = (("run", "algorithm"), np.array([[refs[(r, a)][2] for a in ws.algorithms] for r in runs]), {"units": "kg m^2"})
+        ds["sweep_wall_s"] = ((), sweep_wall, {"units": "s", "long_name": "wall time of the weighted-sum sweep"})
+        ws_points = np.stack([ds["best_T_rho"].values.ravel(), ds["best_J_eq"].values.ravel()], axis=1)
+        ws_best = dict(runs=runs)
+
+    # 3. NSGA-II
+    front = None
+    if cfg.nsga2 is not None and cfg.nsga2.generations > 0:
+        c = cfg.nsga2
+        front = nsga2(ev, space, c.population, c.generations, c.seed,
+                      checkpoint=(state / "nsga2.dill") if state is not None else None, progress=runner.progress)
+        counts["requested"] += front["n_evals"]
+        counts["solved"] += front["n_computed"]
+        nf = len(front["x"])
+        ds = ds.assign_coords(front=("front", np.arange(nf), {"units": "1", "long_name": "NSGA-II front point, by J_eq"}))
+        ds["front_x"] = (("front", "variable"), front["x"], {"units": "mm"})
+        for k in ("T_rho", "J_eq", "T_sun", "mass", "bore_mm"):
+            ds[f"front_{k}"] = (("front",), front["quantities"][k], {"units": units_of(k)})
+        ds.attrs.update(nsga2_generations=c.generations, nsga2_population=c.population, nsga2_seed=c.seed,
+                        nsga2_resumed_from_generation=front["resumed_from"])
+        if len(ws_points):
+            dom = dominated_by(ws_points, np.stack([front["quantities"]["T_rho"], front["quantities"]["J_eq"]], 1))
+            ds["ws_dominates_front"] = (("run", "algorithm", "alpha"), dom.reshape(ds["best_T_rho"].shape),
+                                        {"units": "1", "long_name": "weighted-sum optimum dominating a front point by > 0.2 %"})
+
+    # 4. FEM verification
+    vf = cfg.verify
+    labels, Xv = [], []
+    if vf is not None and (ws_best or front is not None):
+        if ws_best:
+            r0 = ws_best["runs"][0]
+            for alpha in vf.alphas:
+                ia = int(np.argmin(np.abs(ds["alpha"].values - alpha)))
+                for a in ds["algorithm"].values:
+                    labels.append(f"{r0} {a} alpha={alpha:g}")
+                    Xv.append(ds["best_x"].sel(run=r0, algorithm=a).values[ia])
+        if front is not None and vf.front_points and len(front["x"]):
+            pick = np.unique(np.linspace(0, len(front["x"]) - 1, min(vf.front_points, len(front["x"]))).round().astype(int))
+            for i in pick:
+                labels.append(f"front {i}")
+                Xv.append(front["x"][i])
+    if labels:
+        Xv = np.array(Xv)
+        vt = [dict(ev=Evaluator(**{**ev.__dict__, "runner": runner.serial().quiet()}), x=x, level=vf.fem_level,
+                   linear_mu_r=vf.linear_mu_r) for x in Xv]
+        ver = runner.map(_verify_task, vt, "FEM verification")
+        ds = ds.assign_coords(verified=("verified", labels, {"units": "1"}))
+        ds["verified_x"] = (("verified", "variable"), Xv, {"units": "mm"})
+        for k in ("analytic_linear", "analytic_saturated", "fem_linear", "fem_nonlinear", "fem_nonlinear_ring",
+                  "fem_nonlinear_carrier"):
+            ds[f"verified_T_{k}"] = (("verified",), np.array([v[k] for v in ver]), {"units": "N m"})
+        q, _ = ev(Xv)
+        ds["verified_mass"] = (("verified",), q["mass"], {"units": "kg"})
+        ds["verified_J_eq"] = (("verified",), q["J_eq"], {"units": "kg m^2"})
+        ds["verified_T_search"] = (("verified",), q["T_sun"], {"units": "N m", "long_name": "torque the search used"})
+        ds.attrs["verify_fem_level"] = vf.fem_level
+
+    ds["analytic_ms_per_eval"] = ((), ms_per_eval, {"units": "ms", "long_name": f"one peak-torque evaluation by the search's "
+                                                     f"evaluator ({cfg.evaluator.kind}), outside the cache"})
+    ds["n_evaluations"] = ((), counts["requested"], {"units": "1", "long_name": "design evaluations requested by the searches"})
+    ds["n_solved"] = ((), counts["solved"], {"units": "1", "long_name": "of which solved in this run (not cached)"})
+    ds.attrs.update(title=cfg.title, evaluator=cfg.evaluator.kind, saturation=cfg.evaluator.saturation, j_eq=cfg.j_eq,
+                    min_bore_mm=cfg.fixed.min_bore_mm)
+    ds = results.stamp(ds, study="optimize", inputs=cfg.model_dump(mode="json"),
+                       seed=cfg.weighted_sum.seed if cfg.weighted_sum else (cfg.nsga2.seed if cfg.nsga2 else None))
+    if state is not None:      # the study is complete: its checkpoints are no longer needed
+        shutil.rmtree(state, ignore_errors=True)
+    return ds
+
+
+def units_of(k: str) -> str:
+    return dict(T_sun="N m", T_carrier="N m", T_ring="N m", theta_r_peak="rad", mass="kg", J_eq="kg m^2",
+                T_rho="N m/kg", bore_mm="mm")[k]
+
+
+def summary_optimize(ds: xr.Dataset) -> dict:
+    out: dict = dict(evaluator=ds.attrs["evaluator"], saturation=ds.attrs["saturation"],
+                     analytic_ms_per_eval=float(ds.analytic_ms_per_eval),
+                     sweep_wall_s=float(ds.sweep_wall_s) if "sweep_wall_s" in ds else None,
+                     n_evaluations=int(ds.n_evaluations), n_solved=int(ds.n_solved))
+    if "verified" in ds.coords:
+        a = ds.verified_T_analytic_linear.values
+        out["analytic_vs_fem_linear_percent"] = float(np.max(np.abs(a / ds.verified_T_fem_linear.values - 1)) * 100)
+        s = ds.verified_T_search.values
+        out["analytic_vs_fem_nonlinear_percent"] = float(np.max(np.abs(s / ds.verified_T_fem_nonlinear.values - 1)) * 100)
+    if "alpha" in ds.coords:
+        optima: dict = {}
+        r0 = str(ds.run.values[0])
+        for alpha in (0.1, 0.5, 0.9):
+            hit = np.where(np.isclose(ds.alpha.values, alpha))[0]
+            if not len(hit):
+                continue
+            per = {}
+            for a in ds.algorithm.values:
+                sel = dict(run=r0, algorithm=a, alpha=ds.alpha.values[hit[0]])
+                entry = dict(T_rho=float(ds.best_T_rho.sel(sel)), J_eq=float(ds.best_J_eq.sel(sel)),
+                             mass_kg=float(ds.best_mass.sel(sel)), T_sun_Nm=float(ds.best_T_sun.sel(sel)),
+                             params_mm={v: float(x) for v, x in zip(ds.variable.values, ds.best_x.sel(sel).values)})
+                label = f"{r0} {a} alpha={alpha:g}"
+                if "verified" in ds.coords and label in list(ds.verified.values):
+                    entry["T_sun_fem_nonlinear_Nm"] = float(ds.verified_T_fem_nonlinear.sel(verified=label))
+                    entry["T_sun_fem_linear_Nm"] = float(ds.verified_T_fem_linear.sel(verified=label))
+                per[str(a)] = entry
+            optima[f"{alpha:g}"] = per
+        out["optima"] = optima
+    if "front" in ds.coords:
+        out["nsga2_front"] = [[float(t), float(j)] for t, j in zip(ds.front_T_rho.values, ds.front_J_eq.values)]
+        out["weighted_sum_points_dominating_front"] = int(ds.ws_dominates_front.values.sum()) if "ws_dominates_front" in ds else 0
+    return out
