@@ -20,7 +20,7 @@ from drivetrain.optimize.search import Space, weighted_run
 from drivetrain.optimize.study import OptimizeStudy, run_optimize, summary_optimize
 from drivetrain.runner import Runner
 
-from conftest import EXAMPLES, example_data
+from conftest import example_data
 
 FIXED = dict(R_ext_mm=62.5, L_mm=200.0, gap_inner_mm=1.5, gap_outer_mm=1.5, n_s=5, n_r=13, q=18)
 SPACE = Space((6.0, 6.0, 4.0, 2.0, 2.0), (14.0, 14.0, 12.0, 12.0, 12.0))   # Table 5.2

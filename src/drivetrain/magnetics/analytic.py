@@ -57,7 +57,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from ..errors import InputError
 from .geometry import PMGDesign

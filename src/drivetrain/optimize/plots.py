@@ -119,13 +119,13 @@ def plot_optimize(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
         # mass and J_eq vs transmissible torque, annotated front (Fig. 5.13, 5.14)
         fig, axes = figure(1, 2, figsize=(12, 4.5))
         r0 = ds.run.values[0]
+        ax2 = axes[0].twinx()
         for a in ds.algorithm.values:
             st = _alg(a)
             sel = dict(run=r0, algorithm=a)
             T = np.abs(ds.best_T_sun.sel(sel).values)
             axes[0].plot(T, ds.best_mass.sel(sel), color=st["color"], marker=st["marker"], ls="none", mfc="none",
                          label=f"mass, {st['label']}")
-            ax2 = axes[0].twinx() if a == ds.algorithm.values[0] else ax2
             ax2.plot(T, ds.best_J_eq.sel(sel) * 1e3, color=st["color"], marker="^", ls="none", ms=4, alpha=0.6)
             axes[1].plot(ds.best_T_rho.sel(sel), ds.best_J_eq.sel(sel) * 1e3, color=st["color"], marker=st["marker"],
                          mfc="none", label=st["label"])

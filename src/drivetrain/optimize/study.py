@@ -32,7 +32,7 @@ from .. import results
 from ..config import StrictModel
 from ..errors import InputError
 from ..runner import Runner, default_runner
-from .objectives import QUANTITIES, VARIABLES, Evaluator, fem_torques, weighted_objective
+from .objectives import QUANTITIES, VARIABLES, Evaluator, fem_torques
 from .search import Space, dominated_by, nsga2, weighted_run
 
 ALGORITHMS = ("slsqp", "pattern")
