@@ -156,3 +156,36 @@ def test_bad_inputs():
     with pytest.raises(InputError, match="outside"):
         m.gap_field(1, 1.0, np.zeros(3))
     assert math.isfinite(peak_torques(table_6_5())["sun"])
+
+
+def test_pole_coil_flux_matches_fem_probes():
+    """The radial and tangential pole-coil fluxes (§7.6, the coils of Fig. 8.21) agree with the FEM
+    study's coil probes (linear steel) within 3 % of their amplitude at several rotor positions; and a
+    gear with every magnet reversed has the opposite flux (A -> -A), while reversing one ring magnet
+    changes it only near that magnet."""
+    from drivetrain.magnetics.study import probe_points
+
+    d = table_7_7(5, 13)
+    m = SubdomainModel(d, steel_mu_r=1e4)
+    gm = GearMesh.build(d, 3)
+    pts = probe_points(d)
+    ang = [(0.0, 0.1), (0.3, 0.2), (1.0, -0.4), (2.0, 1.1)]
+    ana = np.array([[float(v) for v in m.pole_flux(ts, 0.0, tr)] for ts, tr in ang])
+    fem = []
+    for ts, tr in ang:
+        sol = solve(gm.at(ts, 0.0, tr), Steel(mu_r=1e4), Magnet(d.Br, d.mu_r_pm))
+        fem.append([probes.coil_flux(sol, *pts[c].T, d.L) for c in ("coil_radial", "coil_tangential")])
+    fem = np.array(fem)
+    for j in range(2):
+        assert np.max(np.abs(ana[:, j] - fem[:, j])) < 0.03 * np.max(np.abs(fem[:, j])), j
+    every = SubdomainModel(d, reversed_ring_magnets=tuple(range(1, 27)), reversed_sun_magnets=tuple(range(1, 11)))
+    np.testing.assert_allclose(np.array(every.pole_flux(0.3, 0.0, 0.2)), -np.array(SubdomainModel(d).pole_flux(0.3, 0.0, 0.2)),
+                               rtol=1e-9, atol=1e-15)
+    one = SubdomainModel(d, reversed_ring_magnets=(1,))
+    healthy = SubdomainModel(d)
+    # magnet 1 spans ring-frame angles 0..pi/13; the coil of pole 0 sees ring-frame angle -theta_r
+    near = -np.pi / 26                      # magnet 1's centre under the coil
+    far = near + np.pi                      # the opposite side of the ring
+    d_near = abs(one.pole_flux(0.0, 0.0, near)[0] - healthy.pole_flux(0.0, 0.0, near)[0])
+    d_far = abs(one.pole_flux(0.0, 0.0, far)[0] - healthy.pole_flux(0.0, 0.0, far)[0])
+    assert d_near > 5 * d_far

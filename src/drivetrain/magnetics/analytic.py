@@ -83,13 +83,23 @@ def _cosc_int(x: np.ndarray, w: float) -> np.ndarray:
     return 0.5 * x * w * w * np.sinc(x * w / (2 * np.pi)) ** 2
 
 
-def magnet_fourier(d: PMGDesign, body: str, n: np.ndarray) -> np.ndarray:
+def magnet_fourier(d: PMGDesign, body: str, n: np.ndarray, reversed_magnets: tuple[int, ...] = ()) -> np.ndarray:
     """Complex Fourier coefficients mu_n = (1/2 pi) int m(theta) e^{-i n theta} dtheta of the
-    magnetisation pattern in the rotor's own frame (m = +-1 on the magnet arcs, 0 in gaps), n != 0."""
+    magnetisation pattern in the rotor's own frame (m = +-1 on the magnet arcs, 0 in gaps), n != 0.
+    ``reversed_magnets``: numbers (1..2 n_p, magnet 1 starting at angle 0) of magnets mounted the wrong
+    way round (the defect of thesis §8.3.1)."""
     sec = d.magnet_sectors(body)
+    n_mag = 2 * (d.n_s if body == "sun" else d.n_r)
+    per = len(sec) // n_mag                        # sectors (segments) per magnet, in magnet order
+    for m in reversed_magnets:
+        if not 1 <= m <= n_mag:
+            raise InputError("reversed_magnets", f"{body} magnets are numbered 1..{n_mag}, got {m}")
+    flip = np.ones(len(sec))
+    for m in reversed_magnets:
+        flip[(m - 1) * per:m * per] = -1.0
     a0 = np.array([s.a0 for s in sec])[:, None]
     a1 = np.array([s.a1 for s in sec])[:, None]
-    sign = np.array([s.magnetisation for s in sec], float)
+    sign = np.array([s.magnetisation for s in sec], float) * flip
     n = np.asarray(n, float)
     return sign @ ((np.exp(-1j * n * a0) - np.exp(-1j * n * a1)) / (2j * np.pi * n))
 
@@ -189,6 +199,8 @@ class SubdomainModel:
     n_harmonics: int | None = None
     n_slot_modes: int | None = None
     yoke_mu_r: tuple[float | None, float | None] | None = None   # (sun, ring): overrides steel_mu_r per yoke
+    reversed_ring_magnets: tuple[int, ...] = ()                  # magnets mounted the wrong way (§8.3.1)
+    reversed_sun_magnets: tuple[int, ...] = ()
 
     def __post_init__(self):
         d = self.design
@@ -238,7 +250,8 @@ class SubdomainModel:
             T22 = np.where(m == 0, 1 / (R[4] * ell), (lam / R[4]) * (1 + eps ** 2) / den)
         self.T = (T11, T12, T21, T22)
         n_safe = np.where(valid, self._n, 1.0).ravel()
-        self._mu = tuple(np.where(valid, magnet_fourier(d, body, n_safe).reshape(q, J), 0.0) for body in ("sun", "ring"))
+        self._mu = tuple(np.where(valid, magnet_fourier(d, body, n_safe, rev).reshape(q, J), 0.0)
+                         for body, rev in (("sun", self.reversed_sun_magnets), ("ring", self.reversed_ring_magnets)))
         self._kdiv = np.where(self._absn == 1, 2.0, 1.0 - self._absn ** 2)
         self.set_yokes(self.yoke_mu_r if self.yoke_mu_r is not None else (self.steel_mu_r, self.steel_mu_r))
 
@@ -399,6 +412,45 @@ class SubdomainModel:
             A = np.real(np.fft.ifft(spec, axis=0)) * n_fft          # sum_n a_n e^{i n theta_j}
             out.append((A.max(axis=0) - A.min(axis=0)) / (2 * t))
         return np.array(out)
+
+    def slot_potential(self, f: dict, slots: np.ndarray, r: float, phi: np.ndarray) -> np.ndarray:
+        """A (Wb/m) in slots ``slots`` (indices 0..q-1) at radius r and local angles phi from each
+        slot's left wall, from a :meth:`solve` result; shape (len(slots), n_angles)."""
+        q, R = self.design.q, self.R
+        k = np.asarray(slots)[:, None]
+        kap = np.arange(q)[None, :]
+        ph = np.exp(2j * np.pi * kap * k / q) / q                       # inverse DFT over the slot index
+        u = np.real(np.einsum("sk,kma->sma", ph, f["u_hat"]))            # (slots, M+1, n_angles)
+        v = np.real(np.einsum("sk,kma->sma", ph, f["v_hat"]))
+        lam = self.lam[None, :, None]
+        eps = self._eps[None, :, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            E = np.where(lam > 0, (v - eps * u) / (1 - eps ** 2), u)
+            F = np.where(lam > 0, (u - eps * v) / (1 - eps ** 2), (v - u) / self._ell)
+            Rm = np.where(lam > 0, E * (r / R[4]) ** lam + F * (R[3] / r) ** lam, E + F * math.log(r / R[3]))
+        c = np.cos(self.lam[None, :, None] * np.asarray(phi, float)[None, None, :])     # (1, M+1, n_phi)
+        return np.einsum("sma,smp->sap", Rm, np.broadcast_to(c, (len(k), self.M + 1, c.shape[-1])))
+
+    def pole_flux(self, theta_s, theta_c, theta_r, pole: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Flux (Wb, one turn, axial length L) of the two coils on steel pole ``pole`` (§7.6, Fig.
+        8.21), as the FEM study's probes define them, L (A(p2) - A(p1)): radial coil, p1 and p2 the
+        pole's two side faces at mid-radius (A there from the slots on either side); tangential coil,
+        p1 and p2 the inner and outer faces on the pole axis (A from the inner and outer gap series).
+        Vectorised over angles (broadcast together)."""
+        d, R, q = self.design, self.R, self.design.q
+        shape = np.broadcast_shapes(*(np.shape(x) for x in (theta_s, theta_c, theta_r)))
+        f = self.solve(theta_s, theta_c, theta_r)
+        rm = 0.5 * (R[3] + R[4])
+        left_slot, right_slot = (pole - 1) % q, pole % q                 # slot k lies between poles k and k+1
+        A_left_face = self.slot_potential(f, np.array([left_slot]), rm, np.array([self.w]))[0, :, 0]
+        A_right_face = self.slot_potential(f, np.array([right_slot]), rm, np.array([0.0]))[0, :, 0]
+        radial = d.L * (A_right_face - A_left_face)
+        axis = 2 * np.pi * pole / q
+        e = np.exp(1j * self._n[:, :, None] * axis)
+        A3 = np.real(np.sum(f["alpha3"] * e, axis=(0, 1)))
+        A4 = np.real(np.sum(f["alpha4"] * e, axis=(0, 1))) + f["c0_outer"]
+        tangential = d.L * (A4 - A3)
+        return radial.reshape(shape), tangential.reshape(shape)
 
     def gap_field(self, gap: int, r: float, theta: np.ndarray, theta_s=0.0, theta_c=0.0, theta_r=0.0):
         """(B_r, B_theta) in T on a circle of radius r in the inner (gap=1) or outer (gap=2) air gap,

@@ -170,7 +170,7 @@ def probe_points(d: PMGDesign) -> dict[str, np.ndarray]:
     The coil points: the lateral edges of pole 0 at mid-radius (radial flux) and its inner and outer
     faces on the pole axis (tangential flux)."""
     R = d.R
-    half = 0.5 * d.pole_arc_ratio * np.pi / d.q
+    half = d.pole_arc_ratio * np.pi / d.q          # half the pole's angular width (pole arc = ratio x pitch)
     rm = 0.5 * (R[3] + R[4])
     eps = 1e-3 * (R[4] - R[3])
     pol = lambda r, a=0.0: np.array([np.asarray(r) * np.cos(a), np.asarray(r) * np.sin(a)])  # noqa: E731
