@@ -37,6 +37,7 @@ _STUDY_HELP = {
     "dct": "Dual clutch transmission (thesis ch. 3): gearshift manoeuvre, synchronisers, bearing forces.",
     "nvh": "Gearshift noise (thesis §3.4-3.6): housing acceleration, shift events, clunk metrics, sensitivity.",
     "optimize": "Magnetic-gear design optimisation (thesis §5.2): analytical model, weighted sums, NSGA-II front, FEM check.",
+    "rig": "Test-rig data of the magnetic gearbox (thesis ch. 8): speeds, torque loss, orders, ratio ripple, flux, magnets.",
 }
 
 
@@ -58,6 +59,19 @@ def _study_command(name: str, help_text: str) -> None:
 
 for _name, _help in _STUDY_HELP.items():
     _study_command(_name, _help)
+
+
+@app.command("rig-simulate")
+def rig_simulate(config: Path = ConfigArg,
+                 out: Path = typer.Option(Path("out/rig-data"), "--out", help="Folder for the acquisitions."),
+                 scheduler: Optional[str] = SchedulerOpt) -> None:
+    """Write simulated rig acquisitions (TDMS/CSV in the data contract) for a rig config's [simulate]
+    table, truth.json beside them, and a rig.toml that analyses them."""
+    from .runner import Runner
+    from .testrig.simulate import simulate_to_folder
+
+    cfg_path = simulate_to_folder(config, out, Runner(scheduler=scheduler))
+    out_console.print(f"[bold]rig-simulate[/bold]: wrote the acquisitions, truth.json and {cfg_path}")
 
 
 @app.command()

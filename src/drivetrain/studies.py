@@ -38,6 +38,7 @@ STUDIES: dict[str, Study] = {
     "dct": Study("dct", "drivetrain.dct.study", "DCTStudy", "drivetrain.dct.plots"),
     "nvh": Study("nvh", "drivetrain.nvh.study", "NVHStudy", "drivetrain.nvh.plots"),
     "optimize": Study("optimize", "drivetrain.optimize.study", "OptimizeStudy", "drivetrain.optimize.plots"),
+    "rig": Study("rig", "drivetrain.testrig.study", "RigStudy", "drivetrain.testrig.plots"),
 }
 
 

@@ -76,9 +76,9 @@ class PMGStudy(StrictModel):
     analysis: AnalysisConfig = AnalysisConfig()
 
 
-def _steel(cfg: PMGStudy) -> Steel:
-    s = cfg.materials.steel
-    return Steel() if s == "1010" else Steel(mu_r=float(s))
+def steel_of(key: str | float) -> Steel:
+    """'1010' (FEMM's B-H curve) or a linear relative permeability."""
+    return Steel() if key == "1010" else Steel(mu_r=float(key))
 
 
 def _code_fingerprint() -> str:
@@ -208,28 +208,38 @@ def _probe_values(sol, pts: dict, angles, L: float) -> dict:
     return out
 
 
+class PositionSolver:
+    """Nonlinear FEM solves of one design at lists of rotor positions (theta_s, theta_c, theta_r),
+    through the cache and the runner: contiguous chunks (warm starts inside a chunk), several chunks
+    per worker so the progress bar moves and the load balances. Shared by the ``pmg`` study and the
+    rig study's FEM overlay."""
+
+    def __init__(self, design_cfg: DesignConfig, steel_key: str | float, mesh_level: int, runner: Runner,
+                 cache: bool = True):
+        d = design_cfg.design()
+        t0 = time.perf_counter()
+        self.mesh = GearMesh.build(d, mesh_level)
+        self.mesh_seconds = time.perf_counter() - t0
+        self.runner = runner
+        self.steel = steel = steel_of(steel_key)
+        self.base = dict(mesh=self.mesh, steel=steel, level=mesh_level, L=d.L, Br=d.Br, mu_r_pm=d.mu_r_pm,
+                         design_key=design_cfg.model_dump(), steel_key=str(steel_key),
+                         cache_path=runner.cache_file() if cache else None)
+
+    def __call__(self, angles, what: str, **extra) -> list[dict]:
+        angles = list(angles)
+        n_chunks = min(len(angles), max(1, 4 * self.runner.n_workers()), max(1, len(angles) // 2))
+        bounds = np.linspace(0, len(angles), n_chunks + 1).astype(int)
+        tasks = [dict(self.base, angles=angles[a:b], **extra) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        chunks = self.runner.map(_solve_task, tasks, what)
+        return [r for c in chunks for r in c]
+
+
 def run_pmg(cfg: PMGStudy, runner: Runner | None = None) -> xr.Dataset:
     runner = default_runner(runner)
     d = cfg.design.design()
-    steel = _steel(cfg)
-    t0 = time.perf_counter()
-    gm = GearMesh.build(d, cfg.analysis.mesh_level)
-    mesh_seconds = time.perf_counter() - t0
-    base = dict(mesh=gm, steel=steel, level=cfg.analysis.mesh_level, L=d.L, Br=d.Br, mu_r_pm=d.mu_r_pm,
-                design_key=cfg.design.model_dump(), steel_key=str(cfg.materials.steel),
-                cache_path=runner.cache_file() if cfg.analysis.cache else None)
-
-    n_workers = runner.n_workers()
-
-    def run(angles, what, **extra):
-        """Solve positions in contiguous chunks (warm starts inside a chunk; several chunks per
-        worker so the progress bar moves and the load balances)."""
-        angles = list(angles)
-        n_chunks = min(len(angles), max(1, 4 * n_workers), max(1, len(angles) // 2))
-        bounds = np.linspace(0, len(angles), n_chunks + 1).astype(int)
-        tasks = [dict(base, angles=angles[a:b], **extra) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-        chunks = runner.map(_solve_task, tasks, what)
-        return [r for c in chunks for r in c]
+    run = PositionSolver(cfg.design, cfg.materials.steel, cfg.analysis.mesh_level, runner, cfg.analysis.cache)
+    steel, gm, mesh_seconds = run.steel, run.mesh, run.mesh_seconds
 
     # 1. peak: ring over one electrical period at theta_s = theta_c = 0, sine fit of the fundamental
     n = cfg.analysis.peak_points
