@@ -53,19 +53,11 @@ def _kind(logical: str) -> str:
 
 
 def _read_csv(path: Path, field: str) -> dict[str, tuple[np.ndarray, np.ndarray, str | None]]:
-    import pandas as pd
+    from .tables import read_csv_columns
 
-    try:
-        df = pd.read_csv(path)
-    except Exception as exc:   # pandas raises many types for malformed text
-        raise InputError(field, f"cannot read CSV {path.name}: {str(exc)[:160]}") from None
-    names = [str(c).strip() for c in df.columns]
-    dup = sorted({n for n in names if names.count(n) > 1})
-    if dup:
-        raise InputError(field, f"{path.name}: duplicate columns {', '.join(dup[:4])}")
-    if "time_s" not in names:
+    cols = read_csv_columns(path, field)
+    if "time_s" not in cols:
         raise InputError(f"{field}.time_s", f"{path.name}: missing column")
-    cols = {n: pd.to_numeric(df[c], errors="coerce").to_numpy(float) for n, c in zip(names, df.columns)}
     t = cols.pop("time_s")
     return {n: (t, v, None) for n, v in cols.items()}
 
@@ -124,6 +116,8 @@ def read_acquisition(path: str | Path, channels: dict[str, str], field: str,
         by_name.setdefault(key.split("/")[-1], []).append(key)
     out = {}
     for logical, name in channels.items():
+        if suffix == ".csv" and "/" in name:      # a CSV file has no groups: its columns are channel names
+            name = name.split("/")[-1]
         if name in raw:
             key = name
         elif "/" not in name and len(by_name.get(name, [])) == 1:

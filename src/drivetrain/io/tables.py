@@ -10,6 +10,30 @@ import numpy as np
 from ..errors import InputError
 
 
+def read_csv_columns(path: Path, field: str) -> dict[str, np.ndarray]:
+    """{column name: values as floats (NaN where a cell is empty or text)} of a CSV file with a header
+    row; a duplicate column name is an error (pandas would silently rename it 'name.1')."""
+    import csv
+
+    import pandas as pd
+
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            header = next(csv.reader(fh), [])
+        df = pd.read_csv(path)
+    except (UnicodeDecodeError, StopIteration) as exc:
+        raise InputError(field, f"cannot read CSV {path.name}: not UTF-8 text ({str(exc)[:80]})") from None
+    except Exception as exc:   # pandas raises many types for malformed text
+        raise InputError(field, f"cannot read CSV {path.name}: {str(exc)[:160]}") from None
+    names = [str(c).strip() for c in header]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise InputError(field, f"{path.name}: duplicate columns {', '.join(dup[:4])}")
+    if len(names) != len(df.columns):
+        raise InputError(field, f"{path.name}: the header has {len(names)} columns, the data {len(df.columns)}")
+    return {n: pd.to_numeric(df[c], errors="coerce").to_numpy(float) for n, c in zip(names, df.columns)}
+
+
 def read_time_table(path: str | Path, columns: list[str], field: str, uniform: bool = True,
                     rtol_step: float = 1e-6) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """(time_s, {column: values}) of the required ``columns`` (names as in the file)."""
@@ -18,20 +42,7 @@ def read_time_table(path: str | Path, columns: list[str], field: str, uniform: b
         raise InputError(field, f"file not found: {path}")
     suffix = path.suffix.lower()
     if suffix == ".csv":
-        import pandas as pd
-
-        try:
-            df = pd.read_csv(path)
-        except Exception as exc:   # pandas raises many types for malformed text
-            raise InputError(field, f"cannot read CSV {path.name}: {str(exc)[:160]}") from None
-        names = [str(c).strip() for c in df.columns]
-        dup = sorted({n for n in names if names.count(n) > 1})
-        if dup:
-            raise InputError(field, f"{path.name}: duplicate columns {', '.join(dup[:4])}")
-        cols = {}
-        for n, c in zip(names, df.columns):
-            v = pd.to_numeric(df[c], errors="coerce").to_numpy(float)
-            cols[n] = v
+        cols = read_csv_columns(path, field)
     elif suffix == ".tdms":
         from nptdms import TdmsFile
 

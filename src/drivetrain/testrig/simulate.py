@@ -37,6 +37,9 @@ from .config import RigStudy
 TWO_PI = 2 * math.pi
 
 
+_FLUX_MODELS: dict = {}
+
+
 @dataclass
 class FluxModel:
     """Pole-0 coil fluxes Phi(theta_s, theta_r) (Wb per turn; carrier held at 0, model frame: pole 0
@@ -48,6 +51,15 @@ class FluxModel:
 
     @classmethod
     def build(cls, design, reversed_magnet: int | None, grid: tuple[int, int]) -> "FluxModel":
+        """The splines of one design (kept for the process: the analysis and the simulator of one run,
+        and the tests, ask for the same one)."""
+        key = (repr(design), reversed_magnet, tuple(grid))
+        if key not in _FLUX_MODELS:
+            _FLUX_MODELS[key] = cls._build(design, reversed_magnet, grid)
+        return _FLUX_MODELS[key]
+
+    @classmethod
+    def _build(cls, design, reversed_magnet: int | None, grid: tuple[int, int]) -> "FluxModel":
         from scipy.interpolate import RectBivariateSpline
 
         from ..magnetics.analytic import SubdomainModel
