@@ -43,9 +43,8 @@ def highest_lines(f: np.ndarray, a: np.ndarray, n: int, min_f: float = 0.5, snr:
     from scipy.signal import find_peaks
 
     df = float(f[1] - f[0]) if f.size > 1 else 1.0
-    floor = median_filter(a, size=max(3, int(round(floor_Hz / df)) | 1), mode="nearest")
-    idx, _ = find_peaks(np.concatenate([[0.0], a, [0.0]]))
-    idx = idx - 1
+    floor = median_filter(a, size=max(3, int(round(floor_Hz / df)) | 1), mode="reflect")
+    idx, _ = find_peaks(a)         # the band's end bins are never lines: the peak may lie outside
     idx = idx[(f[idx] >= min_f) & (a[idx] >= snr * floor[idx])]
     top = idx[np.argsort(a[idx])[::-1][:n]]
     # frequency between the bins: vertex of the parabola through the log amplitudes of the peak bin
@@ -72,8 +71,8 @@ def classify_lines(f_rot: np.ndarray, lines: list[tuple[np.ndarray, np.ndarray]]
     """Tell lines that move with speed from lines at a constant frequency (Fig. 8.27, §8.4).
 
     Each line (step j, frequency f) is a candidate order f/f_rot_j and a candidate constant frequency
-    f. Both candidates are clustered across steps (a value joins a cluster within ``tol`` relative,
-    or within 1.5 frequency bins ``df`` for constant lines and 1.5 df/f_rot for orders); a cluster is
+    f. Both candidates are clustered across steps (single linkage: neighbours closer than ``tol``
+    relative, or 1.5 frequency bins ``df`` for constant lines and 1.5 df/f_rot for orders); a cluster is
     a family when it holds lines from at least ``min_speeds`` distinct steps. A line is given to the
     family type that explains it with more distinct speeds (an order seen at 5 speeds beats a
     "constant" coincidence at 2); ties and lines in no family are returned as unexplained.
@@ -83,14 +82,13 @@ def classify_lines(f_rot: np.ndarray, lines: list[tuple[np.ndarray, np.ndarray]]
         return [], [], []
 
     def cluster(values: np.ndarray, abs_tol: np.ndarray) -> np.ndarray:
+        """Single linkage on the sorted values: a new cluster where the gap exceeds the tolerance
+        (so a resonance whose peak wanders over its bandwidth from step to step stays one line)."""
         order = np.argsort(values)
+        v = values[order]
+        gap = np.diff(v) > np.maximum(tol * v[1:], abs_tol[order][1:])
         labels = np.empty(values.size, int)
-        lab, start = 0, values[order[0]]
-        for k, i in enumerate(order):         # lines per study: a few hundred at most
-            if k and values[i] - start > max(tol * start, abs_tol[i]):
-                lab += 1
-                start = values[i]
-            labels[i] = lab
+        labels[order] = np.concatenate([[0], np.cumsum(gap)])
         return labels
 
     step = np.array([p[0] for p in pts])

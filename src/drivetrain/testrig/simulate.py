@@ -178,13 +178,21 @@ def simulate_acquisition(cfg: RigStudy, index: int, flux: FluxModel | None = Non
 
     def rotor_angles(tt):
         th, dth = powered_angle(tt)
-        if acq.powered == "ring":
+        if acq.powered == "ring":       # the motor holds the ring; the sun follows with the modulation
             u, du = th0_r + th, dth
-        else:                          # invert theta_s ~ -tau0 u for the ring coordinate (ripple is small)
-            u, du = th0_r - th / tau0, -dth / tau0
-        ths = -tau0 * (u + (m / k) * np.sin(k * u)) + delta
-        dths = -tau0 * (1 + m * np.cos(k * u)) * du
-        return ths, dths, u, du
+            ths = -tau0 * (u + (m / k) * np.sin(k * u)) + delta
+            dths = -tau0 * (1 + m * np.cos(k * u)) * du
+            return ths, dths, u, du
+        # the motor holds the sun: the ring angle u solves theta_s = -tau0 (u + (m/k) sin(k u)) + delta
+        ths = -tau0 * th0_r + delta + th
+        target = -(ths - delta) / tau0
+        u = target.copy()
+        for _ in range(30):            # Newton; the map is monotonic (m < 1), converges in a few steps
+            step = (u + (m / k) * np.sin(k * u) - target) / (1 + m * np.cos(k * u))
+            u -= step
+            if np.max(np.abs(step)) < 1e-13:
+                break
+        return ths, dth, u, dth / (-tau0 * (1 + m * np.cos(k * u)))
 
     ths, dths, thr, dthr = rotor_angles(t)
     theta_coil = math.radians(gear.coil_angle_deg)
