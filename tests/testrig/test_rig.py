@@ -422,3 +422,19 @@ def test_dumps_toml_round_trips_a_config():
 
     assert tomllib.loads(dumps_toml(d)) == d
     assert validate(RigStudy, tomllib.loads(dumps_toml(d))) == cfg
+
+
+def test_fem_overlay_agrees_with_the_measured_flux():
+    """With [fem] the study solves our FEM (linear steel mu_r 1e4, mesh level 2) at the measured rotor
+    angles of coil 1 (the pmg study's probes, §7.6): its coil fluxes agree with the flux recovered from
+    the simulated EMF (the analytical model, an independent method) within 3 % of the amplitude, at
+    six positions over a sun pole-pair pitch (the analytical model was checked against the FEM probes
+    to 3 % at level 3; measured here: 0.3 % radial, 1.2 % tangential)."""
+    acqs = [dict(file="a.tdms", test="t", powered="ring", speed_rpm=120.0)]
+    cfg = validate(RigStudy, dict(study="rig", acquisitions=acqs, simulate=dict(duration_s=2.0),
+                                  fem=dict(mesh_level=2, points=6, steel=1e4)))
+    ds = run_rig(cfg, RUNNER)
+    for kind in ("radial", "tangential"):
+        fem, meas = ds[f"fem_flux_{kind}"].values, ds[f"fem_measured_flux_{kind}"].values
+        assert fem.size == 6
+        assert np.max(np.abs(fem - meas)) < 0.03 * np.max(np.abs(meas)), kind
