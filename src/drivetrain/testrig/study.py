@@ -46,7 +46,8 @@ def _encoder(cfg: RigStudy, ch: dict, shaft: str, field: str) -> tuple[np.ndarra
     enc = cfg.encoders.in_ if shaft == "in" else cfg.encoders.out
     if f"{shaft}_count" in ch:
         c = ch[f"{shaft}_count"]
-        return c.t, unwrap_counter(c.values, enc.counter_bits), Decoded(unwrap_counter(c.values, enc.counter_bits))
+        counts = unwrap_counter(c.values, enc.counter_bits)
+        return c.t, counts, Decoded(counts)
     lines = {x: ch.get(f"{shaft}_{x}") for x in ("A", "B", "Z", "A_n", "B_n", "Z_n")}
     if lines["A"] is None or lines["B"] is None:
         raise InputError(f"{field}.{shaft}_count", f"neither a counter channel nor the {shaft}_A/{shaft}_B lines found")
@@ -252,11 +253,17 @@ def _dataset(cfg: RigStudy, res: list[dict], fem: dict | None, truth: dict | Non
         np.maximum.at(omap[j], k, r["order_amp"])
     coords.update(frequency=("frequency", f_grid, {"units": "Hz"}), order_axis=("order_axis", o_grid, {"units": "1"}))
 
-    def lines(key):
-        out = np.full((n, A.n_lines), np.nan)
+    def lines_of(key, width):
+        out = np.full((n, width), np.nan)
         for j, r in enumerate(res):
             out[j, :r[key].size] = r[key]
         return out
+
+    def lines(key):
+        return lines_of(key, A.n_lines)
+
+    n_win = max(r["speed_window_t"].size for r in res)
+    coords["window"] = ("window", np.arange(n_win), {"units": "1"})
 
     rpm = 60 / TWO_PI
     data = {
@@ -280,6 +287,10 @@ def _dataset(cfg: RigStudy, res: list[dict], fem: dict | None, truth: dict | Non
                   "long_name": "tau = omega_sun/omega_ring"}),
         "speed_sun_trace": (("step", "trace"), np.array([r["w_sun_trace"] for r in res]) * rpm, {"units": "rpm"}),
         "speed_ring_trace": (("step", "trace"), np.array([r["w_ring_trace"] for r in res]) * rpm, {"units": "rpm"}),
+        "window_time": (("step", "window"), lines_of("speed_window_t", n_win), {"units": "s"}),
+        "speed_sun_window": (("step", "window"), lines_of("speed_window_sun", n_win) * rpm, {"units": "rpm",
+                             "long_name": "count differences per speed window (within one count)"}),
+        "speed_ring_window": (("step", "window"), lines_of("speed_window_ring", n_win) * rpm, {"units": "rpm"}),
         "ratio_mean": (("step",), np.array([r["ratio_mean"] for r in res]), {"units": "1"}),
         "ratio_ripple": (("step",), np.array([r["ripple"] for r in res]), {"units": "%", "long_name": "Eq. 8.2"}),
     }
