@@ -1,16 +1,26 @@
 """Content-addressed cache of expensive evaluations (SQLite in WAL mode, safe across processes).
 
 A key is the SHA-256 of a canonical JSON encoding of ``(namespace, payload, version)``; NumPy arrays
-in the payload are hashed by dtype, shape and bytes. Values are pickled. WAL mode lets several worker
-processes read while one writes; writes retry while the database is busy.
+in the payload are hashed by dtype, shape and bytes. Namespaces carry the fingerprint of the source
+files that compute the value (:func:`code_fingerprint`), so edited code never reuses old values.
+
+Values are stored as plain JSON (numbers, strings, lists, mappings; numeric NumPy arrays as dtype, shape
+and base64 bytes), never pickled: reading the cache cannot run code. Each row carries a SHA-256 checksum
+of its key, namespace and value; a row that fails it (edited, corrupt) is reported and recomputed. A
+file that is not a database, a foreign or older schema, a read-only or vanished file is reported in one
+line on stderr and then rebuilt (ours) or bypassed (somebody else's, or not writable): the cache can
+make a run slower, never wrong and never failed. WAL mode lets several worker processes read while
+one writes; writes retry while the database is busy.
 """
 from __future__ import annotations
 
+import base64
 import hashlib
 import json
 import os
-import pickle
 import sqlite3
+import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -19,13 +29,28 @@ import numpy as np
 
 from . import __version__
 
-_SCHEMA = "CREATE TABLE IF NOT EXISTS entries (key TEXT PRIMARY KEY, namespace TEXT, value BLOB, created REAL DEFAULT (julianday('now')))"
+SCHEMA = "drivetrain-cache/2"
+_TABLES = ("CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value TEXT)",
+           "CREATE TABLE IF NOT EXISTS rows (key TEXT PRIMARY KEY, namespace TEXT, value TEXT, checksum TEXT, "
+           "created REAL DEFAULT (julianday('now')))")
+_REPORTED: set[tuple[str, str]] = set()
 
 
 def default_path() -> Path:
     """``$DRIVETRAIN_CACHE`` or ``~/.cache/drivetrain/cache.sqlite``."""
     env = os.environ.get("DRIVETRAIN_CACHE")
     return Path(env) if env else Path.home() / ".cache" / "drivetrain" / "cache.sqlite"
+
+
+def code_fingerprint(*files: str | Path) -> str:
+    """Hash of source files (paths, or paths relative to the package): cached values are reused only by
+    the code that made them."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for f in files:
+        p = Path(f)
+        h.update((p if p.is_absolute() else root / p).read_bytes())
+    return h.hexdigest()[:16]
 
 
 def _canonical(obj: Any) -> Any:
@@ -53,23 +78,136 @@ def make_key(namespace: str, payload: Any, version: str = __version__) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+# ------------------------------------------------------------------ plain encoding of values
+_ARRAY_KINDS = "biufc"      # bool, integers, floats, complex: nothing that could hold objects
+
+
+def _enc(v: Any) -> Any:
+    if isinstance(v, np.ndarray):
+        if v.dtype.kind not in _ARRAY_KINDS:
+            raise TypeError(f"cannot cache an array of dtype {v.dtype}")
+        a = np.ascontiguousarray(v)
+        return {"__nd__": [a.dtype.str, list(a.shape), base64.b64encode(a.tobytes()).decode()]}
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, dict):
+        if not all(isinstance(k, str) for k in v):
+            raise TypeError("cached mappings need string keys")
+        if "__nd__" in v:
+            raise TypeError("'__nd__' is reserved in cached mappings")
+        return {k: _enc(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_enc(x) for x in v]
+    if isinstance(v, (bool, int, float, str)) or v is None:
+        return v
+    raise TypeError(f"cannot cache a {type(v).__name__}")
+
+
+def _dec(v: Any) -> Any:
+    if isinstance(v, dict):
+        if "__nd__" in v:
+            dtype, shape, data = v["__nd__"]
+            dt = np.dtype(dtype)
+            if dt.kind not in _ARRAY_KINDS:
+                raise ValueError(f"array dtype {dtype} is not allowed")
+            return np.frombuffer(base64.b64decode(data), dtype=dt).reshape(shape).copy()
+        return {k: _dec(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_dec(x) for x in v]
+    return v
+
+
+def encode_value(value: Any) -> str:
+    """The plain (JSON) text of a cacheable value."""
+    return json.dumps(_enc(value), separators=(",", ":"))
+
+
+def decode_value(text: str) -> Any:
+    return _dec(json.loads(text))
+
+
+def _checksum(key: str, namespace: str, text: str) -> str:
+    return hashlib.sha256(f"{key}\x00{namespace}\x00{text}".encode()).hexdigest()
+
+
+def _report(path: Path, kind: str, message: str) -> None:
+    """One line on stderr, once per cache file and kind of problem per process (also from pool workers)."""
+    if (str(path), kind) in _REPORTED:
+        return
+    _REPORTED.add((str(path), kind))
+    print(f"warning: cache {path}: {message}", file=sys.stderr, flush=True)
+
+
 class Cache:
-    """A persistent key -> value store. ``Cache(None)`` uses :func:`default_path`."""
+    """A persistent key -> value store. ``Cache(None)`` uses :func:`default_path`. Every failure of the
+    cache file makes it slower (bypassed or rebuilt), never wrong: see the module docstring."""
 
     def __init__(self, path: str | Path | None = None):
         self.path = Path(path) if path is not None else default_path()
         self._conn: sqlite3.Connection | None = None
+        self._off = False          # bypassed: every get misses, every put is dropped
+        self._readonly = False
         self.hits = 0
         self.misses = 0
+        self.rejected = 0          # rows that failed their checksum or did not decode
 
-    def _connect(self) -> sqlite3.Connection:
-        if self._conn is None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            conn = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
+    # -------------------------------------------------------------- opening
+    def _open(self) -> sqlite3.Connection:
+        conn = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
+        try:
+            # look before touching: somebody else's database must be left byte for byte as it was
+            tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+            if "meta" in tables:
+                row = conn.execute("SELECT value FROM meta WHERE name = 'schema'").fetchone()
+                if row is None or row[0] != SCHEMA:
+                    raise _Foreign(f"schema {row[0] if row else 'unknown'!r}, expected {SCHEMA!r}")
+            elif tables == {"entries"}:
+                # our first schema: pickled values, unsafe to read; dropped
+                _report(self.path, "old", "an old cache with pickled values; its rows are discarded")
+                conn.execute("DROP TABLE entries")
+            elif tables:
+                raise _Foreign(f"tables {', '.join(sorted(tables))[:80]}")
             conn.execute("PRAGMA journal_mode=WAL")
             conn.execute("PRAGMA synchronous=NORMAL")
-            conn.execute(_SCHEMA)
-            self._conn = conn
+            for sql in _TABLES:
+                conn.execute(sql)
+            conn.execute("INSERT OR IGNORE INTO meta (name, value) VALUES ('schema', ?)", (SCHEMA,))
+        except BaseException:
+            conn.close()
+            raise
+        return conn
+
+    def _connect(self) -> sqlite3.Connection | None:
+        if self._off:
+            return None
+        if self._conn is not None:
+            return self._conn
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._conn = self._open()
+        except _Foreign as exc:
+            _report(self.path, "foreign", f"not a drivetrain cache ({exc}); caching is off for this run")
+            self._off = True
+        except sqlite3.DatabaseError as exc:
+            if "readonly" in str(exc) or "read-only" in str(exc) or "unable to open" in str(exc):
+                _report(self.path, "readonly", f"cannot be written ({exc}); caching is off for this run")
+                self._off = True
+                return None
+            # not a database (truncated, overwritten): moved aside, a new one started
+            aside = self.path.with_name(f"{self.path.name}.corrupt-{int(time.time())}")
+            try:
+                os.replace(self.path, aside)
+                for ext in ("-wal", "-shm"):
+                    Path(str(self.path) + ext).unlink(missing_ok=True)
+                self._conn = self._open()
+                _report(self.path, "corrupt", f"was not a valid database ({exc}); moved to {aside.name}, rebuilt")
+            except (OSError, sqlite3.DatabaseError, _Foreign) as exc2:
+                _report(self.path, "corrupt", f"is not a valid database and cannot be replaced ({exc2}); "
+                        "caching is off for this run")
+                self._off = True
+        except OSError as exc:
+            _report(self.path, "os", f"cannot be opened ({exc.strerror or exc}); caching is off for this run")
+            self._off = True
         return self._conn
 
     def __getstate__(self):  # a connection cannot cross a process boundary; reopen lazily
@@ -82,40 +220,79 @@ class Cache:
             self._conn.close()
             self._conn = None
 
+    def _run(self, what: str, fn, default):
+        """Run a database operation; a failing file is reported and bypassed."""
+        conn = self._connect()
+        if conn is None:
+            return default
+        try:
+            return fn(conn)
+        except sqlite3.DatabaseError as exc:
+            if what == "write" and ("readonly" in str(exc) or "read-only" in str(exc)):
+                _report(self.path, "readonly", f"cannot be written ({exc}); results are not cached this run")
+                self._readonly = True
+                return default
+            _report(self.path, "failed", f"{what} failed ({exc}); caching is off for this run")
+            self.close()
+            self._off = True
+            return default
+
+    # -------------------------------------------------------------- rows
+    def _decode_row(self, key: str, namespace: str, text: str, checksum: str) -> tuple[bool, Any]:
+        if _checksum(key, namespace, text) != checksum:
+            self.rejected += 1
+            _report(self.path, f"checksum-{key}", f"row {key[:12]} failed its checksum (edited or corrupt); recomputed")
+            return False, None
+        try:
+            return True, decode_value(text)
+        except (ValueError, TypeError, KeyError) as exc:
+            self.rejected += 1
+            _report(self.path, f"decode-{key}", f"row {key[:12]} does not decode ({str(exc)[:60]}); recomputed")
+            return False, None
+
+    def _fetch(self, keys: list[str]) -> dict[str, Any]:
+        def q(conn):
+            found = {}
+            for i in range(0, len(keys), 500):
+                chunk = keys[i:i + 500]
+                marks = ",".join("?" * len(chunk))
+                for k, ns, text, cs in conn.execute(
+                        f"SELECT key, namespace, value, checksum FROM rows WHERE key IN ({marks})", chunk):
+                    ok, v = self._decode_row(k, ns, text, cs)
+                    if ok:
+                        found[k] = v
+            return found
+        return self._run("read", q, {})
+
     def get(self, key: str) -> Any | None:
-        row = self._connect().execute("SELECT value FROM entries WHERE key = ?", (key,)).fetchone()
-        return None if row is None else pickle.loads(row[0])
+        return self._fetch([key]).get(key)
 
     def __contains__(self, key: str) -> bool:
-        return self._connect().execute("SELECT 1 FROM entries WHERE key = ?", (key,)).fetchone() is not None
+        return key in self._fetch([key])
 
     def put(self, key: str, value: Any, namespace: str = "") -> None:
-        blob = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
-        self._connect().execute("INSERT OR REPLACE INTO entries (key, namespace, value) VALUES (?, ?, ?)",
-                                (key, namespace, blob))
+        self.put_many([(key, value)], namespace)
 
     def get_or_compute(self, namespace: str, payload: Any, fn: Callable[[], Any]) -> Any:
         """Return the cached value for (namespace, payload), computing and storing it on a miss."""
+        return self.get_or_compute_status(namespace, payload, fn)[0]
+
+    def get_or_compute_status(self, namespace: str, payload: Any, fn: Callable[[], Any]) -> tuple[Any, bool]:
+        """(value, came from the cache) for (namespace, payload)."""
         key = make_key(namespace, payload)
-        row = self._connect().execute("SELECT value FROM entries WHERE key = ?", (key,)).fetchone()
-        if row is not None:
+        found = self._fetch([key])
+        if key in found:
             self.hits += 1
-            return pickle.loads(row[0])
+            return found[key], True
         self.misses += 1
         value = fn()
         self.put(key, value, namespace)
-        return value
+        return value, False
 
     def get_many(self, namespace: str, payloads: list[Any]) -> tuple[list[str], list[Any | None]]:
         """Keys of many payloads and their cached values (None on a miss), in one query per 500."""
         keys = [make_key(namespace, p) for p in payloads]
-        found: dict[str, Any] = {}
-        conn = self._connect()
-        for i in range(0, len(keys), 500):
-            chunk = keys[i:i + 500]
-            marks = ",".join("?" * len(chunk))
-            for k, v in conn.execute(f"SELECT key, value FROM entries WHERE key IN ({marks})", chunk):
-                found[k] = pickle.loads(v)
+        found = self._fetch(keys)
         values = [found.get(k) for k in keys]
         self.hits += sum(v is not None for v in values)
         self.misses += sum(v is None for v in values)
@@ -123,17 +300,26 @@ class Cache:
 
     def put_many(self, items: list[tuple[str, Any]], namespace: str = "") -> None:
         """Store many (key, value) pairs in one transaction."""
-        if not items:
+        if not items or self._readonly:
             return
-        rows = [(k, namespace, pickle.dumps(v, protocol=pickle.HIGHEST_PROTOCOL)) for k, v in items]
-        conn = self._connect()
-        conn.execute("BEGIN")
-        try:
-            conn.executemany("INSERT OR REPLACE INTO entries (key, namespace, value) VALUES (?, ?, ?)", rows)
-            conn.execute("COMMIT")
-        except BaseException:
-            conn.execute("ROLLBACK")
-            raise
+        rows = []
+        for k, v in items:
+            text = encode_value(v)
+            rows.append((k, namespace, text, _checksum(k, namespace, text)))
+
+        def w(conn):
+            conn.execute("BEGIN")
+            try:
+                conn.executemany("INSERT OR REPLACE INTO rows (key, namespace, value, checksum) VALUES (?, ?, ?, ?)", rows)
+                conn.execute("COMMIT")
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+        self._run("write", w, None)
 
     def __len__(self) -> int:
-        return self._connect().execute("SELECT COUNT(*) FROM entries").fetchone()[0]
+        return self._run("read", lambda conn: conn.execute("SELECT COUNT(*) FROM rows").fetchone()[0], 0)
+
+
+class _Foreign(Exception):
+    """The file is an SQLite database that is not (this version of) ours."""

@@ -81,18 +81,9 @@ def steel_of(key: str | float) -> Steel:
     return Steel() if key == "1010" else Steel(mu_r=float(key))
 
 
-def _code_fingerprint() -> str:
-    """Hash of the solver sources: cached positions are reused only by the code that made them."""
-    import hashlib
-    from pathlib import Path
-
-    h = hashlib.sha256()
-    for name in ("fem.py", "mesh.py", "geometry.py", "materials.py"):
-        h.update((Path(__file__).parent / name).read_bytes())
-    return h.hexdigest()[:16]
-
-
-_CODE = _code_fingerprint()
+# every module whose code computes a cached position (editing any of them invalidates the rows)
+_CODE = cache_mod.code_fingerprint("magnetics/fem.py", "magnetics/mesh.py", "magnetics/geometry.py",
+                                   "magnetics/materials.py", "magnetics/probes.py", "magnetics/study.py")
 
 
 def _solve_task(task: dict) -> list[dict]:
@@ -115,19 +106,25 @@ def _solve_task(task: dict) -> list[dict]:
 
             def compute():
                 nonlocal A_prev
-                t0 = time.perf_counter()
                 sol = solve(task["mesh"].at(*angles), task["steel"], Magnet(task["Br"], task["mu_r_pm"]), A0=A_prev, lu=lu)
                 A_prev = sol.A
-                T = torques(sol, task["L"])
-                res = dict(T, seconds=time.perf_counter() - t0, iterations=sol.iterations)
+                res = dict(torques(sol, task["L"]), iterations=sol.iterations)
                 if probes:
                     res.update(_probe_values(sol, probes, angles, task["L"]))
                 return res
 
-            out.append(compute() if store is None else store.get_or_compute(f"pmg.position.{_CODE}", key_payload, compute))
+            t0 = time.perf_counter()       # timings are measured, never cached
+            res, cached = (compute(), False) if store is None else \
+                store.get_or_compute_status(f"pmg.position.{_CODE}", key_payload, compute)
+            out.append(dict(res, seconds=time.perf_counter() - t0, cached=cached))
     if store is not None:
         store.close()
     return out
+
+
+def _solve_seconds(rows: list[dict]) -> float:
+    solved = [r["seconds"] for r in rows if not r["cached"]]
+    return float(np.mean(solved)) if solved else math.nan
 
 
 def map_orbits(d: PMGDesign, ms: int, mr: int) -> tuple[np.ndarray, int]:
@@ -287,7 +284,9 @@ def run_pmg(cfg: PMGStudy, runner: Runner | None = None) -> xr.Dataset:
         {"scan_torque_sun": (("theta_r_scan",), Ts, {"units": "N m"}),
          "scan_torque_ring": (("theta_r_scan",), np.array([s["ring"] for s in scan]), {"units": "N m"}),
          "scan_torque_carrier": (("theta_r_scan",), np.array([s["carrier"] for s in scan]), {"units": "N m"}),
-         "seconds_per_position": ((), float(np.mean([s["seconds"] for s in scan + rows + [peak]])), {"units": "s"})},
+         "seconds_per_position": ((), _solve_seconds(scan + rows + [peak]), {"units": "s",
+                                  "long_name": "mean wall time of the positions solved in this run (NaN: all cached)"}),
+         "cached_positions": ((), sum(bool(s["cached"]) for s in scan + rows + [peak]), {"units": "1"})},
         coords={"theta_r_scan": ("theta_r_scan", th_r, {"units": "rad"})})
     if rows:
         ds = ds.assign_coords(theta_s_ripple=("theta_s_ripple", th_s, {"units": "rad"}))
@@ -347,4 +346,5 @@ def summary_pmg(ds: xr.Dataset) -> dict:
                 torque_density_Nm_per_kg=abs(T_sun) / mass, ratio_ring_over_sun=float(ds.T_ring_max) / T_sun,
                 torque_ripple_percent=float(ds.torque_ripple_percent) if "torque_ripple_percent" in ds else None,
                 cogging_factor=int(ds.attrs["cogging_factor"]), elements=int(ds.attrs["elements"]),
-                seconds_per_position=float(ds.seconds_per_position))
+                seconds_per_position=None if math.isnan(float(ds.seconds_per_position)) else float(ds.seconds_per_position),
+                cached_positions=int(ds.cached_positions))

@@ -17,9 +17,7 @@ Weighted sum, Eq. (5.14), maximised:  of = alpha T_rho/T_rho,ref - (1 - alpha) J
 """
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -36,18 +34,11 @@ QUANTITIES = ("T_sun", "T_carrier", "T_ring", "theta_r_peak", "mass", "J_eq", "T
 _MIN_BORE_EVAL_MM = 0.05     # designs with less bore are evaluated shrunk to this bore (see Evaluator)
 
 
-def _fingerprint(*modules: str) -> str:
-    """Hash of the sources that compute an evaluation (cached values are reused only by that code)."""
-    root = Path(__file__).resolve().parents[1]
-    h = hashlib.sha256()
-    for m in modules:
-        h.update((root / m).read_bytes())
-    return h.hexdigest()[:16]
-
-
-_CODE = {"analytic": _fingerprint("magnetics/analytic.py", "magnetics/geometry.py", "optimize/objectives.py"),
-         "fem": _fingerprint("magnetics/analytic.py", "magnetics/geometry.py", "magnetics/fem.py", "magnetics/mesh.py",
-                             "magnetics/materials.py", "optimize/objectives.py")}
+_CODE = {"analytic": cache_mod.code_fingerprint("magnetics/analytic.py", "magnetics/geometry.py", "magnetics/materials.py",
+                                                "optimize/objectives.py"),
+         "fem": cache_mod.code_fingerprint("magnetics/analytic.py", "magnetics/geometry.py", "magnetics/fem.py",
+                                           "magnetics/mesh.py", "magnetics/materials.py", "magnetics/probes.py",
+                                           "optimize/objectives.py", "optimize/study.py")}
 
 
 def weighted_objective(T_rho, J_eq, alpha: float, T_rho_ref: float, J_eq_ref: float):

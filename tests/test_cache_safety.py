@@ -1,0 +1,161 @@
+"""The cache can make a run slower, never wrong, never failed, and never runs code: a corpus of bad
+cache files (malicious pickles, edited rows, garbage, truncation, foreign schemas, unwritable and
+vanished files) each ends in the correct value and at most one warning line."""
+from __future__ import annotations
+
+import pickle
+import shutil
+import sqlite3
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drivetrain import cache
+
+CORPUS = Path(__file__).parent / "data" / "cache_corpus"
+
+
+def value():
+    """The value every case must end with (computed here, a plain dict with an array)."""
+    return {"torque": np.array([1.5, -2.25, 3.0]), "n": 7, "name": "pos"}
+
+
+def check(path, capsys, expect_warning: bool):
+    """get_or_compute on the bad file: the right value, computed when the file could not supply it;
+    at most one line per problem on stderr, no traceback."""
+    c = cache.Cache(path)
+    calls = []
+
+    def f():
+        calls.append(1)
+        return value()
+
+    v = c.get_or_compute("ns", {"x": 1}, f)
+    np.testing.assert_array_equal(v["torque"], value()["torque"])
+    assert v["n"] == 7 and v["name"] == "pos"
+    v2 = c.get_or_compute("ns", {"x": 1}, f)        # second time: from a working cache, or computed again
+    np.testing.assert_array_equal(v2["torque"], value()["torque"])
+    c.close()
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert all(ln.startswith("warning: cache ") for ln in lines), err
+    if expect_warning:
+        assert lines, "the problem must be reported"
+    return calls, lines
+
+
+class Evil:
+    """Unpickling this creates a marker file (stands for arbitrary code)."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (Path.touch, (Path(self.marker),))
+
+
+def test_old_pickle_cache_with_a_malicious_row_runs_nothing(tmp_path, capsys):
+    """A cache of the first schema (pickled values) whose row is a malicious pickle: opening and reading
+    it runs nothing (the marker file is never created); the table is discarded and the value computed."""
+    marker = tmp_path / "pwned"
+    path = tmp_path / "c.sqlite"
+    conn = sqlite3.connect(path)
+    conn.execute("CREATE TABLE entries (key TEXT PRIMARY KEY, namespace TEXT, value BLOB, created REAL)")
+    conn.execute("INSERT INTO entries VALUES (?, 'ns', ?, 0)", (cache.make_key("ns", {"x": 1}), pickle.dumps(Evil(marker))))
+    conn.commit()
+    conn.close()
+    calls, lines = check(path, capsys, expect_warning=True)
+    assert not marker.exists()
+    assert len(calls) == 1                   # computed once, then served from the rebuilt cache
+
+
+def test_pickle_in_a_new_row_with_a_valid_checksum_runs_nothing(tmp_path, capsys):
+    """Whoever writes the file can also forge the checksum: a pickle stored as the value still runs
+    nothing, because values are read as JSON only; the row is rejected and recomputed."""
+    marker = tmp_path / "pwned"
+    path = tmp_path / "c.sqlite"
+    c = cache.Cache(path)
+    key = cache.make_key("ns", {"x": 1})
+    c.put(key, {"placeholder": 1}, "ns")
+    c.close()
+    blob = pickle.dumps(Evil(marker)).decode("latin-1")
+    conn = sqlite3.connect(path)
+    conn.execute("UPDATE rows SET value = ?, checksum = ? WHERE key = ?", (blob, cache._checksum(key, "ns", blob), key))
+    conn.commit()
+    conn.close()
+    calls, _ = check(path, capsys, expect_warning=True)
+    assert not marker.exists() and len(calls) == 1
+
+
+def test_edited_row_fails_its_checksum_and_is_recomputed(tmp_path, capsys):
+    """A row whose value was edited (a torque changed, checksum left): rejected, the true value returned."""
+    path = tmp_path / "c.sqlite"
+    c = cache.Cache(path)
+    key = cache.make_key("ns", {"x": 1})
+    c.put(key, value(), "ns")
+    c.close()
+    conn = sqlite3.connect(path)
+    text = conn.execute("SELECT value FROM rows").fetchone()[0]
+    forged = cache.encode_value(dict(value(), torque=np.array([9.0, 9.0, 9.0])))
+    assert forged != text
+    conn.execute("UPDATE rows SET value = ?", (forged,))
+    conn.commit()
+    conn.close()
+    calls, lines = check(path, capsys, expect_warning=True)
+    assert len(calls) == 1 and "checksum" in lines[0]
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in CORPUS.glob("*")) if CORPUS.is_dir() else [])
+def test_checked_in_corpus_of_bad_cache_files(tmp_path, capsys, name):
+    """Each file of tests/data/cache_corpus (garbage, an empty file, a truncated database, a foreign
+    database, a future schema, an HTML page saved under the cache's name): the right value, reported."""
+    path = tmp_path / "c.sqlite"
+    shutil.copy(CORPUS / name, path)
+    expect = name not in ("empty.sqlite",)
+    before = path.read_bytes()
+    calls, lines = check(path, capsys, expect_warning=expect)
+    if name.startswith("foreign"):
+        assert any("not a drivetrain cache" in ln for ln in lines)
+        assert path.read_bytes() == before          # somebody else's database is left alone
+        assert len(calls) == 2                      # bypassed: computed every time
+
+
+def test_unwritable_location_is_bypassed(tmp_path, capsys):
+    """A cache path below a regular file cannot be created (even by root): bypassed, computed each time."""
+    (tmp_path / "file").write_text("x")
+    calls, lines = check(tmp_path / "file" / "c.sqlite", capsys, expect_warning=True)
+    assert len(calls) == 2 and "caching is off" in lines[0]
+
+
+def test_vanished_cache_file(tmp_path, capsys):
+    """The file deleted while in use and between uses: values stay right, the cache is rebuilt."""
+    path = tmp_path / "c.sqlite"
+    c = cache.Cache(path)
+    c.get_or_compute("ns", {"x": 1}, value)
+    for p in tmp_path.glob("c.sqlite*"):
+        p.unlink()
+    v = c.get_or_compute("ns", {"x": 2}, value)       # open connection on an unlinked file: still works
+    np.testing.assert_array_equal(v["torque"], value()["torque"])
+    c.close()
+    calls, _ = check(path, capsys, expect_warning=False)
+    assert len(calls) == 1
+
+
+def test_plain_encoding_round_trips_and_refuses_objects():
+    """Arrays of every numeric kind, nested lists and mappings, NaN and infinities round-trip exactly;
+    object arrays and arbitrary objects are refused when storing and when reading."""
+    v = {"a": np.arange(6, dtype=np.int16).reshape(2, 3), "c": np.array([1 + 2j, np.nan]), "b": [True, None, 1.5e-300],
+         "f": float("inf"), "nested": {"z": np.zeros((0, 2))}}
+    back = cache.decode_value(cache.encode_value(v))
+    np.testing.assert_array_equal(back["a"], v["a"])
+    assert back["a"].dtype == np.int16 and back["nested"]["z"].shape == (0, 2)
+    np.testing.assert_array_equal(back["c"], v["c"])
+    assert back["b"] == [True, None, 1.5e-300] and back["f"] == float("inf")
+    with pytest.raises(TypeError):
+        cache.encode_value({"o": np.array([object()])})
+    with pytest.raises(TypeError):
+        cache.encode_value({"o": Evil("x")})
+    with pytest.raises(ValueError):
+        cache.decode_value('{"__nd__": ["|O", [1], "AAAA"]}')
