@@ -39,8 +39,9 @@ def test_pmg_study_summary_and_cache(tmp_path, monkeypatch):
     assert len(cache.Cache(tmp_path / "cache.sqlite")) == n_before
     np.testing.assert_array_equal(again.scan_torque_sun.values, ds.scan_torque_sun.values)
     # timings are measured, never cached: the second run solved nothing and reports no solve time
-    assert int(ds.cached_positions) == 0 and float(ds.seconds_per_position) > 0
-    assert int(again.cached_positions) == ds.sizes["theta_r_scan"] + ds.sizes.get("theta_s_ripple", 0) + 1
+    total = ds.sizes["theta_r_scan"] + ds.sizes.get("theta_s_ripple", 0) + 1
+    assert int(again.cached_positions) == total
+    assert int(ds.cached_positions) <= 1 and float(ds.seconds_per_position) > 0   # the first ripple point is the peak
     assert summary_pmg(again)["seconds_per_position"] is None
 
 

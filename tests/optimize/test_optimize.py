@@ -114,7 +114,7 @@ def _rows(db: Path) -> int:
     if not db.exists():
         return 0
     with sqlite3.connect(db) as c:
-        return c.execute("SELECT COUNT(*) FROM entries").fetchone()[0]
+        return c.execute("SELECT COUNT(*) FROM rows").fetchone()[0]
 
 
 RESUME_TOML = """
