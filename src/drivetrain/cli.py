@@ -4,6 +4,7 @@ Bad input never shows a traceback: it prints ``error: <field>: <message>`` and e
 """
 from __future__ import annotations
 
+import signal
 import sys
 import warnings
 from pathlib import Path
@@ -100,15 +101,27 @@ def main(argv: list[str] | None = None) -> None:
     """Entry point: run the Typer app, turning DrivetrainError into a one-line error and exit 2;
     warnings are printed as ``warning: <message>`` lines."""
     warnings.showwarning = _show_warning
+    # Ctrl-C raises Interrupted, not KeyboardInterrupt: Typer would turn the latter into a silent exit
+    previous = signal.signal(signal.SIGINT, _interrupt)
     try:
         app(args=argv)
     except DrivetrainError as exc:
         kind = "solver error" if isinstance(exc, SolverError) else "error"
         err.print(f"{kind}: {exc}", markup=False, highlight=False, soft_wrap=True)
         sys.exit(2)
-    except KeyboardInterrupt:
+    except (Interrupted, KeyboardInterrupt):
         err.print("interrupted: results written before the interruption are intact", markup=False)
         sys.exit(130)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+class Interrupted(BaseException):
+    """Ctrl-C (SIGINT) during a command."""
+
+
+def _interrupt(signum, frame):
+    raise Interrupted()
 
 
 if __name__ == "__main__":

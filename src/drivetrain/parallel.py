@@ -9,13 +9,15 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import warnings
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from .errors import InputError
+from .errors import InputError, SolverError
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -56,9 +58,25 @@ def _one_blas_thread() -> None:
     """Pool initializer: one BLAS thread per worker process. The pool already has a process per
     core, and OpenBLAS thread pools inherited through fork oversubscribe the cores (measured: the
     2-worker pmg torque map took 54 s with inherited BLAS threads, 26 s with one per worker)."""
+    import signal
+
     from threadpoolctl import threadpool_limits
 
     _LIMITS.append(threadpool_limits(limits=1, user_api="blas"))
+    # Ctrl-C is the main process's to handle (it stops the pool): workers must not print tracebacks
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Stop a pool now: queued tasks cancelled, running workers terminated (a long solve must not keep
+    an interrupted or failed run waiting)."""
+    procs = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    for p in procs:
+        p.join(timeout=5)
 
 
 def map(fn: Callable[[T], R], tasks: Iterable[T], *, scheduler: str | None = None,
@@ -92,13 +110,28 @@ def map(fn: Callable[[T], R], tasks: Iterable[T], *, scheduler: str | None = Non
                 bar.advance(tid)
             return results
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        with ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_one_blas_thread) as pool:
-            futures = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
-            for fut in as_completed(futures):
-                i = futures[fut]
-                results[i] = fut.result()
-                done(i, results[i])
-                bar.advance(tid)
+        pending = list(range(len(tasks)))
+        for attempt in range(3):        # a worker that dies (killed, out of memory) loses nothing finished
+            pool = ProcessPoolExecutor(max_workers=min(n, len(pending)), mp_context=ctx, initializer=_one_blas_thread)
+            try:
+                futures = {pool.submit(fn, tasks[i]): i for i in pending}
+                for fut in as_completed(futures):
+                    i = futures[fut]
+                    results[i] = fut.result()
+                    pending.remove(i)
+                    done(i, results[i])
+                    bar.advance(tid)
+                pool.shutdown(wait=True)
+                return results
+            except BrokenProcessPool:
+                _stop(pool)
+                if attempt == 2:
+                    raise SolverError(f"{description}: a worker process died three times (killed, or out of memory?); "
+                                      f"{len(tasks) - len(pending)} of {len(tasks)} tasks finished") from None
+                warnings.warn(f"{description}: a worker process died; retrying its {len(pending)} unfinished tasks")
+            except BaseException:
+                _stop(pool)
+                raise
     return results
 
 

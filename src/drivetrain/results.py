@@ -101,3 +101,124 @@ def write_summary(summary: dict[str, Any], path: str | Path) -> Path:
 
     text = json.dumps(summary, indent=2, default=conv, allow_nan=False)
     return atomic_write(path, lambda tmp: tmp.write_text(text + "\n"))
+
+
+# ------------------------------------------------------------------ whole output folders, atomically
+_STAGE = ".{name}.staging-{pid}"
+_OLD = ".{name}.previous-{pid}"
+
+
+def check_out_dir(out: str | Path) -> Path:
+    """Refuse an output folder that cannot work before any computation: an existing file, or a place
+    where nothing can be created (probed with a temporary folder in its nearest existing ancestor)."""
+    from .errors import InputError
+
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError("out", f"'{out}' is a file, not a folder")
+    anc = out.parent
+    while not anc.exists() and anc != anc.parent:
+        anc = anc.parent
+    if anc.exists() and not anc.is_dir():
+        raise InputError("out", f"'{anc}' is a file, so '{out}' cannot be created")
+    try:
+        probe = tempfile.mkdtemp(prefix=".drivetrain-probe-", dir=anc)
+        os.rmdir(probe)
+    except OSError as exc:
+        raise InputError("out", f"cannot create '{out}': {exc.strerror or exc} in '{anc}'") from None
+    if out.is_dir() and not os.access(out, os.W_OK | os.X_OK):
+        raise InputError("out", f"'{out}' is not writable")
+    return out
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths in one atomic step (Linux renameat2 RENAME_EXCHANGE); False where unsupported."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    AT_FDCWD, RENAME_EXCHANGE = -100, 2
+    return fn(AT_FDCWD, os.fsencode(a), AT_FDCWD, os.fsencode(b), RENAME_EXCHANGE) == 0
+
+
+def recover_out_dir(out: str | Path) -> None:
+    """Undo what a run killed while publishing may have left (without the atomic swap): the previous
+    results moved aside and the new ones not yet in place -> the previous ones go back; stale staging
+    folders of dead runs are removed."""
+    import shutil
+
+    out = Path(out)
+    parent = out.parent
+    if not parent.is_dir():
+        return
+    for p in parent.glob(f".{out.name}.*-*"):
+        kind, _, pid = p.name.rpartition("-")
+        if not pid.isdigit() or _alive(int(pid)):
+            continue
+        if kind.endswith(".previous") and not out.exists():
+            os.replace(p, out)
+        else:
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def staging_dir(out: str | Path) -> Path:
+    """A fresh folder beside ``out`` to write a run's outputs into before :func:`publish`."""
+    import shutil
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    stage = out.parent / _STAGE.format(name=out.name, pid=os.getpid())
+    shutil.rmtree(stage, ignore_errors=True)
+    stage.mkdir()
+    return stage
+
+
+def publish(stage: Path, out: str | Path) -> Path:
+    """Put a complete staging folder in the place of ``out`` in one atomic step: everything in ``out``
+    the run did not write (other files, folders) is carried over by hard links first, then the two
+    folders are exchanged (renameat2) and the old one removed. Without an atomic exchange the old folder
+    is moved aside first and :func:`recover_out_dir` puts it back if the process dies in between."""
+    import shutil
+
+    out = Path(out)
+    if out.is_dir():
+        for item in out.iterdir():
+            target = stage / item.name
+            if target.exists() or target.is_symlink() or item.name.endswith(".part"):
+                continue
+            try:
+                if item.is_dir() and not item.is_symlink():
+                    shutil.copytree(item, target, copy_function=os.link, symlinks=True)
+                else:
+                    os.link(item, target, follow_symlinks=False)
+            except OSError:      # another file system or no hard links: copy
+                if item.is_dir() and not item.is_symlink():
+                    shutil.copytree(item, target, symlinks=True)
+                else:
+                    shutil.copy2(item, target, follow_symlinks=False)
+        if _exchange(stage, out):
+            shutil.rmtree(stage, ignore_errors=True)
+            return out
+        old = out.parent / _OLD.format(name=out.name, pid=os.getpid())
+        os.replace(out, old)
+        os.replace(stage, out)
+        shutil.rmtree(old, ignore_errors=True)
+        return out
+    os.replace(stage, out)
+    return out

@@ -75,15 +75,26 @@ def run_to_files(config_path: str | Path, out: str | Path, *, expect: str | None
     study = study_of(data)
     Model, run, summarise, plot = study.load()
     cfg = validate(Model, data, base_dir=Path(config_path).resolve().parent)
-    out = Path(out)
+    out = results.check_out_dir(out)
+    results.recover_out_dir(out)
     runner = default_runner(runner)
     if runner.state_dir is None:      # checkpoints of long studies live beside their results
         runner = replace(runner, state_dir=str(out / "checkpoints"))
     ds = run(cfg, runner)
-    out.mkdir(parents=True, exist_ok=True)
-    nc = results.save(ds, out / f"{study.name}.nc")
-    figures = plot(ds, out)
-    summary = summarise(ds)
-    results.write_summary(summary, out / "summary.json")
-    return StudyRun(study.name, Path(config_path), out, nc, figures, summary,
+    # every output is written into a staging folder beside out, which replaces out in one step only
+    # when all is written: a failed, interrupted or killed run leaves the previous results whole
+    stage = results.staging_dir(out)
+    try:
+        results.save(ds, stage / f"{study.name}.nc")
+        figures = plot(ds, stage)
+        summary = summarise(ds)
+        results.write_summary(summary, stage / "summary.json")
+        results.publish(stage, out)
+    except BaseException:
+        import shutil
+
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+    figures = [out / Path(f).relative_to(stage) for f in figures]
+    return StudyRun(study.name, Path(config_path), out, out / f"{study.name}.nc", figures, summary,
                     getattr(cfg, "title", "") or study.name, time.perf_counter() - t0)

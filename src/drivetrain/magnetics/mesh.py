@@ -12,6 +12,7 @@ sliding band and GetDP's moving band, written here because scikit-fem has no mov
 from __future__ import annotations
 
 import math
+import signal
 from dataclasses import dataclass
 
 import numpy as np
@@ -187,6 +188,9 @@ def _gmsh_body(d: PMGDesign, body: str, level: MeshLevel, rotation: float = 0.0)
             rings[name] = order
     finally:
         gmsh.finalize()
+        # the gmsh library resets SIGPIPE to its default (terminate) in C; Python ignores it so that a
+        # write to a closed pipe raises instead (a pool stopped on Ctrl-C would otherwise kill us)
+        signal.signal(signal.SIGPIPE, signal.SIG_IGN)
     # orient every triangle counter-clockwise
     x, y = p[0, tri], p[1, tri]
     det = (x[1] - x[0]) * (y[2] - y[0]) - (x[2] - x[0]) * (y[1] - y[0])
