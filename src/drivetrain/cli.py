@@ -79,11 +79,13 @@ def rig_simulate(config: Path = ConfigArg,
 def demo(out: Path = typer.Option(Path("demo"), "--out", help="Output folder for the report."),
          examples: Optional[Path] = typer.Option(None, "--examples", help="Folder of example configs "
                                                  "(default: the shipped examples)."),
-         scheduler: Optional[str] = SchedulerOpt) -> None:
+         scheduler: Optional[str] = SchedulerOpt,
+         quick: bool = typer.Option(False, "--quick", help="Coarse meshes and short manoeuvres: every code path "
+                                    "in about a minute.")) -> None:
     """Run every shipped example study and write their figures and an index.html report."""
     from .report import build_demo
 
-    index = build_demo(out, examples, scheduler=scheduler)
+    index = build_demo(out, examples, scheduler=scheduler, quick=quick)
     out_console.print(f"report: {index}")
 
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from jinja2 import Environment, FileSystemLoader, select_autoescape
+from jinja2 import Environment, FileSystemLoader
 
 from .. import __version__
 from ..errors import DrivetrainError, InputError
@@ -32,32 +32,139 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def build_demo(out: str | Path, examples: str | Path | None = None, scheduler: str | None = None) -> Path:
-    """Run each ``*.toml`` of ``examples`` into ``out/<name>/`` and write ``out/index.html``."""
+# --quick: coarse meshes, short manoeuvres, few samples: the same code paths in well under 90 s
+QUICK: dict[str, dict] = {
+    "pmg": {"analysis": {"mesh_level": 1, "peak_points": 4, "ripple_points": 3, "probe_positions": 4,
+                         "map_points_s": 0, "map_points_r": 0}},
+    "mgbox": {"analysis": {"mesh_level": 1}},
+    "dct": {"manoeuvre": {"t_end": 6.0}},
+    "nvh": {"forces": {"t_end": 5.0, "windows": [[2.95, 3.30], [3.95, 4.70]]},
+            "sensitivity": {"scale_percent": [0.0, 7.0]}, "frf": {"df_Hz": 2.0},
+            "events": {"phases": {"upshift": [2.9, 5.0]}}},
+    "optimize": {"scans": {"points": 5}, "weighted_sum": {"alphas": [0.5], "starts": 1, "max_evals": 12},
+                 "nsga2": {"population": 8, "generations": 2},
+                 "verify": {"fem_level": 1, "alphas": [0.5], "front_points": 1}},
+    "uncertainty": {"uncertainty": {"samples": 100}},
+    "rig": {"simulate": {"duration_s": 2.0}, "fem": {"points": 6}},
+}
+
+
+def _merge(data: dict, over: dict) -> dict:
+    """``data`` with ``over`` merged into the tables it already has (a quick override never adds a table
+    the example does not use)."""
+    out = dict(data)
+    for k, v in over.items():
+        if k not in out:
+            continue
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out[k], dict) else v
+    return out
+
+
+def quick_config(cfg: Path, dest: Path) -> Path:
+    """Write the --quick variant of an example config into ``dest`` (paths in it still read from the
+    example's folder) and return its path."""
+    from ..config import dumps_toml, read_toml
+
+    data = read_toml(cfg)
+    data = _merge(data, QUICK.get(data.get("study", ""), {}))
+    if data.get("study") == "rig":                       # every third speed step of each test
+        data["acquisitions"] = data["acquisitions"][::3]
+    base = cfg.resolve().parent
+
+    def absolute(d):     # relative paths -> absolute, as the example's folder reads them
+        for k, v in d.items():
+            if isinstance(v, dict):
+                absolute(v)
+            elif isinstance(v, str) and v.endswith((".toml", ".csv", ".tdms", ".uff", ".unv", ".nc")) and not Path(v).is_absolute():
+                d[k] = str(base / v)
+        return d
+
+    if data.get("study") != "rig":      # rig acquisitions are written by its simulator, not read
+        absolute(data)
+    path = dest / cfg.name
+    atomic_write(path, lambda tmp: tmp.write_text(dumps_toml(data)))
+    return path
+
+
+_PRIORITY = {"optimize": 0, "rig": 1, "nvh": 2, "uncertainty": 3, "dct": 4, "mgbox": 5, "pmg": 6}
+
+
+def _study_name(cfg: Path) -> str:
+    from ..config import read_toml
+
+    return str(read_toml(cfg).get("study", ""))
+
+
+def _demo_one(job) -> dict:
+    """One example study to its folder (a demo pool task): its report section, or its one-line error."""
+    import shutil
+
     from ..studies import run_to_files
+
+    cfg, run_cfg, folder, scheduler = job
+    try:
+        run = run_to_files(run_cfg, folder, runner=Runner(scheduler=scheduler, workers=1, progress=False))
+    except DrivetrainError as exc:
+        return dict(name=cfg.stem, title=cfg.name, error=str(exc), figures=[], summary=[], dataset=None,
+                    wall=0.0, config=None)
+    shutil.copyfile(run_cfg, folder / cfg.name)      # the config beside its results
+    return dict(name=cfg.stem, title=run.title, error=None, wall=run.wall_time_s, dataset=str(run.dataset),
+                config=f"{cfg.stem}/{cfg.name}", figures=[str(p) for p in run.figures],
+                summary=[(k, _fmt(v)) for k, v in run.summary.items()])
+
+
+def build_demo(out: str | Path, examples: str | Path | None = None, scheduler: str | None = None,
+               quick: bool = False) -> Path:
+    """Run each ``*.toml`` of ``examples`` into ``out/<name>/`` (each study on all cores, one overall
+    progress bar) and write ``out/index.html``: per study its headline numbers, figures, config, wall
+    time and data. ``quick``: the :data:`QUICK` variants (coarse meshes, short manoeuvres)."""
+    import multiprocessing as mp
+    import tempfile
+    import time
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from ..parallel import default_workers, progress_bar
+    from ..results import check_out_dir
 
     src = Path(examples) if examples is not None else examples_dir()
     configs = sorted(src.glob("*.toml"))
     if not configs:
         raise InputError("examples", f"no *.toml configs in '{src}'")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    sections, failures = [], []
+    out = check_out_dir(out)
+    t_start = time.perf_counter()
+    sections: dict[str, dict] = {}
+    failures = []
+    # the studies run side by side, one per core, each on one worker (their own pools would compete)
+    order = sorted(configs, key=lambda c: (_PRIORITY.get(_study_name(c), 9), c.name))
+    n = 1 if scheduler else default_workers()
+    with tempfile.TemporaryDirectory(prefix="drivetrain-quick-") as tmp, progress_bar() as bar:
+        task = bar.add_task("demo studies", total=len(configs))
+        jobs = [(cfg, quick_config(cfg, Path(tmp)) if quick else cfg, out / cfg.stem, scheduler) for cfg in order]
+        if n == 1:
+            outcomes = []
+            for j in jobs:
+                outcomes.append(_demo_one(j))
+                bar.advance(task)
+        else:
+            ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+            with ProcessPoolExecutor(max_workers=min(n, len(jobs)), mp_context=ctx) as pool:
+                futs = [pool.submit(_demo_one, j) for j in jobs]
+                outcomes = []
+                for f in as_completed(futs):
+                    outcomes.append(f.result())
+                    bar.advance(task)
     for cfg in configs:
-        try:
-            run = run_to_files(cfg, out / cfg.stem, runner=Runner(scheduler=scheduler))
-        except DrivetrainError as exc:
-            failures.append(f"{cfg.name}: {exc}")
-            sections.append(dict(name=cfg.stem, title=cfg.name, error=str(exc), figures=[], summary=[],
-                                 dataset=None, wall=0.0))
-            continue
-        sections.append(dict(
-            name=cfg.stem, title=run.title, error=None, wall=run.wall_time_s,
-            dataset=run.dataset.relative_to(out).as_posix(), config=cfg.name,
-            figures=[p.relative_to(out).as_posix() for p in run.figures],
-            summary=[(k, _fmt(v)) for k, v in run.summary.items()]))
-    env = Environment(loader=FileSystemLoader(Path(__file__).parent), autoescape=select_autoescape())
-    page = env.get_template("index.html.j2").render(sections=sections, version=__version__)
+        sec = next(o for o in outcomes if o["name"] == cfg.stem)
+        if sec["error"]:
+            failures.append(f"{cfg.name}: {sec['error']}")
+        else:
+            sec["dataset"] = Path(sec["dataset"]).relative_to(out).as_posix()
+            sec["figures"] = [Path(p).relative_to(out).as_posix() for p in sec["figures"]]
+        sections[cfg.stem] = sec
+    sections = [sections[c.stem] for c in configs]
+    env = Environment(loader=FileSystemLoader(Path(__file__).parent), autoescape=True)   # every value is text
+    page = env.get_template("index.html.j2").render(sections=sections, version=__version__, quick=quick,
+                                                    wall=time.perf_counter() - t_start)
     index = atomic_write(out / "index.html", lambda tmp: tmp.write_text(page))
     if failures:
         raise InputError("demo", "; ".join(failures))
