@@ -18,9 +18,81 @@ M = TypeVar("M", bound=BaseModel)
 
 
 class StrictModel(BaseModel):
-    """Base of all config models: unknown keys are errors (a typo must not be silently ignored)."""
+    """Base of all config models: unknown keys are errors (a typo must not be silently ignored); types
+    are strict (no text-to-number coercion, booleans are not numbers, an integer field takes an
+    integer, a float field an integer or a float); every float is finite (pydantic's
+    ``allow_inf_nan=False``). Configs are validated from their JSON form (:func:`validate`), in which
+    TOML arrays are valid tuples."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+
+
+# limits of what any config value may be, before the models' own bounds (hostile or broken input)
+MAX_DEPTH = 16
+MAX_ITEMS = 100_000
+MAX_TEXT = 4_096
+MAX_MAGNITUDE = 1e15
+MAX_INT = 2 ** 53
+
+
+def dataclass_model(name: str, dc: type, prefix: str, module: str) -> type[StrictModel]:
+    """A config model with the fields and defaults of a parameter dataclass; loading runs the
+    dataclass's own checks (its ``__post_init__``), and ``.build()`` returns the dataclass. Its errors
+    name fields as ``<prefix>.<field>``; the prefix is taken off (the config path is added by pydantic).
+    ``module``: the module that binds the model to ``name`` (so that it pickles to pool workers)."""
+    import dataclasses
+
+    from pydantic import Field, create_model, model_validator
+
+    class Base(StrictModel):
+        def build(self):
+            try:
+                return dc(**self.model_dump())
+            except InputError as exc:
+                raise InputError(exc.field.removeprefix(f"{prefix}."), exc.message) from None
+
+        @model_validator(mode="after")
+        def _check(self):
+            self.build()
+            return self
+
+    types = {"float": float, "int": int, "bool": bool, "str": str, float: float, int: int, bool: bool, str: str}
+    fields = {f.name: (types[f.type], Field(f.default)) for f in dataclasses.fields(dc)}
+    return create_model(name, __base__=Base, __module__=module, **fields)
+
+
+def _screen(value: Any, field: str = "config", depth: int = 0) -> None:
+    """Refuse values no config may hold, naming the field: nesting deeper than MAX_DEPTH, arrays longer
+    than MAX_ITEMS, text longer than MAX_TEXT, NaN or infinite numbers, magnitudes beyond
+    MAX_MAGNITUDE (integers beyond 2**53), TOML dates and times."""
+    import datetime as _dt
+    import math
+
+    if depth > MAX_DEPTH:
+        raise InputError(field, f"nested more than {MAX_DEPTH} levels deep")
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _screen(v, f"{field}.{k}" if field != "config" else str(k), depth + 1)
+    elif isinstance(value, list):
+        if len(value) > MAX_ITEMS:
+            raise InputError(field, f"has {len(value)} items, at most {MAX_ITEMS}")
+        for i, v in enumerate(value):
+            _screen(v, f"{field}[{i}]", depth + 1)
+    elif isinstance(value, bool):
+        return
+    elif isinstance(value, int):
+        if abs(value) > MAX_INT:
+            raise InputError(field, f"integer {str(value)[:24]}... is out of range (|n| <= 2**53)")
+    elif isinstance(value, float):
+        if not math.isfinite(value):
+            raise InputError(field, f"must be a finite number, got {value}")
+        if abs(value) > MAX_MAGNITUDE:
+            raise InputError(field, f"{value:.3g} is out of range (|x| <= {MAX_MAGNITUDE:g})")
+    elif isinstance(value, str):
+        if len(value) > MAX_TEXT:
+            raise InputError(field, f"text of {len(value)} characters, at most {MAX_TEXT}")
+    elif isinstance(value, (_dt.date, _dt.time)):
+        raise InputError(field, "dates and times are not config values here (quote it if it is text)")
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
@@ -30,9 +102,21 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise InputError("config", f"file '{p}' does not exist")
     try:
         with p.open("rb") as fh:
-            return tomllib.load(fh)
+            raw = fh.read()
+    except OSError as exc:
+        raise InputError("config", f"cannot read '{p}': {exc.strerror or exc}") from None
+    if raw.startswith(b"\xef\xbb\xbf"):
+        raw = raw[3:]                                  # a UTF-8 byte-order mark, as Windows editors write
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError("config", f"'{p}' is not UTF-8 text (byte {exc.start}); save it as UTF-8") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise InputError("config", f"'{p}' is not valid TOML: {exc}") from None
+        raise InputError("config", f"'{p}' is not valid TOML: {str(exc)[:200]}") from None
+    except RecursionError:
+        raise InputError("config", f"'{p}' nests arrays or tables too deeply") from None
 
 
 def _loc_to_field(loc: tuple[Any, ...]) -> str:
@@ -78,8 +162,14 @@ ConfigPath = Annotated[str, AfterValidator(_resolve_path)]
 def validate(model: type[M], data: dict[str, Any], base_dir: str | Path | None = None) -> M:
     """Validate a mapping against a model; raise InputError with the dotted field path on failure.
     ``base_dir``: the folder relative paths in the config are read from (the config file's)."""
+    import json
+
+    if not isinstance(data, dict):
+        raise InputError("config", f"expected a table of settings, got {type(data).__name__}")
+    _screen(data)
     try:
-        return model.model_validate(data, context={"base_dir": None if base_dir is None else str(base_dir)})
+        return model.model_validate_json(json.dumps(data),
+                                         context={"base_dir": None if base_dir is None else str(base_dir)})
     except ValidationError as exc:
         raise format_validation_error(exc) from None
 

@@ -10,7 +10,6 @@ below is the value of examples/dct_sedan.toml, where each one carries its source
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
 import time
 from pathlib import Path
@@ -18,10 +17,10 @@ from typing import Literal
 
 import numpy as np
 import xarray as xr
-from pydantic import Field, create_model, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from .. import results
-from ..config import ConfigPath, StrictModel
+from ..config import ConfigPath, StrictModel, dataclass_model, validate
 from ..errors import InputError
 from ..runner import Runner, default_runner
 from . import bearings as brg
@@ -189,27 +188,7 @@ class EngineConfig(StrictModel):
     torque_max: float = Field(250.0, gt=0, description="N m, for the generated manoeuvre")
 
 
-class _SynchroniserBase(StrictModel):
-    def params(self) -> SynchroniserParams:
-        try:
-            return SynchroniserParams(**self.model_dump())
-        except InputError as exc:
-            raise InputError(exc.field.removeprefix("synchroniser."), exc.message) from None
-
-    @model_validator(mode="after")
-    def _check(self):
-        self.params()              # the checks of SynchroniserParams run when the config is loaded
-        return self
-
-
-def _synchroniser_model():
-    """Pydantic model of SynchroniserParams (the same fields and defaults)."""
-    types = {"float": float, "int": int}
-    fields = {f.name: (types[f.type], Field(f.default)) for f in dataclasses.fields(SynchroniserParams)}
-    return create_model("SynchroniserConfig", __base__=_SynchroniserBase, **fields)
-
-
-SynchroniserConfig = _synchroniser_model()
+SynchroniserConfig = dataclass_model("SynchroniserConfig", SynchroniserParams, "synchroniser", __name__)
 
 
 class ControlConfig(StrictModel):
@@ -333,7 +312,7 @@ class DCTStudy(StrictModel):
         """(name, config) of every batch variant; [("nominal", self)] without a batch."""
         if self.batch is None:
             return [("nominal", self)]
-        base = self.model_dump(mode="python", exclude={"batch"})
+        base = self.model_dump(mode="json", exclude={"batch"})
         out, names = [], set()
         for i, v in enumerate(self.batch.expand()):
             if v.name in names:
@@ -345,15 +324,9 @@ class DCTStudy(StrictModel):
             for path, value in v.set.items():
                 _apply(d, path, lambda x, val=value: val, f"batch.variants[{i}].set")
             try:
-                cfg = DCTStudy.model_validate(d)
-            except Exception as exc:   # pydantic ValidationError or InputError: name the variant
-                from pydantic import ValidationError
-
-                from ..config import format_validation_error
-
-                err = format_validation_error(exc) if isinstance(exc, ValidationError) else exc
-                raise InputError(f"batch.variants[{i}] ({v.name}): {getattr(err, 'field', '')}",
-                                 getattr(err, "message", str(err))) from None
+                cfg = validate(DCTStudy, d)
+            except InputError as err:   # name the variant
+                raise InputError(f"batch.variants[{i}] ({v.name}): {err.field}", err.message) from None
             out.append((v.name, cfg))
         if not out:
             raise InputError("batch", "defines no variant")
@@ -411,7 +384,7 @@ def build_params(cfg: DCTStudy) -> Params:
         mesh_backlash=S.mesh_backlash_mm * 1e-3 / 2, fd_k=S.final_drive, fd_c=S.final_drive_damping,
         fd_backlash=S.final_drive_backlash_mm * 1e-3 / 2, hs_k=S.half_shafts, hs_c=S.half_shaft_damping,
         bearing_loss=loss, gear_drag=cfg.losses.gear_drag, gear_drag_torque=cfg.losses.gear_drag_torque,
-        sync=cfg.synchroniser.params(), dog_k=S.dog, dog_c=S.dog_damping, mass=V.mass, wheel_radius=V.wheel_radius,
+        sync=cfg.synchroniser.build(), dog_k=S.dog, dog_c=S.dog_damping, mass=V.mass, wheel_radius=V.wheel_radius,
         Fz_driven=Fz, tyre_B=BCD / (T.C * D2), tyre_C=T.C, tyre_D=D2, tyre_E=E_, relaxation_length=T.relaxation_length,
         rolling_resistance=V.rolling_resistance, rho_air=V.rho_air, frontal_area=V.frontal_area, cx=V.cx,
         viscous=V.viscous, slope_percent=V.slope_percent, brake_gain=B.gain,

@@ -15,10 +15,11 @@ from typing import Literal
 
 import numpy as np
 import xarray as xr
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from .. import cache as cache_mod
 from .. import planetary, results
+from ..errors import InputError
 from ..runner import Runner, default_runner
 from ..config import StrictModel
 from .fem import Factorisation, solve, torques
@@ -28,27 +29,35 @@ from .mesh import GearMesh
 
 
 class DesignConfig(StrictModel):
-    th_yoke_s_mm: float
-    th_pm_s_mm: float
-    gap_inner_mm: float = 1.5
-    th_poles_mm: float
-    gap_outer_mm: float = 1.5
-    th_pm_r_mm: float
-    th_yoke_r_mm: float
-    R_ext_mm: float
-    L_mm: float
-    n_s: int
-    n_r: int
-    q: int
-    pole_arc_ratio: float = 0.5
+    th_yoke_s_mm: float = Field(gt=0, le=1000)
+    th_pm_s_mm: float = Field(gt=0, le=1000)
+    gap_inner_mm: float = Field(1.5, gt=0, le=100)
+    th_poles_mm: float = Field(gt=0, le=1000)
+    gap_outer_mm: float = Field(1.5, gt=0, le=100)
+    th_pm_r_mm: float = Field(gt=0, le=1000)
+    th_yoke_r_mm: float = Field(gt=0, le=1000)
+    R_ext_mm: float = Field(gt=0, le=5000)
+    L_mm: float = Field(gt=0, le=10000)
+    n_s: int = Field(ge=1, le=100, description="sun pole pairs")
+    n_r: int = Field(ge=1, le=200, description="ring pole pairs")
+    q: int = Field(ge=2, le=300, description="carrier steel poles")
+    pole_arc_ratio: float = Field(0.5, gt=0, lt=1)
     variant: Literal["standard", "gap", "split_gap", "split_nogap"] = "standard"
-    magnet_gap_mm: float = 1.0
-    segment_gap_mm: float = 0.3
-    Br: float = Field(1.28, description="T")
-    mu_r_pm: float = 1.05
+    magnet_gap_mm: float = Field(1.0, ge=0, le=100)
+    segment_gap_mm: float = Field(0.3, ge=0, le=100)
+    Br: float = Field(1.28, gt=0, le=2.0, description="T (no magnet exceeds about 1.5 T)")
+    mu_r_pm: float = Field(1.05, ge=1, le=100)
 
     def design(self) -> PMGDesign:
         return design_from_mm(**self.model_dump(), field_name="design")
+
+    @model_validator(mode="after")
+    def _check(self):
+        try:
+            self.design()            # the geometry checks of PMGDesign run when the config is loaded
+        except InputError as exc:    # pydantic adds the path of this table
+            raise InputError(exc.field.removeprefix("design."), exc.message) from None
+        return self
 
 
 class MaterialsConfig(StrictModel):

@@ -16,7 +16,7 @@ from pydantic import Field, field_validator, model_validator
 
 from .. import results
 from ..runner import Runner, default_runner
-from ..config import StrictModel
+from ..config import StrictModel, dataclass_model
 from ..errors import InputError
 from ..mechanics.blocks import BearingLoss, ElectricMotor, EngineMap, PMGCoupling, TorqueMap, VehicleLoad
 from . import analytic
@@ -112,6 +112,10 @@ class SimulationConfig(StrictModel):
     rtol: float = Field(1e-6, gt=0, lt=1)
 
 
+AnalyticConfig = dataclass_model("AnalyticConfig", analytic.UpshiftParameters, "analytic", __name__)
+"""[analytic]: the parameters of the analytic upshift (§7.2, Table 7.1), checked when loading."""
+
+
 class MgboxStudy(StrictModel):
     study: Literal["mgbox"] = "mgbox"
     title: str = ""
@@ -123,7 +127,7 @@ class MgboxStudy(StrictModel):
     shift: ShiftConfig = ShiftConfig()
     controller: ControllerConfig = ControllerConfig()
     simulation: SimulationConfig = SimulationConfig()
-    analytic: dict = Field(default_factory=dict, description="UpshiftParameters overrides (§7.2)")
+    analytic: AnalyticConfig = AnalyticConfig()
 
     @model_validator(mode="after")
     def _check(self):
@@ -135,11 +139,6 @@ class MgboxStudy(StrictModel):
                 raise InputError("shift", "the gearshift must end before simulation.t_end")
         if self.case == "pmg_driveline" and len(self.gears) != 1:
             raise InputError("gears", "a PMG driveline simulation takes exactly one gear")
-        if self.case == "analytic_upshift":
-            unknown = set(self.analytic) - set(analytic.UpshiftParameters.__dataclass_fields__)
-            if unknown:
-                raise InputError(f"analytic.{sorted(unknown)[0]}", "unknown field (check the spelling)")
-            analytic.UpshiftParameters(**self.analytic)
         return self
 
 
@@ -264,7 +263,7 @@ def _assemble(cfg, names, pids, outs, K0) -> xr.Dataset:
 
 
 def _run_analytic(cfg: MgboxStudy) -> xr.Dataset:
-    p = analytic.UpshiftParameters(**cfg.analytic)
+    p = cfg.analytic.build()
     r = analytic.upshift(p)
     w1, w2 = analytic.steady_speed(p, p.tau1), analytic.steady_speed(p, p.tau2)
     wgrid = np.linspace(0.0, p.T_M0 / p.k_M, 400)

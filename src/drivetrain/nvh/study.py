@@ -193,7 +193,7 @@ def _x_end(ds) -> float:
     from ..dct.study import SynchroniserConfig
 
     sync = results.inputs_of(ds).get("synchroniser", {})
-    return SynchroniserConfig.model_validate(sync).params().x_end
+    return validate(SynchroniserConfig, sync).build().x_end
 
 
 def build_frf(cfg: NVHStudy, ds) -> FRFSet:
@@ -206,7 +206,7 @@ def build_frf(cfg: NVHStudy, ds) -> FRFSet:
     if ds is not None:
         from ..dct.study import DCTStudy, bearing_geometry
 
-        dcfg = DCTStudy.model_validate(results.inputs_of(ds))
+        dcfg = validate(DCTStudy, results.inputs_of(ds))
         kw["nodes"] = node_positions(bearing_geometry(dcfg.layout))
     frf = Housing(**kw).frf(F.f_max_Hz, F.df_Hz)
     frf.nodes = dict(F.nodes)

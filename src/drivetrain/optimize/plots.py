@@ -45,12 +45,13 @@ def _cross_section(ax, d, title):
 
 def plot_optimize(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
     from .objectives import Evaluator
-    from .study import OptimizeStudy
+    from ..config import validate
     from ..results import inputs_of
+    from .study import OptimizeStudy
 
     out = Path(outdir)
     paths: list[Path] = []
-    cfg = OptimizeStudy.model_validate(inputs_of(ds))
+    cfg = validate(OptimizeStudy, inputs_of(ds))
     ev = Evaluator(fixed=cfg.fixed.design_kwargs())
     if "scan_pm" in ds.coords:
         paths.append(_scan(ds, out, "scan1", "scan_pm", "scan_poles", "PM thickness, sun = ring [mm]",
