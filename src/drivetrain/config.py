@@ -33,6 +33,7 @@ MAX_ITEMS = 100_000
 MAX_TEXT = 4_096
 MAX_MAGNITUDE = 1e15
 MAX_INT = 2 ** 53
+MIN_MAGNITUDE = 1e-15    # no SI quantity of a drivetrain config is smaller (a 1e-308 is a typo or an attack)
 
 
 def dataclass_model(name: str, dc: type, prefix: str, module: str) -> type[StrictModel]:
@@ -64,7 +65,8 @@ def dataclass_model(name: str, dc: type, prefix: str, module: str) -> type[Stric
 def _screen(value: Any, field: str = "config", depth: int = 0) -> None:
     """Refuse values no config may hold, naming the field: nesting deeper than MAX_DEPTH, arrays longer
     than MAX_ITEMS, text longer than MAX_TEXT, NaN or infinite numbers, magnitudes beyond
-    MAX_MAGNITUDE (integers beyond 2**53), TOML dates and times."""
+    MAX_MAGNITUDE (integers beyond 2**53) or non-zero below MIN_MAGNITUDE, TOML dates and times,
+    control characters in text."""
     import datetime as _dt
     import math
 
@@ -88,9 +90,15 @@ def _screen(value: Any, field: str = "config", depth: int = 0) -> None:
             raise InputError(field, f"must be a finite number, got {value}")
         if abs(value) > MAX_MAGNITUDE:
             raise InputError(field, f"{value:.3g} is out of range (|x| <= {MAX_MAGNITUDE:g})")
+        if 0 < abs(value) < MIN_MAGNITUDE:
+            raise InputError(field, f"{value:.3g} is below the smallest meaningful magnitude {MIN_MAGNITUDE:g}")
     elif isinstance(value, str):
         if len(value) > MAX_TEXT:
             raise InputError(field, f"text of {len(value)} characters, at most {MAX_TEXT}")
+        bad = next((c for c in value if (ord(c) < 32 and c not in "\t") or 0x202a <= ord(c) <= 0x202e
+                    or ord(c) == 0x7f), None)
+        if bad is not None:
+            raise InputError(field, f"contains the control character U+{ord(bad):04X}")
     elif isinstance(value, (_dt.date, _dt.time)):
         raise InputError(field, "dates and times are not config values here (quote it if it is text)")
 
@@ -157,6 +165,16 @@ def _resolve_path(value: str, info: ValidationInfo) -> str:
 
 ConfigPath = Annotated[str, AfterValidator(_resolve_path)]
 """A file path in a config: relative paths are read from the config file's folder."""
+
+
+def _existing_file(value: str) -> str:
+    if not Path(value).is_file():
+        raise InputError("file", f"not found: {value[-200:]}")
+    return value
+
+
+InputPath = Annotated[str, AfterValidator(_resolve_path), AfterValidator(_existing_file)]
+"""A file the run reads: as ConfigPath, and it must exist when the config is loaded."""
 
 
 def validate(model: type[M], data: dict[str, Any], base_dir: str | Path | None = None) -> M:

@@ -20,7 +20,7 @@ import xarray as xr
 from pydantic import Field, field_validator, model_validator
 
 from .. import results
-from ..config import ConfigPath, StrictModel, dataclass_model, validate
+from ..config import InputPath, StrictModel, dataclass_model, validate
 from ..errors import InputError
 from ..runner import Runner, default_runner
 from . import bearings as brg
@@ -217,7 +217,7 @@ class ControlConfig(StrictModel):
 
 
 class ManoeuvreConfig(StrictModel):
-    inputs: ConfigPath | None = Field(None, description="CSV/TDMS time histories; none: the §3.5 run is generated")
+    inputs: InputPath | None = Field(None, description="CSV/TDMS time histories; none: the §3.5 run is generated")
     pedal: float = Field(0.2, gt=0, le=1)
     brake_bar: float = Field(8.0, ge=0, le=200)
     t_end: float = Field(28.0, gt=0, le=3600, description="s")

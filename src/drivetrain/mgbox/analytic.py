@@ -36,9 +36,12 @@ class UpshiftParameters:
     steady_tol: float = 1e-3  # rad/s^2: a phase is steady when |dw/dt| falls below this
 
     def __post_init__(self):
-        for f in ("J_M", "J_R", "tau1", "tau2", "t_CM", "eta"):
+        for f in ("J_M", "J_R", "tau1", "tau2", "t_CM", "eta", "T_M0", "steady_tol"):
             if not getattr(self, f) > 0:
                 raise InputError(f"analytic.{f}", f"must be > 0, got {getattr(self, f)}")
+        for f in ("T_BM", "T_BR", "f0", "f2", "k_M", "omega0"):
+            if not getattr(self, f) >= 0:
+                raise InputError(f"analytic.{f}", f"must be >= 0, got {getattr(self, f)}")
         if not self.eta <= 1:
             raise InputError("analytic.eta", f"efficiency must be in (0, 1], got {self.eta}")
         if not self.tau2 < self.tau1:

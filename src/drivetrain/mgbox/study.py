@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import ast
 import math
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 import xarray as xr
@@ -16,7 +16,7 @@ from pydantic import Field, field_validator, model_validator
 
 from .. import results
 from ..runner import Runner, default_runner
-from ..config import StrictModel, dataclass_model
+from ..config import InputPath, StrictModel, dataclass_model
 from ..errors import InputError
 from ..mechanics.blocks import BearingLoss, ElectricMotor, EngineMap, PMGCoupling, TorqueMap, VehicleLoad
 from . import analytic
@@ -27,33 +27,36 @@ from .simulate import E_IN, E_LOSS, E_MOD, W_IN, W_OUT, Driveline, energy_balanc
 # ------------------------------------------------------------------ configuration
 class MotorConfig(StrictModel):
     kind: Literal["electric", "engine"] = "electric"
-    T0: float = Field(300.0, gt=0, description="N m at standstill (electric, Eq. 7.5)")
-    k: float = Field(0.398, ge=0, description="N m s/rad (Table 7.1)")
-    bearing_torque: float = Field(15.0, ge=0, description="T_BM, N m (Table 7.1)")
-    inertia: float = Field(0.025, gt=0, description="J_M, kg m^2 (Table 5.4, 7.1)")
+    T0: float = Field(300.0, gt=0, le=1e5, description="N m at standstill (electric, Eq. 7.5)")
+    k: float = Field(0.398, ge=0, le=1e3, description="N m s/rad (Table 7.1)")
+    bearing_torque: float = Field(15.0, ge=0, le=1e4, description="T_BM, N m (Table 7.1)")
+    inertia: float = Field(0.025, ge=1e-6, le=1e4, description="J_M, kg m^2 (Table 5.4, 7.1)")
 
 
 class LoadConfig(StrictModel):
-    inertia: float = Field(130.0, gt=0, description="J_R = M R^2, kg m^2")
-    f0: float = Field(10.0, ge=0, description="N m")
-    f2: float = Field(0.0123, ge=0, description="N m s^2/rad^2")
-    bearing_torque: float = Field(5.0, ge=0, description="T_BR, N m")
-    wheel_radius: float = Field(0.3, gt=0, description="m, for vehicle speed and jerk")
+    inertia: float = Field(130.0, ge=1e-6, le=1e6, description="J_R = M R^2, kg m^2")
+    f0: float = Field(10.0, ge=0, le=1e5, description="N m")
+    f2: float = Field(0.0123, ge=0, le=1e3, description="N m s^2/rad^2")
+    bearing_torque: float = Field(5.0, ge=0, le=1e4, description="T_BR, N m")
+    wheel_radius: float = Field(0.3, ge=0.01, le=5, description="m, for vehicle speed and jerk")
 
 
 class GearConfig(StrictModel):
-    n_s: int = Field(gt=0)
-    n_r: int = Field(gt=0)
-    q: int = Field(gt=0)
-    T_max: float = Field(gt=0, description="sun pull-out torque, N m")
-    phase_deg: float = 0.0
+    n_s: int = Field(ge=1, le=100)
+    n_r: int = Field(ge=1, le=200)
+    q: int = Field(ge=2, le=300)
+    T_max: float = Field(ge=0.01, le=1e5, description="sun pull-out torque, N m (finite: a rigid coupling "
+                         "would make the coupling mode infinitely fast)")
+    phase_deg: float = Field(0.0, ge=-360, le=360)
     damping_ratio: float = Field(0.05, ge=0, lt=1, description="of the coupling mode on the sun side")
-    map: str | None = Field(None, description="NetCDF torque map torque_sun/ring(theta_s, theta_r)")
+    map: InputPath | None = Field(None, description="NetCDF torque map torque_sun/ring(theta_s, theta_r)")
 
     @model_validator(mode="after")
     def _poles(self):
         if self.q != self.n_s + self.n_r:
             raise InputError("q", f"q = {self.q} must equal n_s + n_r = {self.n_s + self.n_r} (Eq. 4.5)")
+        if self.map:
+            TorqueMap.from_netcdf(self.map, "map")       # the map file is checked when loading
         return self
 
 
@@ -83,11 +86,11 @@ class DriverConfig(StrictModel):
 
 
 class ShiftConfig(StrictModel):
-    start: float = 15.0
-    disengage: float = 0.5
-    neutral: float = 0.2
-    control: float = 0.8
-    engage: float = 0.5
+    start: float = Field(15.0, ge=0, le=3600, description="s")
+    disengage: float = Field(0.5, gt=0, le=100, description="s")
+    neutral: float = Field(0.2, ge=0, le=100, description="s")
+    control: float = Field(0.8, gt=0, le=100, description="s")
+    engage: float = Field(0.5, gt=0, le=100, description="s")
     overlap_control_with_neutral: bool = False
     tvo_modulation: Literal["linear", "tanh"] = "linear"
     carrier_profile: Literal["linear", "tanh"] = "linear"
@@ -98,18 +101,31 @@ class ShiftConfig(StrictModel):
 
 
 class ControllerConfig(StrictModel):
-    base_gain: float | Literal["eq_7_23"] = "eq_7_23"
+    base_gain: Annotated[float, Field(gt=0, le=1e6)] | Literal["eq_7_23"] = "eq_7_23"
     variants: dict[str, tuple[float, float, float]] = Field(
         default_factory=lambda: {"P": (1.0, 0.0, 0.0), "PI": (5.0, 2.0, 0.0)},
         description="name -> multipliers of the base gain for (Kp, Ki, Kd) as in §7.4")
-    derivative_filter: float = Field(0.01, gt=0, description="s")
+    derivative_filter: float = Field(0.01, ge=1e-5, le=10, description="s")
+
+    @model_validator(mode="after")
+    def _gains(self):
+        for name, g in self.variants.items():
+            if any(abs(x) > 1e4 for x in g):   # negative gains are allowed: the run warns with the poles
+                raise InputError(f"variants.{name}", f"gain multipliers must be within +-1e4, got {list(g)}")
+        return self
 
 
 class SimulationConfig(StrictModel):
-    t_end: float = Field(20.0, gt=0)
-    initial_motor_speed: float = Field(350.0, description="rad/s at the sun")
-    dt_out: float = Field(2e-3, gt=0)
-    rtol: float = Field(1e-6, gt=0, lt=1)
+    t_end: float = Field(20.0, gt=0, le=3600, description="s")
+    initial_motor_speed: float = Field(350.0, ge=0, le=2000, description="rad/s at the sun")
+    dt_out: float = Field(2e-3, ge=1e-5, le=1, description="s")
+    rtol: float = Field(1e-6, ge=1e-10, le=1e-2)
+
+    @model_validator(mode="after")
+    def _samples(self):
+        if self.t_end / self.dt_out > 2e6:
+            raise InputError("dt_out", f"{self.t_end / self.dt_out:.3g} output samples; at most 2e6 (raise dt_out)")
+        return self
 
 
 AnalyticConfig = dataclass_model("AnalyticConfig", analytic.UpshiftParameters, "analytic", __name__)

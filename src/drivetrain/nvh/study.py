@@ -26,7 +26,7 @@ import xarray as xr
 from pydantic import Field, model_validator
 
 from .. import results
-from ..config import ConfigPath, StrictModel, read_toml, validate
+from ..config import ConfigPath, InputPath, StrictModel, read_toml, validate
 from ..errors import InputError
 from ..io.frf import BEARINGS, DIRS, FRFSet, read_frf, write_uff
 from ..io.tables import read_time_table
@@ -39,9 +39,9 @@ FORCE_COLUMNS = [f"{b}_{d}" for b in BEARINGS for d in DIRS]
 
 
 class ForcesConfig(StrictModel):
-    dct: ConfigPath | None = Field(None, description="a dct study config: run it for the forces")
-    dct_result: ConfigPath | None = Field(None, description="a saved dct.nc")
-    file: ConfigPath | None = Field(None, description="CSV/TDMS: time_s, A_x ... H_z (N), uniform step")
+    dct: InputPath | None = Field(None, description="a dct study config: run it for the forces")
+    dct_result: InputPath | None = Field(None, description="a saved dct.nc")
+    file: InputPath | None = Field(None, description="CSV/TDMS: time_s, A_x ... H_z (N), uniform step")
     windows: list[tuple[float, float]] | None = Field(None, max_length=100, description="override the dct "
                                                       "run's output.windows (s)")
     sample_ms: float | None = Field(None, ge=1 / 25.6 * (1 - 1e-12), le=100, description="override its solver.sample_ms")
@@ -69,7 +69,7 @@ class HousingConfig(StrictModel):
 
 
 class FRFConfig(StrictModel):
-    file: ConfigPath | None = Field(None, description="UFF58 (.uff/.unv) or CSV inertances; none: synthetic housing")
+    file: InputPath | None = Field(None, description="UFF58 (.uff/.unv) or CSV inertances; none: synthetic housing")
     response_node: int = Field(1, ge=0, le=10 ** 8)
     nodes: dict[str, int] = Field(default_factory=lambda: {b: 11 + i for i, b in enumerate(BEARINGS)})
     housing: HousingConfig = HousingConfig()
@@ -112,7 +112,7 @@ class EventsConfig(StrictModel):
 
 
 class MeasuredConfig(StrictModel):
-    file: ConfigPath = Field(description="CSV/TDMS: time_s, a_x, a_y, a_z (m/s^2), the manoeuvre's time axis")
+    file: InputPath = Field(description="CSV/TDMS: time_s, a_x, a_y, a_z (m/s^2), the manoeuvre's time axis")
     variant: str = "nominal"
 
 

@@ -13,7 +13,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from ..config import ConfigPath, StrictModel
+from ..config import ConfigPath, InputPath, StrictModel
 from ..errors import InputError
 from ..magnetics.study import DesignConfig
 
@@ -140,7 +140,7 @@ class AcquisitionConfig(StrictModel):
 
 
 class FemConfig(StrictModel):
-    pmg: ConfigPath | None = Field(None, description="a pmg study config of the same gear: its FEM gives the probes")
+    pmg: InputPath | None = Field(None, description="a pmg study config of the same gear: its FEM gives the probes")
     mesh_level: int = Field(2, ge=1, le=6)
     points: int = Field(24, ge=4, le=720, description="FEM positions over one sun pole-pair pitch of the run")
     steel: Literal["1010"] | float = "1010"
