@@ -186,5 +186,5 @@ def test_inputs_from_a_csv_file_relative_to_the_config(tmp_path):
     run = run_to_files(tmp_path / "cfg.toml", tmp_path / "out", runner=Runner(progress=False))
     assert run.summary["gear_sequence"] == ["1"]
     assert run.summary["max_vehicle_speed_kmh"] > 3.6
-    with pytest.raises(InputError, match="file not found"):
+    with pytest.raises(InputError, match="manoeuvre.inputs.file: not found"):
         S.run_dct(cfg(manoeuvre={"inputs": str(tmp_path / "none.csv")}), Runner(progress=False))
