@@ -1,7 +1,6 @@
 """Figures of the mgbox study, after thesis Fig. 5.27-5.28, 7.8, 7.12-7.13 and 7.19-7.30."""
 from __future__ import annotations
 
-import ast
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +22,8 @@ def plot_mgbox(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
         return _plot_analytic(ds, out)
     paths = []
     ctrls = [str(c) for c in ds.controller.values]
-    times = ast.literal_eval(ds.attrs["shift_times"]) if "shift_times" in ds.attrs else {}
+    times = ({str(k): float(v) for k, v in zip(ds.shift_event.values, ds.shift_time.values)}
+             if "shift_time" in ds else {})
     windows = [("full", None)]
     if times:
         windows.append(("shift", (times["disengage"] - 0.5, times["done"] + 1.0)))
@@ -93,14 +93,14 @@ def plot_mgbox(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
 
 
 def _plot_analytic(ds: xr.Dataset, out: Path) -> list[Path]:
-    times = ast.literal_eval(ds.attrs["phase_times"])
+    times = {str(k): float(v) for k, v in zip(ds.phase_event.values, ds.phase_time.values)}
     paths = []
     fig, ax = figure(figsize=(8, 4.5))   # Fig. 7.8
     ax.plot(ds.omega, ds.characteristic_motor, color="tab:blue", ls="-.", label="motor T_M0 - k_M w - T_BM")
     ax.plot(ds.omega, ds.characteristic_load_gear1, color="tab:red", label="T_R' gear 1")
     ax.plot(ds.omega, ds.characteristic_load_gear2, color="k", label="T_R' gear 2")
-    for key, c in (("intersection_gear1_rad_s", "tab:red"), ("intersection_gear2_rad_s", "k")):
-        ax.axvline(ds.attrs[key], color=c, ls=":", lw=0.8)
+    for key, c in (("intersection_gear1", "tab:red"), ("intersection_gear2", "k")):
+        ax.axvline(float(ds[key]), color=c, ls=":", lw=0.8)
     ax.set_ylim(0, float(ds.characteristic_motor.max()) * 1.05)
     ax.set_xlabel("motor speed [rad/s]"), ax.set_ylabel("torque [N m]"), ax.legend()
     ax.set_title("Operating characteristic (Fig. 7.8)")

@@ -201,6 +201,12 @@ def energy_balance_error(run: Run) -> float:
     return float(np.max(np.abs(lhs - rhs)) / scale * 100.0)
 
 
+# units of the shift metrics, declared (never read from the names)
+SHIFT_METRIC_UNITS = {"shift_duration_s": "s", "speed_error_at_engagement_rad_s": "rad/s",
+                      "speed_oscillation_pp_rad_s": "rad/s", "peak_jerk": "m/s^3", "pole_slip": "1",
+                      "pole_slips": "1", "steady_speed_gear1_rad_s": "rad/s", "steady_speed_gear2_rad_s": "rad/s"}
+
+
 def shift_metrics(run: Run, settle: float = 1.0) -> dict[str, float | bool]:
     """Shift duration, speed error at engagement, peak-to-peak speed oscillation after engagement,
     peak vehicle jerk, pole slip, steady speeds (motor side) before and after the shift."""

@@ -6,7 +6,6 @@ of a gearshift test run as independent tasks through :func:`drivetrain.parallel.
 """
 from __future__ import annotations
 
-import ast
 import math
 from typing import Annotated, Literal
 
@@ -21,7 +20,7 @@ from ..errors import InputError
 from ..mechanics.blocks import BearingLoss, ElectricMotor, EngineMap, PMGCoupling, TorqueMap, VehicleLoad
 from . import analytic
 from .control import PID, ShiftSchedule, speed_loop_poles, warn_if_unstable
-from .simulate import E_IN, E_LOSS, E_MOD, W_IN, W_OUT, Driveline, energy_balance_error, shift_metrics, simulate
+from .simulate import SHIFT_METRIC_UNITS, E_IN, E_LOSS, E_MOD, W_IN, W_OUT, Driveline, energy_balance_error, shift_metrics, simulate
 
 
 # ------------------------------------------------------------------ configuration
@@ -223,8 +222,8 @@ def _run_variant(task: dict) -> dict:
 
 
 def run_mgbox(cfg: MgboxStudy, runner: Runner | None = None) -> xr.Dataset:
-    if cfg.case == "analytic_upshift":
-        return _run_analytic(cfg)
+    if cfg.case == "analytic_upshift":      # one task, on the runner like every study (--scheduler honoured)
+        return default_runner(runner).map(_run_analytic, [cfg], "analytic upshift")[0]
     variants: dict[str, PID | None] = {"open_loop": None}
     K0 = None
     if cfg.case == "gearshift":
@@ -264,8 +263,8 @@ def _assemble(cfg, names, pids, outs, K0) -> xr.Dataset:
         data["carrier_position"] = (("time",), outs[0]["carrier_position"], {"units": "1", "long_name": "+1 gear 1, 0 neutral, -1 gear 2"})
         for key in outs[0]["metrics"]:
             vals = np.array([o["metrics"][key] for o in outs])
-            unit = {"peak_jerk": "m/s^3", "pole_slip": "1", "pole_slips": "1"}.get(key, "s" if key.endswith("_s") else "rad/s")
-            data[key] = (("controller",), vals.astype(float) if vals.dtype == bool else vals, {"units": unit})
+            data[key] = (("controller",), vals.astype(float) if vals.dtype == bool else vals,
+                         {"units": SHIFT_METRIC_UNITS[key]})
         data["kp"] = (("controller",), np.array([p.kp for p in pids]), {"units": "N m s/rad"})
         data["ki"] = (("controller",), np.array([p.ki for p in pids]), {"units": "N m/rad"})
         data["kd"] = (("controller",), np.array([p.kd for p in pids]), {"units": "N m s^2/rad"})
@@ -273,8 +272,10 @@ def _assemble(cfg, names, pids, outs, K0) -> xr.Dataset:
                     coords={k: xr.Variable(*v) for k, v in coords.items()})
     ds.attrs.update(title=cfg.title, case=cfg.case)
     if K0 is not None:
-        ds.attrs["base_gain_eq_7_23"] = K0
-        ds.attrs["shift_times"] = str(cfg.shift.schedule().times)
+        times = cfg.shift.schedule().times
+        ds = ds.assign_coords(shift_event=("shift_event", np.array(list(times)), {"units": "1"}))
+        ds["shift_time"] = (("shift_event",), np.array([float(v) for v in times.values()]), {"units": "s"})
+        ds["base_gain_eq_7_23"] = ((), float(K0), {"units": "N m s/rad", "long_name": "Kp of Eq. 7.23"})
     return results.stamp(ds, study="mgbox", inputs=cfg.model_dump(mode="json"))
 
 
@@ -294,10 +295,13 @@ def _run_analytic(cfg: MgboxStudy) -> xr.Dataset:
          "characteristic_load_gear1": ("omega", p.resistive_torque(wgrid, p.tau1), {"units": "N m"}),
          "characteristic_load_gear2": ("omega", p.resistive_torque(wgrid, p.tau2), {"units": "N m"})},
         coords={"time": ("time", r["t"], {"units": "s"}), "omega": ("omega", wgrid, {"units": "rad/s"})})
-    ds.attrs.update(title=cfg.title, case=cfg.case, phase_times=str({k: float(v) for k, v in r["times"].items()}),
-                    steady_speed_gear1_rad_s=r["steady_gear1"], steady_speed_gear2_rad_s=r["steady_gear2"],
-                    intersection_gear1_rad_s=w1, intersection_gear2_rad_s=w2,
-                    shift_duration_s=float(r["times"]["t4"] - r["times"]["t1"]))
+    ds.attrs.update(title=cfg.title, case=cfg.case)
+    ds = ds.assign_coords(phase_event=("phase_event", np.array(list(r["times"])), {"units": "1"}))
+    ds["phase_time"] = (("phase_event",), np.array([float(v) for v in r["times"].values()]), {"units": "s"})
+    for key, v in (("steady_speed_gear1", r["steady_gear1"]), ("steady_speed_gear2", r["steady_gear2"]),
+                   ("intersection_gear1", w1), ("intersection_gear2", w2)):
+        ds[key] = ((), float(v), {"units": "rad/s"})
+    ds["shift_duration"] = ((), float(r["times"]["t4"] - r["times"]["t1"]), {"units": "s"})
     return results.stamp(ds, study="mgbox", inputs=cfg.model_dump(mode="json"))
 
 
@@ -305,8 +309,7 @@ def summary_mgbox(ds: xr.Dataset) -> dict:
     """Headline scalars; for a gearshift test the first controller variant, all variants in ``by_controller``."""
     case = ds.attrs["case"]
     if case == "analytic_upshift":
-        a = ds.attrs
-        T = ast.literal_eval(a["phase_times"])
+        T = {str(k): float(v) for k, v in zip(ds.phase_event.values, ds.phase_time.values)}
         t = ds.time.values
         err = (ds.omega_motor - ds.omega_ring_at_motor_gear2).values
         eng = (t >= T["t3"]) & (t <= T["t4"] + 1.0)
@@ -314,14 +317,14 @@ def summary_mgbox(ds: xr.Dataset) -> dict:
         jerk = R * np.gradient(np.gradient(ds.omega_ring.values, t), t)
         shift = (t >= T["t1"]) & (t <= T["t4"] + 1.0)
         # the rigid model of §7.2 keeps the ratio by construction: no slip is possible
-        return dict(shift_duration_s=float(a["shift_duration_s"]),
+        return dict(shift_duration_s=float(ds.shift_duration),
                     speed_error_at_engagement_rad_s=float(np.interp(T["t3"], t, err)),
                     speed_oscillation_pp_rad_s=float(np.ptp(err[eng])), peak_jerk=float(np.max(np.abs(jerk[shift]))),
                     pole_slip=False,
-                    steady_speed_gear1_rad_s=float(a["steady_speed_gear1_rad_s"]),
-                    steady_speed_gear2_rad_s=float(a["steady_speed_gear2_rad_s"]),
-                    intersection_gear1_rad_s=float(a["intersection_gear1_rad_s"]),
-                    intersection_gear2_rad_s=float(a["intersection_gear2_rad_s"]))
+                    steady_speed_gear1_rad_s=float(ds.steady_speed_gear1),
+                    steady_speed_gear2_rad_s=float(ds.steady_speed_gear2),
+                    intersection_gear1_rad_s=float(ds.intersection_gear1),
+                    intersection_gear2_rad_s=float(ds.intersection_gear2))
     if case == "pmg_driveline":
         s = ds.isel(controller=0)
         ratio = float(np.median((s.omega_in / s.omega_out).values[len(s.time) // 2:]))
@@ -336,5 +339,5 @@ def summary_mgbox(ds: xr.Dataset) -> dict:
         by[str(c)] = {k: (bool(s[k]) if k == "pole_slip" else float(s[k])) for k in keys}
         by[str(c)]["energy_balance_error_percent"] = float(s.energy_balance_error)
     first = by[str(ds.controller.values[0])]
-    return {**first, "controller": str(ds.controller.values[0]), "base_gain_eq_7_23": float(ds.attrs["base_gain_eq_7_23"]),
+    return {**first, "controller": str(ds.controller.values[0]), "base_gain_eq_7_23": float(ds.base_gain_eq_7_23),
             "by_controller": by}
