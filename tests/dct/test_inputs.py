@@ -86,7 +86,7 @@ def test_bad_inputs(tmp_path, manoeuvre):
     t = df["time_s"].to_numpy().copy()
     t[10] = t[8]
     df.assign(time_s=t).to_csv(tmp_path / "time.csv", index=False)
-    with pytest.raises(InputError, match="must increase strictly: row 11"):
+    with pytest.raises(InputError, match="must increase strictly: row 12"):   # data row 10 is file row 12
         read_inputs(tmp_path / "time.csv")
     df.assign(brake_pressure_bar=-1.0).to_csv(tmp_path / "neg.csv", index=False)
     with pytest.raises(InputError, match="brake_pressure_bar"):

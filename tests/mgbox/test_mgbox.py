@@ -182,8 +182,10 @@ def test_netcdf_torque_map_reproduces_sine_law(tmp_path):
     S, R = np.meshgrid(ths, thr, indexing="ij")
     Ts, _, Tr, _ = g.torques(S, 0.0, R, 0.0, 0.0, 0.0)
     path = tmp_path / "map.nc"
-    xr.Dataset({"torque_sun": (("theta_s", "theta_r"), Ts), "torque_ring": (("theta_s", "theta_r"), Tr)},
-               coords={"theta_s": ths, "theta_r": thr}).to_netcdf(path, engine="h5netcdf")
+    xr.Dataset({"torque_sun": (("theta_s", "theta_r"), Ts, {"units": "N m"}),
+                "torque_ring": (("theta_s", "theta_r"), Tr, {"units": "N m"})},
+               coords={"theta_s": ("theta_s", ths, {"units": "rad"}), "theta_r": ("theta_r", thr, {"units": "rad"})}
+               ).to_netcdf(path, engine="h5netcdf")
     m = TorqueMap.from_netcdf(path)
     pts_s, pts_r = np.array([0.37, 4.1, 7.0]), np.array([1.3, -0.4, 2.2])
     ms, mr = m(pts_s, pts_r)

@@ -79,36 +79,10 @@ class ManoeuvreInputs:
 
 def read_inputs(path: str | Path) -> ManoeuvreInputs:
     """Read a CSV or TDMS file of manoeuvre inputs (columns/channels as in the module docstring)."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError("inputs", f"file not found: {path}")
-    if path.suffix.lower() == ".csv":
-        import pandas as pd
+    from ..io.tables import read_time_table
 
-        try:
-            df = pd.read_csv(path)
-        except Exception as exc:   # pandas raises many types for malformed text
-            raise InputError("inputs", f"cannot read CSV {path.name}: {exc}") from None
-        cols = {c.strip(): df[c].to_numpy(float) for c in df.columns}
-    elif path.suffix.lower() == ".tdms":
-        from nptdms import TdmsFile
-
-        f = TdmsFile.read(path)
-        groups = f.groups()
-        if not groups:
-            raise InputError("inputs", f"{path.name}: no channel group")
-        g = groups[0]
-        cols = {ch.name: ch[:].astype(float) for ch in g.channels()}
-        if "time_s" not in cols and cols:
-            ch = g.channels()[0]
-            inc = ch.properties.get("wf_increment")
-            if inc is None:
-                raise InputError("inputs.time_s", f"{path.name}: no time_s channel and no wf_increment property")
-            cols["time_s"] = float(ch.properties.get("wf_start_offset", 0.0)) + float(inc) * np.arange(len(ch))
-    else:
-        raise InputError("inputs", f"expected a .csv or .tdms file, got '{path.suffix}'")
-    if "time_s" not in cols:
-        raise InputError("inputs.time_s", "missing channel")
+    t, cols = read_time_table(path, list(CHANNELS), "inputs", uniform=False)
+    cols["time_s"] = t
     values = {}
     for file_name, (name, factor, _) in CHANNELS.items():
         if file_name not in cols:

@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from pathlib import Path
+
 import numpy as np
 from scipy.interpolate import RegularGridInterpolator
 
@@ -133,15 +135,30 @@ class TorqueMap:
     def from_netcdf(cls, path, field_name: str = "coupling.map") -> "TorqueMap":
         import xarray as xr
 
+        name = Path(path).name
         try:
             ds = xr.load_dataset(path, engine="h5netcdf")
-        except (OSError, ValueError) as exc:
-            raise InputError(field_name, f"cannot read torque map '{path}': {exc}") from None
+        except Exception as exc:     # h5py/xarray raise many types for a file that is not NetCDF4
+            raise InputError(field_name, f"cannot read torque map '{name}': {str(exc)[:120]}") from None
         for v in ("torque_sun", "torque_ring"):
             if v not in ds or ds[v].dims != ("theta_s", "theta_r"):
-                raise InputError(field_name, f"'{path}' needs {v}(theta_s, theta_r) in N m")
-        return cls(ds.theta_s.values, ds.theta_r.values, ds.torque_sun.values, ds.torque_ring.values,
-                   float(ds.attrs.get("period_s", 2 * np.pi)), float(ds.attrs.get("period_r", 2 * np.pi)))
+                raise InputError(field_name, f"'{name}' needs {v}(theta_s, theta_r) in N m")
+            if ds[v].attrs.get("units") not in ("N m", "N*m", "Nm"):
+                raise InputError(field_name, f"'{name}': {v} must declare units 'N m', has {ds[v].attrs.get('units')!r}")
+            if not np.all(np.isfinite(ds[v].values)):
+                raise InputError(field_name, f"'{name}': {v} has NaN or infinite values")
+        periods = []
+        for ax, key in (("theta_s", "period_s"), ("theta_r", "period_r")):
+            a = np.asarray(ds[ax].values, float)
+            per = float(ds.attrs.get(key, 2 * np.pi))
+            if a.size < 2 or not np.all(np.isfinite(a)) or np.any(np.diff(a) <= 0):
+                raise InputError(field_name, f"'{name}': {ax} must be finite and strictly increasing ({a.size} points)")
+            if ds[ax].attrs.get("units") != "rad":
+                raise InputError(field_name, f"'{name}': {ax} must declare units 'rad'")
+            if not (np.isfinite(per) and 0 < per <= 2 * np.pi + 1e-9 and a[-1] - a[0] < per):
+                raise InputError(field_name, f"'{name}': {ax} must lie within one period {key} (0 < period <= 2 pi)")
+            periods.append(per)
+        return cls(ds.theta_s.values, ds.theta_r.values, ds.torque_sun.values, ds.torque_ring.values, *periods)
 
     def __post_init__(self):
         # append the first row/column one period on, so that interpolation wraps around
