@@ -52,6 +52,8 @@ class ManoeuvreInputs:
             raise InputError("inputs.time_s", f"must increase strictly: row {k + 2} has {self.t[k + 1]} after {self.t[k]}")
         if not np.all(np.isfinite(self.t)):
             raise InputError("inputs.time_s", "contains NaN or infinite values")
+        if abs(self.t[0]) > 1e-9:
+            raise InputError("inputs.time_s", f"must start where the run starts, at 0 s; starts at {self.t[0]:.6g} s")
         for file_name, (name, _, nonneg) in CHANNELS.items():
             if name not in self.values:
                 raise InputError(f"inputs.{file_name}", "missing channel")

@@ -1,0 +1,1 @@
+CDF this is not netcdf4
