@@ -90,3 +90,90 @@ def test_dask_optimisation_equals_local_pool(cluster, tmp_path):
     remote = run_optimize(cfg, Runner(scheduler=cluster.scheduler_address, progress=False, cache_path=None))
     for name in ("scan1_T_sun", "scan2_J_eq", "ws_x", "ws_objective", "ws_history"):
         np.testing.assert_array_equal(local[name].values, remote[name].values, err_msg=name)
+
+
+# ----------------------------------------------------------------------------- failures end in one line
+import os  # noqa: E402
+import shutil  # noqa: E402
+import signal  # noqa: E402
+import socket  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+from drivetrain.errors import InputError, SolverError  # noqa: E402
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _slow_square(x):
+    import time as _t
+
+    _t.sleep(1.5)
+    return x * x
+
+
+def test_an_address_that_is_not_a_dask_scheduler_ends_within_30_s():
+    """A web server at the --scheduler address accepts the connection and never speaks Dask: a one-line
+    InputError within 30 s, not a hang."""
+    port = _free_port()
+    srv = subprocess.Popen([sys.executable, "-m", "http.server", str(port), "--bind", "127.0.0.1"],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(1.0)
+        t0 = time.monotonic()
+        with pytest.raises(InputError, match="no dask scheduler answered"):
+            parallel.map(_cube, range(3), scheduler=f"tcp://127.0.0.1:{port}", progress=False)
+        assert time.monotonic() - t0 < 30
+    finally:
+        srv.kill()
+
+
+def _start(*args):
+    dask = shutil.which("dask") or os.path.join(os.path.dirname(sys.executable), "dask")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([os.path.dirname(__file__), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.Popen([dask, *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                            env=env)
+
+
+def _wait_workers(address, n, timeout=60):
+    from distributed import Client
+
+    t0 = time.monotonic()
+    with Client(address, timeout="20s") as c:
+        while len(c.scheduler_info()["workers"]) < n:
+            assert time.monotonic() - t0 < timeout, "workers did not come up"
+            time.sleep(0.3)
+
+
+def test_a_killed_worker_loses_nothing_and_a_dead_scheduler_ends_within_30_s(monkeypatch):
+    """Two workers; one is killed (SIGKILL) mid-map: Dask reruns its tasks on the other and every result
+    is there. Then the scheduler itself is killed mid-map: a one-line SolverError within 30 s after
+    the loss (DRIVETRAIN_DASK_LOST = 10 s here), not a hang."""
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    sched = _start("scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")
+    workers = [_start("worker", address, "--nthreads", "1", "--no-dashboard", "--nworkers", "1") for _ in range(2)]
+    try:
+        _wait_workers(address, 2)
+        import threading
+
+        threading.Timer(2.0, lambda: os.killpg(workers[0].pid, signal.SIGKILL)).start()
+        out = parallel.map(_slow_square, range(8), scheduler=address, progress=False)
+        assert out == [x * x for x in range(8)]
+        monkeypatch.setenv("DRIVETRAIN_DASK_LOST", "10")
+        threading.Timer(2.0, lambda: os.killpg(sched.pid, signal.SIGKILL)).start()
+        t0 = time.monotonic()
+        with pytest.raises(SolverError, match="lost the dask cluster"):
+            parallel.map(_slow_square, range(40), scheduler=address, progress=False)
+        assert time.monotonic() - t0 < 40
+    finally:
+        for p in [sched, *workers]:
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass

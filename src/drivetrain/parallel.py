@@ -11,7 +11,7 @@ import multiprocessing as mp
 import os
 import warnings
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import CancelledError, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
@@ -135,25 +135,106 @@ def map(fn: Callable[[T], R], tasks: Iterable[T], *, scheduler: str | None = Non
     return results
 
 
+def _connect(address: str):
+    """A dask Client for ``address``, or a one-line InputError within the connect timeout: something
+    that is not a Dask scheduler (a web server) can accept the TCP connection and never answer, so
+    the connection runs in a helper thread that is abandoned when it overruns."""
+    import threading
+
+    from distributed import Client
+
+    timeout = float(os.environ.get("DRIVETRAIN_DASK_TIMEOUT", "10"))
+    box: dict = {}
+
+    def attempt():
+        try:
+            box["client"] = Client(address, timeout=f"{timeout}s")
+        except BaseException as exc:       # noqa: BLE001  (reported below)
+            box["error"] = exc
+
+    th = threading.Thread(target=attempt, daemon=True)
+    th.start()
+    th.join(timeout + 5)
+    if th.is_alive() or "client" not in box:
+        why = "no answer" if th.is_alive() else f"{type(box['error']).__name__}: {str(box['error'])[:120]}"
+        raise InputError("scheduler", f"no dask scheduler answered at '{address}' within {timeout:g} s ({why})")
+    return box["client"]
+
+
 def _map_dask(fn: Callable[[T], R], tasks: Sequence[T], address: str, description: str,
               progress: bool, done: Callable[[int, Any], None]) -> list[R]:
+    """Tasks on a dask.distributed cluster. A worker lost mid-task is handled by Dask (its tasks are
+    rerun on the others); a scheduler that stops answering, or a cluster left without workers, ends
+    the map within ``$DRIVETRAIN_DASK_LOST`` s (default 30) with a one-line SolverError."""
     try:
-        from distributed import Client, as_completed as dask_as_completed
+        import distributed
     except ImportError:
         raise InputError("scheduler", "dask.distributed is not installed: pip install 'drivetrain[dist]'") from None
+    import time
+
+    lost_after = float(os.environ.get("DRIVETRAIN_DASK_LOST", "30"))
+    client = _connect(address)
     try:
-        client = Client(address, timeout=f"{float(os.environ.get('DRIVETRAIN_DASK_TIMEOUT', '10'))}s")
-    except (OSError, TimeoutError) as exc:
-        raise InputError("scheduler", f"cannot connect to '{address}': {exc}") from None
-    with client:
         futures = client.map(fn, tasks, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
         results: list[Any] = [None] * len(tasks)
+        pending = set(futures)
+        healthy_at = time.monotonic()
         with progress_bar(disable=not progress) as bar:
             tid = bar.add_task(f"{description} (dask)", total=len(tasks))
-            for fut in dask_as_completed(futures):
-                i = index[fut.key]
-                results[i] = fut.result()
-                done(i, results[i])
-                bar.advance(tid)
+            while pending:
+                try:
+                    finished, pending = distributed.wait(pending, timeout=2, return_when="FIRST_COMPLETED")
+                except (TimeoutError, distributed.TimeoutError):
+                    finished = set()
+                except CancelledError:
+                    raise SolverError("scheduler", f"lost the dask cluster at '{address}' (its futures were cancelled); "
+                                      f"{len(tasks) - len(pending)} of {len(tasks)} tasks finished") from None
+                for fut in finished:
+                    i = index[fut.key]
+                    try:
+                        results[i] = fut.result()
+                    except (CancelledError, OSError, distributed.comm.CommClosedError) as exc:
+                        if isinstance(exc, OSError) and fut.status == "error":
+                            raise                      # the task's own error
+                        raise SolverError("scheduler", f"lost the dask cluster at '{address}' "
+                                          f"({type(exc).__name__}); {len(tasks) - len(pending) - len(finished)} of "
+                                          f"{len(tasks)} tasks finished") from None
+                    done(i, results[i])
+                    bar.advance(tid)
+                if finished or _cluster_ok(client):
+                    healthy_at = time.monotonic()
+                elif time.monotonic() - healthy_at > lost_after:
+                    raise SolverError("scheduler", f"lost the dask cluster at '{address}' (scheduler gone or no "
+                                      f"workers for {lost_after:g} s); {len(tasks) - len(pending)} of {len(tasks)} "
+                                      "tasks finished")
         return results
+    finally:
+        try:
+            client.close(timeout=5)
+        except Exception:      # noqa: BLE001  (a dead scheduler cannot be closed cleanly)
+            pass
+
+
+def _n_workers(dask_scheduler=None) -> int:
+    return len(dask_scheduler.workers)
+
+
+def _cluster_ok(client) -> bool:
+    """The scheduler answers within 3 s and has at least one worker."""
+    import threading
+
+    if client.status != "running":
+        return False
+    box: dict = {}
+
+    def ask():
+        try:
+            box["n"] = client.run_on_scheduler(_n_workers)
+        except Exception:      # noqa: BLE001  (any failure to reach it counts as not healthy)
+            box["n"] = 0
+
+    th = threading.Thread(target=ask, daemon=True)
+    th.start()
+    th.join(3.0)
+    return bool(box.get("n", 0))

@@ -209,3 +209,18 @@ def test_summary_keys_and_three_tests():
             assert key in s
         assert set(s["by_controller"]) == {"P", "PI", "PID"}
         assert s["steady_speed_gear2_rad_s"] < s["steady_speed_gear1_rad_s"]       # upshift
+
+
+def test_a_stiff_model_ends_in_a_solver_error_within_its_budget(monkeypatch):
+    """No hangs: a pull-out torque of 1e5 N m makes the coupling mode so fast that the explicit
+    integrator crawls; with a 2 s budget the run stops with a SolverError naming the time reached."""
+    import time
+
+    from drivetrain.errors import SolverError
+
+    monkeypatch.setenv("DRIVETRAIN_SOLVE_BUDGET_S", "2")
+    cfg = cfg_of("mgbox_test1.toml", **{"gears.0.T_max": 1e5, "gears.1.T_max": 1e5})
+    t0 = time.perf_counter()
+    with pytest.raises(SolverError, match="budget"):
+        run_mgbox(cfg, Runner(workers=1, progress=False))
+    assert time.perf_counter() - t0 < 15

@@ -156,9 +156,31 @@ class Run:
 
 
 def simulate(model: Driveline, t_end: float, w_in0: float, *, dt_out: float = 2e-3, rtol: float = 1e-6,
-             atol: float = 1e-8, max_step: float = 1e-2, method: str = "RK45") -> Run:
+             atol: float = 1e-8, max_step: float = 1e-2, method: str = "RK45", max_fev: int = 20_000_000,
+             max_wall_s: float | None = None) -> Run:
     """Integrate from 0 to t_end, restarting at every phase boundary of the schedule (kinks in the
-    inputs are never stepped over), and sample the states and signals every ``dt_out`` s."""
+    inputs are never stepped over), and sample the states and signals every ``dt_out`` s.
+
+    Budget: at most ``max_fev`` right-hand-side evaluations and ``max_wall_s`` seconds (default
+    ``$DRIVETRAIN_SOLVE_BUDGET_S`` or 900 s); past either a :class:`SolverError` names where the
+    integration was (a stiff or unstable model must not run for ever)."""
+    import os
+    import time
+
+    budget = float(os.environ.get("DRIVETRAIN_SOLVE_BUDGET_S", "900")) if max_wall_s is None else max_wall_s
+    wall0 = time.perf_counter()
+    calls = [0]
+
+    def rhs(t, y):
+        calls[0] += 1
+        if calls[0] % 2000 == 0:
+            if calls[0] > max_fev:
+                raise SolverError("simulation", f"more than {max_fev} evaluations by t = {t:.4f} s: the model is too "
+                                  "stiff for the explicit integrator (a very large T_max or gain?)")
+            if time.perf_counter() - wall0 > budget:
+                raise SolverError("simulation", f"over the {budget:g} s budget at t = {t:.4f} s of {t_end:g} s")
+        return model.rhs(t, y)
+
     if not (t_end > 0):
         raise InputError("simulation.t_end", f"must be > 0 s, got {t_end}")
     breaks = [0.0, t_end]
@@ -173,7 +195,7 @@ def simulate(model: Driveline, t_end: float, w_in0: float, *, dt_out: float = 2e
     for a, b in zip(breaks[:-1], breaks[1:]):
         n = max(2, int(round((b - a) / dt_out)) + 1)
         te = np.linspace(a, b, n)
-        sol = solve_ivp(model.rhs, (a, b), y, method=method, t_eval=te, rtol=rtol, atol=atol, max_step=max_step)
+        sol = solve_ivp(rhs, (a, b), y, method=method, t_eval=te, rtol=rtol, atol=atol, max_step=max_step)
         if not sol.success:
             raise SolverError("simulation", f"integration failed at t = {sol.t[-1]:.4f} s: {sol.message}")
         nfev += sol.nfev
