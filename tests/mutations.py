@@ -151,3 +151,71 @@ if __name__ == "__main__":       # the campaign: every example x every leaf x ev
     print(f"{sum(tally.values())} config mutations in {time.perf_counter() - t0:.0f} s: {dict(tally)}")
     for b in bad[:40]:
         print(*b)
+    # whole files
+    ftally: collections.Counter = collections.Counter()
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        for cfg in examples():
+            for kind in FILE_MUTATIONS:
+                p = Path(tmp) / cfg.name
+                p.write_bytes(mutate_file(cfg.read_text(), kind))
+                try:
+                    d = read_toml(p)
+                    validate(study_of(d).load()[0], d, base_dir=cfg.parent)
+                    ftally[f"{kind}: accepted"] += 1
+                except InputError:
+                    ftally[f"{kind}: one-line error"] += 1
+                except Exception as exc:        # noqa: BLE001
+                    ftally[f"{kind}: traceback"] += 1
+                    print(cfg.name, kind, type(exc).__name__, str(exc)[:120])
+    print(f"{sum(ftally.values())} file mutations: {dict(sorted(ftally.items()))}")
+    # runs through the CLI on the quick variants of cheap examples
+    if "--runs" in sys.argv:
+        import os
+        import random
+        import subprocess
+
+        from drivetrain.config import dumps_toml
+        from drivetrain.report import quick_config
+
+        n_runs = int(sys.argv[sys.argv.index("--runs") + 1])
+        rng = random.Random(2026)
+        names = ["mgbox_analytic.toml", "uncertain_2dof.toml", "pmg_prototype.toml", "rig.toml", "mgbox_test1.toml",
+                 "pmg_driveline_generic.toml", "dct_sedan.toml"]
+        rtally: collections.Counter = collections.Counter()
+        with tempfile.TemporaryDirectory() as tmp:
+            bases = {n: read_toml(quick_config(EXAMPLES / n, Path(tmp))) for n in names}
+            for k in range(n_runs):
+                n = rng.choice(names)
+                base = bases[n]
+                path = rng.choice(leaves(base))
+                kind = rng.choice(list(VALUE_MUTATIONS) + ["remove", "unknown_key"])
+                try:
+                    text = dumps_toml(mutate(base, path, kind))
+                except TypeError:
+                    rtally["not writable as TOML"] += 1
+                    continue
+                cfg = Path(tmp) / f"m{k}.toml"
+                cfg.write_text(text)
+                out = Path(tmp) / f"out{k}"
+                env = {**os.environ, "DRIVETRAIN_WORKERS": "2", "DRIVETRAIN_CACHE": str(Path(tmp) / "c.sqlite")}
+                try:
+                    r = subprocess.run([sys.executable, "-m", "drivetrain", base["study"], str(cfg), "--out", str(out)],
+                                       capture_output=True, text=True, env=env, timeout=300)
+                except subprocess.TimeoutExpired:
+                    rtally["hang (> 300 s)"] += 1
+                    print("HANG", n, path, kind)
+                    continue
+                lines = [ln for ln in r.stderr.splitlines() if ln.strip() and not ln.startswith("warning:")]
+                if "Traceback" in r.stderr:
+                    rtally["traceback"] += 1
+                    print("TRACEBACK", n, path, kind, r.stderr[-600:])
+                elif r.returncode == 2 and len(lines) == 1 and not out.exists():
+                    rtally["exit 2, one line, nothing written"] += 1
+                elif r.returncode == 0 and (out / "summary.json").is_file():
+                    rtally["exit 0, complete outputs"] += 1
+                else:
+                    rtally[f"other (exit {r.returncode})"] += 1
+                    print("OTHER", n, path, kind, r.returncode, r.stderr[-400:])
+        print(f"{n_runs} CLI runs of mutated quick configs: {dict(rtally)}")

@@ -139,7 +139,7 @@ def test_parallel_bad_scheduler_and_workers(monkeypatch):
     monkeypatch.setenv("DRIVETRAIN_DASK_TIMEOUT", "1")
     with pytest.raises(InputError, match="tcp://"):
         parallel.map(_square, [1], scheduler="localhost:1", progress=False)
-    with pytest.raises(InputError, match="cannot connect"):
+    with pytest.raises(InputError, match="no dask scheduler answered"):
         parallel.map(_square, [1], scheduler="tcp://127.0.0.1:9", progress=False)
     monkeypatch.setenv("DRIVETRAIN_WORKERS", "zero")
     with pytest.raises(InputError, match="DRIVETRAIN_WORKERS"):

@@ -59,12 +59,13 @@ def mesh4(design):
 
 @pytest.mark.parametrize("nonlinear", [False, True])
 def test_torques_match_getdp_reference(design, mesh4, tmp_path, nonlinear):
-    """Done-when (f): linear and nonlinear cases within 2 % of the independent GetDP solve."""
+    """Done-when (f): linear and nonlinear cases within 0.5 % of the independent GetDP solve, as the
+    README claims (measured: -0.18/-0.07 % linear, -0.46/-0.28 % nonlinear, sun/ring)."""
     ref_sun, ref_ring = getdp_reference(tmp_path, nonlinear)
     sol = solve(mesh4.at(0.0, 0.0, THETA_R), Steel() if nonlinear else Steel(mu_r=4000.0))
     T = torques(sol, design.L)
-    assert T["sun"] == pytest.approx(ref_sun, rel=0.02)
-    assert T["ring"] == pytest.approx(ref_ring, rel=0.02)
+    assert T["sun"] == pytest.approx(ref_sun, rel=0.005)
+    assert T["ring"] == pytest.approx(ref_ring, rel=0.005)
     # (b) the torques on the three rotors balance: the Maxwell torque on the whole gear, taken in
     # the outer air, vanishes; (c) at the peak T_ring/T_sun = n_r/n_s
     assert abs(T["sun"] + T["carrier"] + T["ring"]) < 0.01 * abs(T["ring"])
@@ -83,7 +84,8 @@ RECORDED_6_1 = {"a05": (32.07041589820196, 83.43176819754109), "a05_thick": (33.
 @pytest.mark.parametrize("name", list(RECORDED_6_1))
 def test_table_6_1_designs_match_getdp(name, tmp_path):
     """(f) on the four optimised designs of Table 6.1 (saturated thin yokes in the alpha = 0.5/0.9
-    designs): sun and ring torques within 2 % of the independent GetDP solve."""
+    designs): sun and ring torques within 0.5 % of the independent GetDP solve, as the README claims
+    (measured: +0.50/+0.48 % a05, -0.35/-0.28 % a05_thick, +0.07/-0.11 % a09, -0.25/-0.35 % a09_thick)."""
     import tomllib
 
     from conftest import EXAMPLES
@@ -105,8 +107,8 @@ def test_table_6_1_designs_match_getdp(name, tmp_path):
         ref = (r["T_sun_Nm"], -r["T_ring_Nm"])
     design = d.design()
     T = torques(solve(GearMesh.build(design, cfg.analysis.mesh_level).at(0.0, 0.0, THETA_R), Steel()), design.L)
-    assert T["sun"] == pytest.approx(ref[0], rel=0.02)
-    assert T["ring"] == pytest.approx(ref[1], rel=0.02)
+    assert T["sun"] == pytest.approx(ref[0], rel=0.005)
+    assert T["ring"] == pytest.approx(ref[1], rel=0.005)
 
 
 def test_mesh_convergence(design, mesh4):

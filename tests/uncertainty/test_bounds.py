@@ -11,10 +11,15 @@ W10 = np.linspace(10, 700, 1500)
 
 
 def _samples(model, u, n=1000, seed=1):
-    vals = [sampling.sample_values(model, sampling.unit_samples(m, len(model.values), n, seed), u)
-            for m in ("montecarlo", "lhs")]
-    if len(model.values) <= 8:
-        vals.append(sampling.sample_values(model, sampling.unit_samples("factorial", len(model.values), 0, 0), u))
+    """Monte Carlo and LHS points inside the box, and its corners (where the extremes of a response
+    usually lie): all 2^k of them for up to 8 parameters, else 2000 random corners."""
+    k = len(model.values)
+    vals = [sampling.sample_values(model, sampling.unit_samples(m, k, n, seed), u) for m in ("montecarlo", "lhs")]
+    if k <= 8:
+        corners = sampling.unit_samples("factorial", k, 0, 0)
+    else:
+        corners = np.random.default_rng(seed).choice([-1.0, 1.0], size=(2000, k))
+    vals.append(sampling.sample_values(model, corners, u))
     return np.concatenate(vals)
 
 

@@ -67,6 +67,19 @@ class HousingConfig(StrictModel):
     mass_kg: float = Field(120.0, gt=0, le=1e4)
     modal_mass_kg: tuple[float, float] = (30.0, 400.0)
 
+    @model_validator(mode="after")
+    def _check(self):
+        lo, hi = self.modal_mass_kg
+        if not 0 < lo <= hi <= 1e5:
+            raise InputError("modal_mass_kg", f"must satisfy 0 < low <= high <= 1e5 kg, got {self.modal_mass_kg}")
+        try:        # the checks of the housing model run when the config is loaded
+            Housing(seed=self.seed, n_modes=self.n_modes, n_below_1k=self.n_below_1k, f_first_Hz=self.f_first_Hz,
+                    f_top_Hz=self.f_top_Hz, zeta_range=tuple(self.zeta_range), mass_kg=self.mass_kg,
+                    modal_mass_kg=tuple(self.modal_mass_kg))
+        except InputError as exc:
+            raise InputError(exc.field.removeprefix("frf.housing").lstrip(".") or "housing", exc.message) from None
+        return self
+
 
 class FRFConfig(StrictModel):
     file: InputPath | None = Field(None, description="UFF58 (.uff/.unv) or CSV inertances; none: synthetic housing")
