@@ -191,8 +191,16 @@ if __name__ == "__main__":       # the campaign: every example x every leaf x ev
                 base = bases[n]
                 path = rng.choice(leaves(base))
                 kind = rng.choice(list(VALUE_MUTATIONS) + ["remove", "unknown_key"])
+                m = mutate(base, path, kind)
+                if "--accepted-only" in sys.argv:     # run only what loading accepts: run-time robustness
+                    try:
+                        validate(study_of(m).load()[0], m, base_dir=EXAMPLES)
+                    except InputError:
+                        continue
+                    except Exception:              # noqa: BLE001  (a study key itself mutated)
+                        continue
                 try:
-                    text = dumps_toml(mutate(base, path, kind))
+                    text = dumps_toml(m)
                 except TypeError:
                     rtally["not writable as TOML"] += 1
                     continue

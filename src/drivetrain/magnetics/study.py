@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 import xarray as xr
@@ -61,7 +61,7 @@ class DesignConfig(StrictModel):
 
 
 class MaterialsConfig(StrictModel):
-    steel: Literal["1010"] | float = Field("1010", description="'1010' (FEMM curve) or a linear mu_r")
+    steel: Literal["1010"] | Annotated[float, Field(ge=1, le=1e6)] = Field("1010", description="'1010' (FEMM curve) or a linear mu_r (1..1e6)")
 
 
 class AnalysisConfig(StrictModel):

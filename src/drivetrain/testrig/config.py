@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
@@ -143,7 +143,7 @@ class FemConfig(StrictModel):
     pmg: InputPath | None = Field(None, description="a pmg study config of the same gear: its FEM gives the probes")
     mesh_level: int = Field(2, ge=1, le=6)
     points: int = Field(24, ge=4, le=720, description="FEM positions over one sun pole-pair pitch of the run")
-    steel: Literal["1010"] | float = "1010"
+    steel: Literal["1010"] | Annotated[float, Field(ge=1, le=1e6)] = "1010"
 
 
 class LossConfig(StrictModel):
