@@ -180,7 +180,7 @@ if __name__ == "__main__":       # the campaign: every example x every leaf x ev
         from drivetrain.report import quick_config
 
         n_runs = int(sys.argv[sys.argv.index("--runs") + 1])
-        rng = random.Random(2026)
+        rng = random.Random(int(sys.argv[sys.argv.index("--seed") + 1]) if "--seed" in sys.argv else 2026)
         names = ["mgbox_analytic.toml", "uncertain_2dof.toml", "pmg_prototype.toml", "rig.toml", "mgbox_test1.toml",
                  "pmg_driveline_generic.toml", "dct_sedan.toml"]
         rtally: collections.Counter = collections.Counter()

@@ -139,8 +139,20 @@ def _loc_to_field(loc: tuple[Any, ...]) -> str:
 
 def format_validation_error(exc: ValidationError) -> InputError:
     """First error of a pydantic ValidationError as an InputError(field, message)."""
-    err = exc.errors(include_url=False)[0]
-    loc = tuple(x for x in err.get("loc", ()) if not (isinstance(x, str) and x.startswith("function-")))
+    errors = exc.errors(include_url=False)
+    err = errors[0]
+
+    def plain(loc):     # without pydantic's tags of union branches and validators
+        return tuple(x for x in loc if not (isinstance(x, str) and (x.startswith(("function-", "literal[", "constrained-"))
+                                                                    or x in ("float", "int", "str", "bool", "list",
+                                                                             "tuple", "dict", "none", "json-or-python[json=float,python=float]"))))
+
+    loc = plain(err.get("loc", ()))
+    alternatives = [e for e in errors if plain(e.get("loc", ())) == loc and e is not err]
+    if alternatives and not isinstance((err.get("ctx") or {}).get("error"), InputError):
+        # a union (e.g. '1010' or a permeability): every branch's complaint, in one line
+        msgs = list(dict.fromkeys(str(e.get("msg", "")) for e in [err, *alternatives]))
+        return InputError(_loc_to_field(loc), " or ".join(m[0].lower() + m[1:] if i else m for i, m in enumerate(msgs)))
     inner = (err.get("ctx") or {}).get("error")
     if isinstance(inner, InputError):  # raised by a model validator: it already names its field
         field = inner.field if not loc else f"{_loc_to_field(loc)}.{inner.field}"
