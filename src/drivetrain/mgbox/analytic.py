@@ -67,10 +67,26 @@ class UpshiftParameters:
 def steady_speed(p: UpshiftParameters, tau: float) -> float:
     """Intersection T_M - T_BM = T_R' of Fig. 7.8 (root of the net torque), rad/s at the motor."""
     f = lambda w: p.motor_torque(w) - p.T_BM - p.resistive_torque(w, tau)  # noqa: E731
-    hi = p.T_M0 / p.k_M
     if f(0.0) <= 0:
         raise InputError("analytic.T_M0", "the motor cannot overcome the resistive torque at rest")
+    hi = speed_bound(p)
+    while f(hi) > 0:                  # the motor still wins at the bound (k_M small, f2 large): widen
+        hi *= 2
+        if hi > 1e6:
+            raise InputError("analytic.k_M", "no steady speed below 1e6 rad/s: nothing limits the speed")
     return brentq(f, 0.0, hi, xtol=1e-12)
+
+
+def speed_bound(p: UpshiftParameters) -> float:
+    """A motor speed (rad/s) past which the net torque is negative: the no-torque speed T_M0/k_M, or
+    without a speed-dependent motor torque (k_M = 0) where the aerodynamic load f2 w^2 alone exceeds T_M0
+    at the smaller ratio; 1e6 rad/s when neither limits the speed."""
+    if p.k_M > 0:
+        return p.T_M0 / p.k_M
+    if p.f2 > 0:
+        tau = min(p.tau1, p.tau2)
+        return float(np.sqrt(p.T_M0 * tau ** 3 * p.eta / p.f2)) * 1.01
+    return 1e6
 
 
 def upshift(p: UpshiftParameters, t_max_phase: float = 400.0, dt_out: float = 0.01) -> dict:

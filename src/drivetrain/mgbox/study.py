@@ -283,7 +283,7 @@ def _run_analytic(cfg: MgboxStudy) -> xr.Dataset:
     p = cfg.analytic.build()
     r = analytic.upshift(p)
     w1, w2 = analytic.steady_speed(p, p.tau1), analytic.steady_speed(p, p.tau2)
-    wgrid = np.linspace(0.0, p.T_M0 / p.k_M, 400)
+    wgrid = np.linspace(0.0, 1.2 * max(w1, w2), 400) if p.k_M == 0 else np.linspace(0.0, p.T_M0 / p.k_M, 400)
     ds = xr.Dataset(
         {"omega_motor": ("time", r["omega_motor"], {"units": "rad/s"}),
          "omega_ring": ("time", r["omega_ring"], {"units": "rad/s"}),
