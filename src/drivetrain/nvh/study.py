@@ -54,6 +54,9 @@ class ForcesConfig(StrictModel):
             raise InputError("forces", f"give exactly one of dct, dct_result, file (got {', '.join(given) or 'none'})")
         if self.file and (self.windows or self.sample_ms or self.t_end):
             raise InputError("forces", "windows, sample_ms and t_end apply to a dct run, not to a force file")
+        for i, (a, b) in enumerate(self.windows or []):
+            if not 0 <= a < b:
+                raise InputError(f"windows[{i}]", f"must be [t0, t1] with 0 <= t0 < t1, got [{a}, {b}]")
         return self
 
 

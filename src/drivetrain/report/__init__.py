@@ -101,9 +101,9 @@ def _demo_one(job) -> dict:
 
     from ..studies import run_to_files
 
-    cfg, run_cfg, folder, scheduler = job
+    cfg, run_cfg, folder, scheduler, workers = job
     try:
-        run = run_to_files(run_cfg, folder, runner=Runner(scheduler=scheduler, workers=1, progress=False))
+        run = run_to_files(run_cfg, folder, runner=Runner(scheduler=scheduler, workers=workers, progress=False))
     except DrivetrainError as exc:
         return dict(name=cfg.stem, title=cfg.name, error=str(exc), figures=[], summary=[], dataset=None,
                     wall=0.0, config=None)
@@ -115,8 +115,8 @@ def _demo_one(job) -> dict:
 
 def build_demo(out: str | Path, examples: str | Path | None = None, scheduler: str | None = None,
                quick: bool = False) -> Path:
-    """Run each ``*.toml`` of ``examples`` into ``out/<name>/`` (each study on all cores, one overall
-    progress bar) and write ``out/index.html``: per study its headline numbers, figures, config, wall
+    """Run each ``*.toml`` of ``examples`` into ``out/<name>/`` (all cores: each study on all of them, or
+    with ``quick`` the studies side by side; one overall progress bar) and write ``out/index.html``: per study its headline numbers, figures, config, wall
     time and data. ``quick``: the :data:`QUICK` variants (coarse meshes, short manoeuvres)."""
     import multiprocessing as mp
     import tempfile
@@ -134,12 +134,14 @@ def build_demo(out: str | Path, examples: str | Path | None = None, scheduler: s
     t_start = time.perf_counter()
     sections: dict[str, dict] = {}
     failures = []
-    # the studies run side by side, one per core, each on one worker (their own pools would compete)
+    # quick: the small studies run side by side, one per core, each on one worker; full: one after the
+    # other, each on all cores (a long study alone on one core would make the critical path)
     order = sorted(configs, key=lambda c: (_PRIORITY.get(_study_name(c), 9), c.name))
-    n = 1 if scheduler else default_workers()
+    n = default_workers() if quick and not scheduler else 1
     with tempfile.TemporaryDirectory(prefix="drivetrain-quick-") as tmp, progress_bar() as bar:
         task = bar.add_task("demo studies", total=len(configs))
-        jobs = [(cfg, quick_config(cfg, Path(tmp)) if quick else cfg, out / cfg.stem, scheduler) for cfg in order]
+        jobs = [(cfg, quick_config(cfg, Path(tmp)) if quick else cfg, out / cfg.stem, scheduler, 1 if n > 1 else None)
+                for cfg in order]
         if n == 1:
             outcomes = []
             for j in jobs:

@@ -6,7 +6,7 @@ summary_uncertainty(ds) -> headline scalars. One task per uncertainty level goes
 """
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 import xarray as xr
@@ -46,6 +46,14 @@ class FrequencyConfig(StrictModel):
     omega_rad_s: list[float] | None = None
     zoom_points: int = Field(400, ge=3, le=100_000)
     zoom_halfwidth_percent: float | None = Field(None, gt=0, lt=100)
+
+    @model_validator(mode="after")
+    def _grid(self):
+        try:
+            self.grid()          # the frequency checks run when the config is loaded
+        except InputError as exc:    # pydantic adds this table's path
+            raise InputError(exc.field.removeprefix("frequency").lstrip(".") or "frequency", exc.message) from None
+        return self
 
     def grid(self) -> np.ndarray:
         if self.omega_rad_s is not None:
@@ -88,7 +96,8 @@ class UncertaintyConfig(StrictModel):
 
 
 class PlotConfig(StrictModel):
-    modes: list[int] | None = Field(None, description="1-based modes to zoom on; default the first 3")
+    modes: list[Annotated[int, Field(ge=1, le=10_000)]] | None = Field(None, description="1-based modes to zoom on; "
+                                                                       "default the first 3")
 
 
 class UncertaintyStudy(StrictModel):
