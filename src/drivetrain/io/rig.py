@@ -63,12 +63,9 @@ def _read_csv(path: Path, field: str) -> dict[str, tuple[np.ndarray, np.ndarray,
 
 
 def _read_tdms(path: Path, field: str) -> dict[str, tuple[np.ndarray, np.ndarray, str | None]]:
-    from nptdms import TdmsFile
+    from .tables import read_tdms_file
 
-    try:
-        f = TdmsFile.read(path)
-    except Exception as exc:
-        raise InputError(field, f"cannot read TDMS {path.name}: {str(exc)[:160]}") from None
+    f = read_tdms_file(path, field)
     out = {}
     for g in f.groups():
         base = None
@@ -101,16 +98,11 @@ def read_acquisition(path: str | Path, channels: dict[str, str], field: str,
     listed in ``optional``), numeric, finite, at least 16 samples, time strictly increasing and uniform,
     units declared (TDMS) and of the right kind, converted to SI. Raises :class:`InputError` naming
     the acquisition field and the channel."""
+    from .tables import table_suffix
+
     path = Path(path)
-    if not path.is_file():
-        raise InputError(field, f"file not found: {path}")
-    suffix = path.suffix.lower()
-    if suffix == ".csv":
-        raw = _read_csv(path, field)
-    elif suffix == ".tdms":
-        raw = _read_tdms(path, field)
-    else:
-        raise InputError(field, f"expected a .csv or .tdms file, got '{path.suffix}'")
+    suffix = table_suffix(path, field)
+    raw = _read_csv(path, field) if suffix == ".csv" else _read_tdms(path, field)
     by_name: dict[str, list[str]] = {}
     for key in raw:
         by_name.setdefault(key.split("/")[-1], []).append(key)

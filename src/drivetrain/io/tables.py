@@ -10,6 +10,26 @@ import numpy as np
 from ..errors import InputError
 
 
+def table_suffix(path: Path, field: str) -> str:
+    """'.csv' or '.tdms' of an existing data file; otherwise a one-line InputError."""
+    if not path.is_file():
+        raise InputError(field, f"file not found: {path}")
+    suffix = path.suffix.lower()
+    if suffix not in (".csv", ".tdms"):
+        raise InputError(field, f"expected a .csv or .tdms file, got '{path.suffix}'")
+    return suffix
+
+
+def read_tdms_file(path: Path, field: str):
+    """The npTDMS file object, or a one-line InputError for a file that is not TDMS."""
+    from nptdms import TdmsFile
+
+    try:
+        return TdmsFile.read(path)
+    except Exception as exc:       # npTDMS raises many types for a malformed file
+        raise InputError(field, f"cannot read TDMS {path.name}: {str(exc)[:160]}") from None
+
+
 def read_csv_columns(path: Path, field: str) -> dict[str, np.ndarray]:
     """{column name: values as floats (NaN where a cell is empty or text)} of a CSV file with a header
     row; a duplicate column name is an error (pandas would silently rename it 'name.1')."""
@@ -38,18 +58,11 @@ def read_time_table(path: str | Path, columns: list[str], field: str, uniform: b
                     rtol_step: float = 1e-6) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """(time_s, {column: values}) of the required ``columns`` (names as in the file)."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(field, f"file not found: {path}")
-    suffix = path.suffix.lower()
+    suffix = table_suffix(path, field)
     if suffix == ".csv":
         cols = read_csv_columns(path, field)
-    elif suffix == ".tdms":
-        from nptdms import TdmsFile
-
-        try:
-            f = TdmsFile.read(path)
-        except Exception as exc:
-            raise InputError(field, f"cannot read TDMS {path.name}: {str(exc)[:160]}") from None
+    else:
+        f = read_tdms_file(path, field)
         cols = {}
         for g in f.groups():
             for ch in g.channels():
@@ -62,8 +75,6 @@ def read_time_table(path: str | Path, columns: list[str], field: str, uniform: b
             if inc is None:
                 raise InputError(f"{field}.time_s", f"{path.name}: no time_s channel and no wf_increment property")
             cols["time_s"] = float(ch.properties.get("wf_start_offset", 0.0)) + float(inc) * np.arange(len(ch))
-    else:
-        raise InputError(field, f"expected a .csv or .tdms file, got '{path.suffix}'")
     if "time_s" not in cols:
         raise InputError(f"{field}.time_s", f"{path.name}: missing column")
     t = cols["time_s"]

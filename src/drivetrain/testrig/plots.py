@@ -133,46 +133,39 @@ def plot_rig(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
         return paths
     coils = [str(c) for c in ds.coil.values]
     poles = sorted({c.split("_")[0] for c in coils})
-    # ---- voltages over the sun rotation (Fig. 8.15-8.17)
-    fig, axes = figure(len(poles), 2, figsize=(11, 2.6 * len(poles)), sharex=True, squeeze=False)
-    for r, p in enumerate(poles):
-        for c, kind in enumerate(("radial", "tangential")):
-            name = f"{p}_{kind}"
-            if name not in coils:
-                continue
-            k = coils.index(name)
-            for j in _pick(srt, 3):
-                axes[r, c].plot(ds.sun_angle.values, ds.emf_vs_sun_angle.values[j, k], lw=0.7, label=f"{_ring_rpm(ds, j):.0f} rpm")
-            axes[r, c].set_title(f"{name} voltage")
-            axes[r, c].set_ylabel("V")
-    axes[0, 0].legend()
-    for ax in axes[-1]:
-        ax.set_xlabel("sun angle (deg)")
-    paths.append(save(fig, out / "coil_voltage.png"))
-    # ---- flux and induction with the model (Fig. 8.18-8.20)
-    for what, scale, unit, fname in (("flux", None, "Wb", "coil_flux.png"), ("induction", "area", "T", "coil_induction.png")):
+    def coil_grid(fname, draw):
+        """One panel per coil (rows: poles, columns: radial, tangential), ``draw(ax, pole, kind, k)``."""
         fig, axes = figure(len(poles), 2, figsize=(11, 2.6 * len(poles)), sharex=True, squeeze=False)
-        j = srt[len(srt) // 2]
         for r, p in enumerate(poles):
             for c, kind in enumerate(("radial", "tangential")):
-                name = f"{p}_{kind}"
-                if name not in coils:
-                    continue
-                k = coils.index(name)
-                f = 1.0
-                if scale:
-                    f = float(ds.induction_max.values[j, k] / ds.flux_max.values[j, k])
-                axes[r, c].plot(ds.sun_angle.values, f * ds.flux_vs_sun_angle.values[j, k], label="from the EMF")
-                axes[r, c].plot(ds.sun_angle.values, f * ds.model_flux_vs_sun_angle.values[j, k], ls="--",
-                                label="analytical model")
-                if r == 0 and f"fem_flux_{kind}" in ds and p == "pole1":
-                    axes[r, c].plot(ds.fem_theta_s.values, f * ds[f"fem_flux_{kind}"].values, "o", ms=3, label="FEM probes")
-                axes[r, c].set_title(f"{name} {what} at {_ring_rpm(ds, j):.0f} rpm ring")
-                axes[r, c].set_ylabel(unit)
+                if f"{p}_{kind}" in coils:
+                    draw(axes[r, c], p, kind, coils.index(f"{p}_{kind}"))
         axes[0, 0].legend()
         for ax in axes[-1]:
             ax.set_xlabel("sun angle (deg)")
         paths.append(save(fig, out / fname))
+
+    # ---- voltages over the sun rotation (Fig. 8.15-8.17)
+    def voltage(ax, p, kind, k):
+        for j in _pick(srt, 3):
+            ax.plot(ds.sun_angle.values, ds.emf_vs_sun_angle.values[j, k], lw=0.7, label=f"{_ring_rpm(ds, j):.0f} rpm")
+        ax.set_title(f"{p}_{kind} voltage")
+        ax.set_ylabel("V")
+
+    coil_grid("coil_voltage.png", voltage)
+    # ---- flux and induction with the model (Fig. 8.18-8.20), at the middle speed step
+    j = srt[len(srt) // 2]
+    for what, unit, fname in (("flux", "Wb", "coil_flux.png"), ("induction", "T", "coil_induction.png")):
+        def flux(ax, p, kind, k, what=what, unit=unit):
+            f = float(ds.induction_max.values[j, k] / ds.flux_max.values[j, k]) if what == "induction" else 1.0
+            ax.plot(ds.sun_angle.values, f * ds.flux_vs_sun_angle.values[j, k], label="from the EMF")
+            ax.plot(ds.sun_angle.values, f * ds.model_flux_vs_sun_angle.values[j, k], ls="--", label="analytical model")
+            if p == "pole1" and f"fem_flux_{kind}" in ds:
+                ax.plot(ds.fem_theta_s.values, f * ds[f"fem_flux_{kind}"].values, "o", ms=3, label="FEM probes")
+            ax.set_title(f"{p}_{kind} {what} at {_ring_rpm(ds, j):.0f} rpm ring")
+            ax.set_ylabel(unit)
+
+        coil_grid(fname, flux)
     # ---- magnet check (§8.3.1)
     fig, axes = figure(2, 1, figsize=(10, 6))
     k = coils.index(next((c for c in coils if c.endswith("tangential")), coils[0]))
