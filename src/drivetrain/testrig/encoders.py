@@ -87,9 +87,8 @@ def decode_quadrature(A: np.ndarray, B: np.ndarray, Z: np.ndarray | None, n_div:
     n_jump = int(jump.sum())
     if n_jump:
         # direction of the last motion before each double step
-        nz = np.where(step != 0, step, 0)
-        last = np.maximum.accumulate(np.where(nz != 0, np.arange(nz.size), -1))
-        direction = np.where(last >= 0, nz[np.maximum(last, 0)], 1)
+        last = np.maximum.accumulate(np.where(step != 0, np.arange(step.size), -1))
+        direction = np.where(last >= 0, step[np.maximum(last, 0)], 1)
         step = np.where(jump, 2 * direction, step)
     counts = np.concatenate([[0], np.cumsum(step)]).astype(np.int64)
     rev = 4 * int(n_div)
