@@ -55,8 +55,7 @@ def main():
     sat = best_of(lambda: [peak_torques(d, saturation=st) for d in designs[:20]]) / 20 * 1e3
     d = table_6_5()
     gm = GearMesh.build(d, 3)
-    a = gm.at(0.0, 0.0, 0.12)
-    fem = best_of(lambda: solve(a, Steel(), Magnet())) * 1e3
+    fem = best_of(lambda: solve(gm, (0.0, 0.0, 0.12), Steel(), Magnet())) * 1e3
     mesh = best_of(lambda: GearMesh.build(d, 1), 1) * 1e3
 
     cfg_d = read_toml(Path(__file__).resolve().parents[1] / "examples" / "pmg_optimisation.toml")

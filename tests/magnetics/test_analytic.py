@@ -7,7 +7,7 @@ import pytest
 
 from drivetrain.errors import InputError
 from drivetrain.magnetics.analytic import SubdomainModel, peak_torques
-from drivetrain.magnetics.fem import solve, torques
+from drivetrain.magnetics.fem import solve
 from drivetrain.magnetics.geometry import design_from_mm, table_6_5
 from drivetrain.magnetics.materials import Magnet, Steel
 from drivetrain.magnetics.mesh import GearMesh
@@ -36,8 +36,7 @@ def test_peak_torque_matches_linear_fem(name):
     Tables 5.1, 6.5 and both Table 7.7 gears (measured: -0.7 to -0.9 % at level 2)."""
     d = DESIGNS[name]()
     p = peak_torques(d, steel_mu_r=1e4)
-    fem = torques(solve(GearMesh.build(d, 2).at(0.0, 0.0, p["theta_r_peak"]), Steel(mu_r=1e4),
-                        Magnet(d.Br, d.mu_r_pm)), d.L)
+    fem = solve(GearMesh.build(d, 2), (0.0, 0.0, p["theta_r_peak"]), Steel(mu_r=1e4), Magnet(d.Br, d.mu_r_pm)).torques
     for k in ("sun", "ring", "carrier"):
         assert p[k] == pytest.approx(fem[k], rel=0.03), k
     # and the ratio of the peak torques is the pole-pair ratio (Eq. 4.6) to within the cogging
@@ -55,7 +54,7 @@ def test_gap_field_matches_fem():
     d = table_6_5()
     m = SubdomainModel(d, steel_mu_r=1e4)
     th_r = 0.1
-    sol = solve(GearMesh.build(d, 3).at(0.0, 0.0, th_r), Steel(mu_r=1e4), Magnet(d.Br, d.mu_r_pm))
+    sol = solve(GearMesh.build(d, 3), (0.0, 0.0, th_r), Steel(mu_r=1e4), Magnet(d.Br, d.mu_r_pm))
     R = d.R
     th = np.linspace(0, 2 * np.pi, 1441)[:-1]
     for gap, r in ((1, R[2] + 0.2 * (R[3] - R[2])), (2, R[5] - 0.2 * (R[5] - R[4]))):
@@ -138,7 +137,7 @@ def test_yoke_saturation_correction_approaches_nonlinear_fem():
                           th_pm_r_mm=10, th_yoke_r_mm=2, R_ext_mm=62.5, L_mm=200, n_s=5, n_r=13, q=18)
     lin = peak_torques(thin)
     sat = peak_torques(thin, saturation=Steel())
-    fem = torques(solve(GearMesh.build(thin, 1).at(0.0, 0.0, lin["theta_r_peak"]), Steel(), Magnet()), thin.L)["sun"]
+    fem = solve(GearMesh.build(thin, 1), (0.0, 0.0, lin["theta_r_peak"]), Steel(), Magnet()).torques["sun"]
     assert abs(sat["sun"] / fem - 1) < 0.05 < abs(lin["sun"] / fem - 1)
     assert sat["yoke_mu_residual"] < 1e-2
     thick = table_5_1()
@@ -173,7 +172,7 @@ def test_pole_coil_flux_matches_fem_probes():
     ana = np.array([[float(v) for v in m.pole_flux(ts, 0.0, tr)] for ts, tr in ang])
     fem = []
     for ts, tr in ang:
-        sol = solve(gm.at(ts, 0.0, tr), Steel(mu_r=1e4), Magnet(d.Br, d.mu_r_pm))
+        sol = solve(gm, (ts, 0.0, tr), Steel(mu_r=1e4), Magnet(d.Br, d.mu_r_pm))
         fem.append([probes.coil_flux(sol, *pts[c].T, d.L) for c in ("coil_radial", "coil_tangential")])
     fem = np.array(fem)
     for j in range(2):

@@ -38,11 +38,13 @@ def test_pmg_study_summary_and_cache(tmp_path, monkeypatch):
     again = run_pmg(cfg, Runner(workers=1, progress=False))          # every position comes from the cache
     assert len(cache.Cache(tmp_path / "cache.sqlite")) == n_before
     np.testing.assert_array_equal(again.scan_torque_sun.values, ds.scan_torque_sun.values)
-    # timings are measured, never cached: the second run solved nothing and reports no solve time
-    total = ds.sizes["theta_r_scan"] + ds.sizes.get("theta_s_ripple", 0) + 1
+    # timings are measured, never cached: the second run solved no position of the study and reports
+    # no solve time per position; the figures' field (one position from nothing) is timed every run
+    total = ds.sizes["theta_r_scan"] + ds.sizes.get("theta_s_ripple", 0) + 1 + ds.sizes.get("theta_s_probe", 0)
     assert int(again.cached_positions) == total
     assert int(ds.cached_positions) <= 1 and float(ds.seconds_per_position) > 0   # the first ripple point is the peak
     assert summary_pmg(again)["seconds_per_position"] is None
+    assert summary_pmg(again)["seconds_first_position"] > 0
 
 
 def test_pmg_cli_bad_geometry(tmp_path):
@@ -58,7 +60,7 @@ def test_pmg_cli_bad_geometry(tmp_path):
 def test_torque_map_periodicity_and_use_as_coupling_map(tmp_path, monkeypatch):
     monkeypatch.setenv("DRIVETRAIN_CACHE", str(tmp_path / "cache.sqlite"))
     from drivetrain import results
-    from drivetrain.magnetics.fem import solve, torques
+    from drivetrain.magnetics.fem import solve
     from drivetrain.magnetics.materials import Steel
     from drivetrain.magnetics.mesh import GearMesh
     from drivetrain.mechanics.blocks import TorqueMap
@@ -74,7 +76,7 @@ def test_torque_map_periodicity_and_use_as_coupling_map(tmp_path, monkeypatch):
     gm = GearMesh.build(d, 1)
     for i, j, extra in ((1, 2, 2 * np.pi / 5), (7, 11, 0.0), (13, 5, 0.0)):
         th_s, th_r = float(ds.theta_s[i]), float(ds.theta_r[j])
-        direct = torques(solve(gm.at(th_s + extra, 0.0, th_r), Steel()), d.L)
+        direct = solve(gm, (th_s + extra, 0.0, th_r), Steel()).torques
         assert direct["sun"] == pytest.approx(float(ds.torque_sun[i, j]), rel=0.01, abs=0.02)
         assert direct["ring"] == pytest.approx(float(ds.torque_ring[i, j]), rel=0.01, abs=0.05)
     # the fundamental: T_sun follows sin(n_s th_s + n_r th_r + phi) over the tile
@@ -105,7 +107,7 @@ def test_field_probes_flux_and_emf(tmp_path, monkeypatch):
     from drivetrain.magnetics.study import probe_points
     d = cfg.design.design()
     pitch = 2 * np.pi / 5
-    sol = solve(GearMesh.build(d, 1).at(pitch, 0.0, float(ds.theta_r_peak) - 5 / 13 * pitch), Steel())
+    sol = solve(GearMesh.build(d, 1), (pitch, 0.0, float(ds.theta_r_peak) - 5 / 13 * pitch), Steel())
     P = probe_points(d)["coil_radial"]
     later = probes.coil_flux(sol, P[:, 0], P[:, 1], d.L)
     assert later == pytest.approx(float(ds.flux_radial[0]), rel=0.02, abs=0.02 * float(np.abs(ds.flux_radial).max()))

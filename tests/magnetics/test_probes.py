@@ -13,7 +13,7 @@ from drivetrain.magnetics.mesh import GearMesh
 @pytest.fixture(scope="module")
 def sol():
     d = table_6_5()
-    return d, solve(GearMesh.build(d, 2).at(0.0, 0.0, math.radians(90 / 13)), Steel())
+    return d, solve(GearMesh.build(d, 2), (0.0, 0.0, math.radians(90 / 13)), Steel())
 
 
 def test_coil_flux_equals_line_integral_of_b(sol):

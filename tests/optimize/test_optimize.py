@@ -213,7 +213,7 @@ def test_fem_evaluator_search(tmp_path):
     """evaluator = "fem": a short pattern search on the nonlinear FEM (coarse mesh, one solve per
     design at the analytical peak angle) improves on its start, and its torques are the FEM's: they
     match a direct FEM solve of the optimum."""
-    from drivetrain.magnetics.fem import solve, torques
+    from drivetrain.magnetics.fem import solve
     from drivetrain.magnetics.materials import Magnet, Steel
     from drivetrain.magnetics.mesh import GearMesh
     from drivetrain.magnetics.analytic import peak_torques
@@ -226,5 +226,7 @@ def test_fem_evaluator_search(tmp_path):
     assert r["objective"] > 1e-3     # the start scores exactly alpha - (1 - alpha) = 0 (it is the reference)
     d = ev.design(r["x"])
     th = peak_torques(d)["theta_r_peak"]
-    direct = torques(solve(GearMesh.build(d, 1).at(0.0, 0.0, th), Steel(), Magnet(d.Br, d.mu_r_pm)), d.L)["sun"]
-    assert r["quantities"]["T_sun"] == pytest.approx(direct, rel=1e-9)
+    direct = solve(GearMesh.build(d, 1), (0.0, 0.0, th), Steel(), Magnet(d.Br, d.mu_r_pm)).torques["sun"]
+    # the evaluator solved it warm (from the design before, same topology); Newton stops at a residual
+    # of 1e-5 of the source, torques to a few 1e-6 (fem.GearSystem.solve)
+    assert r["quantities"]["T_sun"] == pytest.approx(direct, rel=1e-5)

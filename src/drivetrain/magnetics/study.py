@@ -22,10 +22,10 @@ from .. import planetary, results
 from ..errors import InputError
 from ..runner import Runner, default_runner
 from ..config import StrictModel
-from .fem import Factorisation, solve, torques
+from .fem import Sweep, system_for
+from .linalg import SPDFactor
 from .geometry import PMGDesign, design_from_mm
-from .materials import Magnet, Steel
-from .mesh import GearMesh
+from .materials import Steel
 
 
 class DesignConfig(StrictModel):
@@ -66,6 +66,8 @@ class MaterialsConfig(StrictModel):
 
 class AnalysisConfig(StrictModel):
     mesh_level: int = Field(3, ge=1, le=6)
+    element_order: Literal[1, 2] = Field(1, description="1: linear triangles (fast, ~0.5 % at level 3); 2: quadratic "
+                                         "(~0.1 % at level 1, 2-3x the cost per position)")
     peak_points: int = Field(12, ge=4, le=360, description="ring positions over one electrical period")
     ripple_points: int = Field(19, ge=0, le=1000, description="positions along the ratio (0: skip)")
     ripple_span_deg: float | None = Field(None, gt=0, description="sun travel; default one cogging period")
@@ -91,33 +93,36 @@ def steel_of(key: str | float) -> Steel:
 
 
 # every module whose code computes a cached position (editing any of them invalidates the rows)
-_CODE = cache_mod.code_fingerprint("magnetics/fem.py", "magnetics/mesh.py", "magnetics/geometry.py",
+_CODE = cache_mod.code_fingerprint("magnetics/fem.py", "magnetics/linalg.py", "magnetics/mesh.py", "magnetics/geometry.py",
                                    "magnetics/materials.py", "magnetics/probes.py", "magnetics/study.py")
 
 
 def _solve_task(task: dict) -> list[dict]:
     """A chunk of neighbouring positions: torques and wall time of each, through the cache (a solved
     design+position is reused). Every position has the same nodes (the bodies turn rigidly), so each
-    solve starts from the previous position's potential and Jacobian LU (chord steps)."""
+    solve starts from the previous positions' potential (extrapolated along a line of positions) and
+    is preconditioned by the Cholesky factor carried along (:class:`fem.Sweep`)."""
     from threadpoolctl import threadpool_limits
 
     store = cache_mod.Cache(task["cache_path"]) if task["cache_path"] else None
     probes = task.get("probes")
     probe_key = {k: np.asarray(v).tolist() for k, v in probes.items()} if probes else None
-    A_prev, lu = None, Factorisation()
+    # a fresh sweep per chunk: a position's result depends only on its chunk, never on which worker
+    # ran what before (the local pool and Dask give identical numbers)
+    sweep = Sweep(system_for(task["design"], task["level"], order=task["order"]), task["steel"])
     out = []
-    with threadpool_limits(limits=1, user_api="blas"):   # sparse LU: one BLAS thread is faster here
+    with threadpool_limits(limits=1, user_api="blas"):   # sparse Cholesky: one BLAS thread is faster here
         for angles in task["angles"]:
-            key_payload = dict(design=task["design_key"], level=task["level"], steel=task["steel_key"],
-                               angles=[float(a) for a in angles])
+            key_payload = dict(design=task["design_key"], level=task["level"], order=task["order"],
+                               steel=task["steel_key"], angles=[float(a) for a in angles])
             if probes:
                 key_payload["probes"] = probe_key
 
+            cold = sweep.factor.numeric == 0           # nothing solved yet in this chunk
+
             def compute():
-                nonlocal A_prev
-                sol = solve(task["mesh"].at(*angles), task["steel"], Magnet(task["Br"], task["mu_r_pm"]), A0=A_prev, lu=lu)
-                A_prev = sol.A
-                res = dict(torques(sol, task["L"]), iterations=sol.iterations)
+                sol = sweep.solve(angles)
+                res = dict(sol.torques, iterations=sol.iterations)
                 if probes:
                     res.update(_probe_values(sol, probes, angles, task["L"]))
                 return res
@@ -125,14 +130,16 @@ def _solve_task(task: dict) -> list[dict]:
             t0 = time.perf_counter()       # timings are measured, never cached
             res, cached = (compute(), False) if store is None else \
                 store.get_or_compute_status(f"pmg.position.{_CODE}", key_payload, compute)
-            out.append(dict(res, seconds=time.perf_counter() - t0, cached=cached))
+            out.append(dict(res, seconds=time.perf_counter() - t0, cached=cached, cold=cold and not cached))
     if store is not None:
         store.close()
     return out
 
 
-def _solve_seconds(rows: list[dict]) -> float:
-    solved = [r["seconds"] for r in rows if not r["cached"]]
+def _solve_seconds(rows: list[dict], warm_only: bool = False) -> float:
+    """Mean wall time (s) of the positions solved (not cached); ``warm_only``: only those solved after
+    another in the same chunk (warm start and factor carried along). NaN when there are none."""
+    solved = [r["seconds"] for r in rows if not r["cached"] and not (warm_only and r.get("cold"))]
     return float(np.mean(solved)) if solved else math.nan
 
 
@@ -217,24 +224,27 @@ def _probe_values(sol, pts: dict, angles, L: float) -> dict:
 class PositionSolver:
     """Nonlinear FEM solves of one design at lists of rotor positions (theta_s, theta_c, theta_r),
     through the cache and the runner: contiguous chunks (warm starts inside a chunk), several chunks
-    per worker so the progress bar moves and the load balances. Shared by the ``pmg`` study and the
-    rig study's FEM overlay."""
+    per worker so the progress bar moves and the load balances. The mesh and its assembled system
+    are built here once (forked pool workers inherit them; Dask workers build their own). Shared by
+    the ``pmg`` study and the rig study's FEM overlay."""
 
     def __init__(self, design_cfg: DesignConfig, steel_key: str | float, mesh_level: int, runner: Runner,
-                 cache: bool = True):
+                 cache: bool = True, order: int = 1):
         d = design_cfg.design()
-        t0 = time.perf_counter()
-        self.mesh = GearMesh.build(d, mesh_level)
-        self.mesh_seconds = time.perf_counter() - t0
+        self.system = system_for(d, mesh_level, order=order)
+        self.mesh = self.system.gm
+        self.mesh_seconds = self.system.mesh_seconds
+        self.assembly_seconds = self.system.assembly_seconds
+        self.system_backend = SPDFactor().backend
         self.runner = runner
         self.steel = steel = steel_of(steel_key)
-        self.base = dict(mesh=self.mesh, steel=steel, level=mesh_level, L=d.L, Br=d.Br, mu_r_pm=d.mu_r_pm,
-                         design_key=design_cfg.model_dump(), steel_key=str(steel_key),
-                         cache_path=runner.cache_file() if cache else None)
+        self.base = dict(design=d, steel=steel, level=mesh_level, order=order, L=d.L, design_key=design_cfg.model_dump(),
+                         steel_key=str(steel_key), cache_path=runner.cache_file() if cache else None)
 
     def __call__(self, angles, what: str, **extra) -> list[dict]:
         angles = list(angles)
-        n_chunks = min(len(angles), max(1, 4 * self.runner.n_workers()), max(1, len(angles) // 2))
+        # one contiguous chunk per worker (each chunk starts cold), more only for long lists (progress)
+        n_chunks = min(len(angles), max(self.runner.n_workers(), len(angles) // 32))
         bounds = np.linspace(0, len(angles), n_chunks + 1).astype(int)
         tasks = [dict(self.base, angles=angles[a:b], **extra) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
         chunks = self.runner.map(_solve_task, tasks, what)
@@ -244,8 +254,9 @@ class PositionSolver:
 def run_pmg(cfg: PMGStudy, runner: Runner | None = None) -> xr.Dataset:
     runner = default_runner(runner)
     d = cfg.design.design()
-    run = PositionSolver(cfg.design, cfg.materials.steel, cfg.analysis.mesh_level, runner, cfg.analysis.cache)
-    steel, gm, mesh_seconds = run.steel, run.mesh, run.mesh_seconds
+    run = PositionSolver(cfg.design, cfg.materials.steel, cfg.analysis.mesh_level, runner, cfg.analysis.cache,
+                         cfg.analysis.element_order)
+    steel, gm = run.steel, run.mesh
 
     # 1. peak: ring over one electrical period at theta_s = theta_c = 0, sine fit of the fundamental
     n = cfg.analysis.peak_points
@@ -256,8 +267,10 @@ def run_pmg(cfg: PMGStudy, runner: Runner | None = None) -> xr.Dataset:
     # T_sun ~ Re(c1 exp(i n_r th_r)) = |c1| cos(n_r th_r + arg c1): peaks at n_r th_r = -arg c1
     th_peak = float(np.mod(-np.angle(c1) / d.n_r, 2 * np.pi / d.n_r))
     peak = run([(0.0, 0.0, th_peak)], "peak")[0]
-    a_peak = gm.at(0.0, 0.0, th_peak)
-    sol_peak = solve(a_peak, steel, Magnet(d.Br, d.mu_r_pm))
+    t0 = time.perf_counter()                # the field of the figures, solved here from nothing
+    sol_peak = run.system.solve((0.0, 0.0, th_peak), steel)
+    t_peak = time.perf_counter() - t0
+    a_peak = sol_peak.assembled
     # 2. ripple along the ratio
     rows = []
     if cfg.analysis.ripple_points:
@@ -279,9 +292,10 @@ def run_pmg(cfg: PMGStudy, runner: Runner | None = None) -> xr.Dataset:
             warnings.warn(f"analysis.map_points_s/_r: with multiples of {ks} and {kr} (even) the carrier symmetry "
                           f"would cut the map's solves by {2 * d.q // group_order} more", stacklevel=2)
         unique = np.unique(rep)
+        t_map = time.perf_counter()
         sols = run([(gs[k // mr], 0.0, gr[k % mr]) for k in unique], f"torque map ({len(unique)} of {ms * mr})")
         by_rep = dict(zip(unique.tolist(), sols))
-        grid = (gs, gr, [by_rep[k] for k in rep.ravel().tolist()], len(unique), group_order)
+        grid = (gs, gr, [by_rep[k] for k in rep.ravel().tolist()], len(unique), group_order, time.perf_counter() - t_map, sols)
     # 4. field probes, coil fluxes and EMF along the ratio over one sun pole-pair pitch (§7.6)
     probe_rows = []
     if cfg.analysis.probe_positions:
@@ -289,13 +303,18 @@ def run_pmg(cfg: PMGStudy, runner: Runner | None = None) -> xr.Dataset:
         th_sp = np.arange(cfg.analysis.probe_positions) * (2 * np.pi / d.n_s) / cfg.analysis.probe_positions
         probe_rows = run([(t, 0.0, th_peak - d.n_s / d.n_r * t) for t in th_sp], "field probes", probes=pts)
     mp = d.mass_properties()
+    every = scan + [peak] + rows + (grid[6] if grid else []) + probe_rows
     ds = xr.Dataset(
         {"scan_torque_sun": (("theta_r_scan",), Ts, {"units": "N m"}),
          "scan_torque_ring": (("theta_r_scan",), np.array([s["ring"] for s in scan]), {"units": "N m"}),
          "scan_torque_carrier": (("theta_r_scan",), np.array([s["carrier"] for s in scan]), {"units": "N m"}),
-         "seconds_per_position": ((), _solve_seconds(scan + rows + [peak]), {"units": "s",
+         "seconds_per_position": ((), _solve_seconds(every), {"units": "s",
                                   "long_name": "mean wall time of the positions solved in this run (NaN: all cached)"}),
-         "cached_positions": ((), sum(bool(s["cached"]) for s in scan + rows + [peak]), {"units": "1"})},
+         "seconds_per_warm_position": ((), _solve_seconds(every, warm_only=True), {"units": "s",
+                                       "long_name": "mean wall time of the positions solved after another of their chunk"}),
+         "seconds_first_position": ((), run.mesh_seconds + run.assembly_seconds + t_peak, {"units": "s",
+                                    "long_name": "mesh, assembly, Newton and torques of one position from nothing"}),
+         "cached_positions": ((), sum(bool(s["cached"]) for s in every), {"units": "1"})},
         coords={"theta_r_scan": ("theta_r_scan", th_r, {"units": "rad"})})
     if rows:
         ds = ds.assign_coords(theta_s_ripple=("theta_s_ripple", th_s, {"units": "rad"}))
@@ -304,7 +323,7 @@ def run_pmg(cfg: PMGStudy, runner: Runner | None = None) -> xr.Dataset:
         Tr = ds["ripple_torque_sun"].values
         ds["torque_ripple_percent"] = ((), float(np.ptp(Tr) / abs(np.mean(Tr)) * 100), {"units": "%"})
     if grid is not None:
-        gs, gr, sols, n_unique, group_order = grid
+        gs, gr, sols, n_unique, group_order, map_wall, _ = grid
         ds = ds.assign_coords(theta_s=("theta_s", gs, {"units": "rad"}), theta_r=("theta_r", gr, {"units": "rad"}))
         shape = (len(gs), len(gr))
         # names and attributes as drivetrain.mechanics.blocks.TorqueMap reads them (mgbox coupling maps)
@@ -313,6 +332,7 @@ def run_pmg(cfg: PMGStudy, runner: Runner | None = None) -> xr.Dataset:
         ds["torque_carrier"] = (("theta_s", "theta_r"), np.array([x["carrier"] for x in sols]).reshape(shape), {"units": "N m"})
         ds.attrs.update(period_s=2 * np.pi / d.n_s, period_r=2 * np.pi / d.n_r, map_solved_positions=n_unique,
                         map_symmetry_order=group_order)
+        ds["map_wall_s"] = ((), map_wall, {"units": "s", "long_name": "wall time of the torque map (solves through the runner)"})
     if probe_rows:
         ds = ds.assign_coords(theta_s_probe=("theta_s_probe", th_sp, {"units": "rad"}))
         for key in probe_rows[0]:
@@ -338,12 +358,19 @@ def run_pmg(cfg: PMGStudy, runner: Runner | None = None) -> xr.Dataset:
     ds["triangles"] = (("element", "vertex"), a_peak.t.T.astype(np.int32), {"units": "1"})
     ds["material"] = (("element",), a_peak.material.astype(np.int8), {"units": "1", "long_name": "0 air, 1 steel, 2 PM"})
     ds["magnetisation"] = (("element",), a_peak.magnet.astype(np.int8), {"units": "1"})
-    ds["A_peak"] = (("node",), sol_peak.A, {"units": "Wb/m", "long_name": "vector potential at the peak"})
+    ds["A_peak"] = (("node",), sol_peak.A_nodes, {"units": "Wb/m", "long_name": "vector potential at the peak"})
     ds["Bx_peak"] = (("element",), sol_peak.Bx, {"units": "T"})
     ds["By_peak"] = (("element",), sol_peak.By, {"units": "T"})
-    ds.attrs.update(title=cfg.title, elements=int(gm.n_elements), mesh_seconds=mesh_seconds,
+    ds.attrs.update(title=cfg.title, elements=int(gm.n_elements), unknowns=int(run.system.m),
+                    element_order=int(run.system.order), mesh_seconds=run.mesh_seconds,
+                    assembly_seconds=run.assembly_seconds, linear_backend=run.system_backend,
                     cogging_factor=int(planetary.cogging_factor(d.n_s, d.q)), n_s=d.n_s, n_r=d.n_r, q=d.q)
     return results.stamp(ds, study="pmg", inputs=cfg.model_dump(mode="json"))
+
+
+def _finite(v) -> float | None:
+    v = float(v)
+    return None if math.isnan(v) else v
 
 
 def summary_pmg(ds: xr.Dataset) -> dict:
@@ -355,5 +382,8 @@ def summary_pmg(ds: xr.Dataset) -> dict:
                 torque_density_Nm_per_kg=abs(T_sun) / mass, ratio_ring_over_sun=float(ds.T_ring_max) / T_sun,
                 torque_ripple_percent=float(ds.torque_ripple_percent) if "torque_ripple_percent" in ds else None,
                 cogging_factor=int(ds.attrs["cogging_factor"]), elements=int(ds.attrs["elements"]),
-                seconds_per_position=None if math.isnan(float(ds.seconds_per_position)) else float(ds.seconds_per_position),
+                seconds_per_position=_finite(ds.seconds_per_position),
+                seconds_per_warm_position=_finite(ds.seconds_per_warm_position),
+                seconds_first_position=_finite(ds.seconds_first_position),
+                map_wall_s=_finite(ds.map_wall_s) if "map_wall_s" in ds else None,
                 cached_positions=int(ds.cached_positions))

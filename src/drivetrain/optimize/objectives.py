@@ -36,7 +36,7 @@ _MIN_BORE_EVAL_MM = 0.05     # designs with less bore are evaluated shrunk to th
 
 _CODE = {"analytic": cache_mod.code_fingerprint("magnetics/analytic.py", "magnetics/geometry.py", "magnetics/materials.py",
                                                 "optimize/objectives.py"),
-         "fem": cache_mod.code_fingerprint("magnetics/analytic.py", "magnetics/geometry.py", "magnetics/fem.py",
+         "fem": cache_mod.code_fingerprint("magnetics/analytic.py", "magnetics/geometry.py", "magnetics/fem.py", "magnetics/linalg.py",
                                            "magnetics/mesh.py", "magnetics/materials.py", "magnetics/probes.py",
                                            "optimize/objectives.py", "optimize/study.py")}
 
@@ -65,6 +65,7 @@ class Evaluator:
     steel_mu_r: float | None = None
     saturation: object | None = None  # analytic: a magnetics.materials.Steel to correct for yoke saturation
     fem_level: int = 1
+    fem_order: int = 1
     j_eq: Literal["kinetic", "eq513"] = "kinetic"
     min_bore_mm: float = 1.0
     scan_points: int = 12
@@ -93,7 +94,7 @@ class Evaluator:
         if self.kind == "analytic":
             sat = None if self.saturation is None else [list(self.saturation.B), list(self.saturation.H)]
             return dict(design=key, steel_mu_r=self.steel_mu_r, scan=self.scan_points, saturation=sat)
-        return dict(design=key, level=self.fem_level, scan=self.scan_points)
+        return dict(design=key, level=self.fem_level, order=self.fem_order, scan=self.scan_points)
 
     # ------------------------------------------------------------ evaluation
     def torques(self, X: np.ndarray) -> tuple[list[dict], int]:
@@ -142,10 +143,13 @@ class Evaluator:
 
 
 def _evaluate_chunk(tasks: list[dict]) -> list[dict]:
-    """Peak torques of a chunk of designs (runs in a pool worker or here)."""
+    """Peak torques of a chunk of designs (runs in a pool worker or here). FEM designs are solved one
+    after another through one :class:`~drivetrain.magnetics.fem.Sweep`: a design whose mesh has the
+    topology of the one before (a radial morph: same triangles, nodes moved) keeps its sparsity
+    pattern, Cholesky factor and potential as the starting point."""
     from ..magnetics.analytic import peak_torques
 
-    out = []
+    out, sweep = [], None
     for t in tasks:
         ev: Evaluator = t["ev"]
         d = ev.design(t["x"])
@@ -153,45 +157,50 @@ def _evaluate_chunk(tasks: list[dict]) -> list[dict]:
             p = peak_torques(d, ev.steel_mu_r, scan_points=ev.scan_points, saturation=ev.saturation)
         else:
             p = peak_torques(d, scan_points=ev.scan_points)
-        if ev.kind == "fem":
-            p = fem_torques(d, ev.fem_level, p["theta_r_peak"], nonlinear=True, fit=False)
+            p, sweep = fem_torques(d, ev.fem_level, p["theta_r_peak"], nonlinear=True, fit=False, sweep=sweep,
+                                   with_sweep=True, order=ev.fem_order)
         out.append(p)
     return out
 
 
 def fem_torques(d: PMGDesign, level: int, theta_r: float, nonlinear: bool = True, fit: bool = True,
-                linear_mu_r: float = 1e4) -> dict[str, float]:
+                linear_mu_r: float = 1e4, sweep=None, with_sweep: bool = False, order: int = 1):
     """Torques (N m) of a design by the 2D FEM at theta_s = theta_c = 0 near the ring angle theta_r.
 
     fit=False: one solve at theta_r. fit=True: the peak located by the fundamental through three
     solves at theta_r and theta_r +- pi/(4 n_r) (T = c + A cos y + B sin y, y = n_r (x - theta_r):
     B = (f+ - f-)/(2 sin phi), A = (f0 - (f+ + f-)/2)/(1 - cos phi), peak at y* = atan2(B, A)), then
-    solved there; warm starts between the solves (the mesh turns rigidly)."""
-    from ..magnetics.fem import Factorisation, solve, torques
-    from ..magnetics.materials import Magnet, Steel
-    from ..magnetics.mesh import GearMesh
+    solved there; warm starts between the solves (the mesh turns rigidly). ``sweep``: the
+    :class:`~drivetrain.magnetics.fem.Sweep` of the design before (kept when the topology is the
+    same); ``with_sweep=True`` returns (torques, sweep) to pass on. ``order``: element order."""
+    from threadpoolctl import threadpool_limits
+
+    from ..magnetics.fem import Sweep, system_for
+    from ..magnetics.materials import Steel
 
     if not 1 <= level <= 6:
         raise InputError("fem_level", f"must be 1..6, got {level}")
-    gm = GearMesh.build(d, level)
     steel = Steel() if nonlinear else Steel(mu_r=linear_mu_r)
-    mag = Magnet(d.Br, d.mu_r_pm)
-    A_prev, lu = None, Factorisation()
+    system = system_for(d, level, order=order)
+    if sweep is None or sweep.steel != steel:
+        sweep = Sweep(system, steel)
+    else:
+        sweep.adopt(system)
 
     def at(th):
-        nonlocal A_prev
-        sol = solve(gm.at(0.0, 0.0, th), steel, mag, A0=A_prev, lu=lu)
-        A_prev = sol.A
-        return torques(sol, d.L)
+        return sweep.solve((0.0, 0.0, th)).torques
 
-    if not fit:
-        return dict(at(theta_r), theta_r_peak=theta_r)
-    phi = np.pi / 4
-    dx = phi / d.n_r
-    f0 = at(theta_r)["sun"]
-    fp = at(theta_r + dx)["sun"]
-    fm = at(theta_r - dx)["sun"]
-    B = (fp - fm) / (2 * np.sin(phi))
-    A = (f0 - 0.5 * (fp + fm)) / (1 - np.cos(phi))
-    th = theta_r + np.arctan2(B, A) / d.n_r
-    return dict(at(th), theta_r_peak=float(th))
+    with threadpool_limits(limits=1, user_api="blas"):
+        if not fit:
+            out = dict(at(theta_r), theta_r_peak=theta_r)
+        else:
+            phi = np.pi / 4
+            dx = phi / d.n_r
+            f0 = at(theta_r)["sun"]
+            fp = at(theta_r + dx)["sun"]
+            fm = at(theta_r - dx)["sun"]
+            B = (fp - fm) / (2 * np.sin(phi))
+            A = (f0 - 0.5 * (fp + fm)) / (1 - np.cos(phi))
+            th = theta_r + np.arctan2(B, A) / d.n_r
+            out = dict(at(th), theta_r_peak=float(th))
+    return (out, sweep) if with_sweep else out

@@ -101,6 +101,7 @@ class EvaluatorConfig(StrictModel):
     saturation: Literal["none", "yokes"] = Field("none", description="analytic: yoke saturation correction")
     steel_mu_r: float | None = Field(None, ge=1, description="analytic, saturation none: linear yokes (None: ideal)")
     fem_level: int = Field(1, ge=1, le=4, description="kind fem: mesh level of the search")
+    fem_order: Literal[1, 2] = Field(1, description="kind fem: element order of the search")
     scan_points: int = Field(12, ge=4, le=96, description="ring angles of the peak scan")
 
 
@@ -153,7 +154,9 @@ class NSGA2Config(StrictModel):
 
 
 class VerifyConfig(StrictModel):
-    fem_level: int = Field(2, ge=1, le=5)
+    fem_level: int = Field(1, ge=1, le=5)
+    element_order: Literal[1, 2] = Field(2, description="2: quadratic elements, within 0.1 % of the converged torque "
+                                         "at level 1 (Table 6.5, bench/bench_p2.py)")
     alphas: list[float] = Field(default_factory=lambda: [0.1, 0.5, 0.9], max_length=21)
     front_points: int = Field(6, ge=0, le=100)
     linear_mu_r: float = Field(1e4, ge=100, le=1e7, description="linear-steel FEM (the analytic model's assumption)")
@@ -203,6 +206,7 @@ def _evaluator(cfg: OptimizeStudy, runner: Runner) -> Evaluator:
 
     e = cfg.evaluator
     return Evaluator(fixed=cfg.fixed.design_kwargs(), kind=e.kind, steel_mu_r=e.steel_mu_r, fem_level=e.fem_level,
+                     fem_order=e.fem_order,
                      saturation=Steel() if (e.kind == "analytic" and e.saturation == "yokes") else None,
                      j_eq=cfg.j_eq, min_bore_mm=cfg.fixed.min_bore_mm, scan_points=e.scan_points,
                      cache_path=runner.cache_file(), runner=runner.quiet())
@@ -253,13 +257,14 @@ def _verify_task(t: dict) -> dict:
     d = ev.design(t["x"])
     store = cache_mod.Cache(ev.cache_path) if ev.cache_path else None
     payload = dict(design={k: v for k, v in d.__dict__.items() if k != "field_name"}, level=t["level"],
-                   mu=t["linear_mu_r"], scan=ev.scan_points)
+                   order=t["order"], mu=t["linear_mu_r"], scan=ev.scan_points)
 
     def compute():
         lin = peak_torques(d, scan_points=ev.scan_points)
         sat = peak_torques(d, scan_points=ev.scan_points, saturation=Steel())
-        fl = fem_torques(d, t["level"], lin["theta_r_peak"], nonlinear=False, linear_mu_r=t["linear_mu_r"])
-        fn = fem_torques(d, t["level"], lin["theta_r_peak"], nonlinear=True)
+        fl = fem_torques(d, t["level"], lin["theta_r_peak"], nonlinear=False, linear_mu_r=t["linear_mu_r"],
+                         order=t["order"])
+        fn = fem_torques(d, t["level"], lin["theta_r_peak"], nonlinear=True, order=t["order"])
         return dict(analytic_linear=lin["sun"], analytic_saturated=sat["sun"], fem_linear=fl["sun"],
                     fem_nonlinear=fn["sun"], fem_nonlinear_ring=fn["ring"], fem_nonlinear_carrier=fn["carrier"])
 
@@ -454,7 +459,7 @@ def run_optimize(cfg: OptimizeStudy, runner: Runner | None = None) -> xr.Dataset
     if labels:
         Xv = np.array(Xv)
         vt = [dict(ev=Evaluator(**{**ev.__dict__, "runner": runner.serial().quiet()}), x=x, level=vf.fem_level,
-                   linear_mu_r=vf.linear_mu_r) for x in Xv]
+                   order=vf.element_order, linear_mu_r=vf.linear_mu_r) for x in Xv]
         ver = runner.map(_verify_task, vt, "FEM verification")
         ds = ds.assign_coords(verified=("verified", labels, {"units": "1"}))
         ds["verified_x"] = (("verified", "variable"), Xv, {"units": "mm"})
@@ -466,6 +471,7 @@ def run_optimize(cfg: OptimizeStudy, runner: Runner | None = None) -> xr.Dataset
         ds["verified_J_eq"] = (("verified",), q["J_eq"], {"units": "kg m^2"})
         ds["verified_T_search"] = (("verified",), q["T_sun"], {"units": "N m", "long_name": "torque the search used"})
         ds.attrs["verify_fem_level"] = vf.fem_level
+        ds.attrs["verify_element_order"] = vf.element_order
 
     ds["analytic_ms_per_eval"] = ((), ms_per_eval, {"units": "ms", "long_name": f"one peak-torque evaluation by the search's "
                                                      f"evaluator ({cfg.evaluator.kind}), outside the cache"})
