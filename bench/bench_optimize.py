@@ -1,9 +1,11 @@
 """Benchmark of the analytical magnetic-gear model and the design optimisation (thesis §5.2).
 
 Prints, on this machine: ms per analytical peak-torque evaluation (linear; with the yoke-saturation
-correction) against one nonlinear FEM position, and the wall time of the whole two-algorithm alpha
-sweep (21 alphas x SLSQP and pattern search x 3 starts, Table 5.2 reference), cold cache.
-Targets (issue): < 5 ms per analytical evaluation, sweep < 60 s.
+correction) against one nonlinear FEM position, the wall time of the whole two-algorithm alpha
+sweep (21 alphas x SLSQP and pattern search x 3 starts, Table 5.2 reference), cold cache, and the
+FEM evaluator's designs per second on 2 workers (random designs of the Table 5.2 box at both radii)
+beside 26 / (one GetDP nonlinear solve of Table 6.5 in seconds), the FEM-speed target.
+Targets (issues): < 5 ms per analytical evaluation, sweep < 60 s, FEM evaluator >= 26 / GetDP s.
 
     python bench/bench_optimize.py [--workers N]
 """
@@ -68,6 +70,27 @@ def main():
         ds = run_optimize(cfg, Runner(workers=args.workers, cache_path=str(Path(tmp) / "c.sqlite"), progress=False))
     sweep = float(ds.sweep_wall_s)
 
+    import math
+    import sys as _sys
+    _sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "reference"))
+    import getdp_pmg
+    from drivetrain.optimize.objectives import Evaluator
+
+    fem_rate = {}
+    for R in (62.5, 125.0):
+        fixed = dict(R_ext_mm=R, L_mm=200.0, gap_inner_mm=1.5, gap_outer_mm=1.5, n_s=5, n_r=13, q=18)
+        X = rng.uniform([6, 6, 4, 2, 2], [14, 14, 12, 12, 12], (60, 5))
+        X = X[X.sum(axis=1) < R - 3 - 1][:40]
+        ev = Evaluator(fixed, kind="fem", fem_level=1, runner=Runner(workers=2, progress=False))
+        t0 = time.perf_counter()
+        _, n = ev(X)
+        fem_rate[R] = n / (time.perf_counter() - t0)
+    getdp = None
+    if getdp_pmg.available():
+        mm = {"R_ext": 62.5, "yoke_s": 13, "pm_s": 6.75, "gap": 1.5, "poles": 4.25, "pm_r": 5, "yoke_r": 11,
+              "L": 10, "ns": 5, "nr": 13, "q": 18, "Br": 1.28}
+        getdp = getdp_pmg.solve(mm, 0.0, math.degrees(math.radians(90 / 13)), nonlinear=True)["getdp_seconds"]
+
     t = Table(title="PMG analytical model and optimisation")
     for c in ("quantity", "measured", "target"):
         t.add_column(c)
@@ -77,6 +100,9 @@ def main():
     t.add_row("FEM mesh, level 1 (ms)", f"{mesh:.0f}", "")
     t.add_row(f"weighted-sum sweep: {ds.alpha.size} alphas x 2 algorithms x {ds.start.size} starts (s)", f"{sweep:.1f}", "< 60")
     t.add_row("  evaluations requested / solved", f"{int(ds.n_evaluations)} / {int(ds.n_solved)}", "")
+    target = f">= {26 / getdp:.1f} (26 / GetDP {getdp:.2f} s)" if getdp else ">= 26 / GetDP s (GetDP not installed)"
+    for R, rate in fem_rate.items():
+        t.add_row(f"FEM evaluator, level 1, 2 workers, R_ext {R:g} mm (designs per second)", f"{rate:.1f}", target)
     Console(width=130).print(t)
 
 

@@ -159,10 +159,15 @@ def test_assembly_equals_scikit_fem_and_finite_differences(design):
     J = (K + S._jacobian_steel(state)).toarray()
     ref = _global_jacobian(sol, steel)[S.free][:, S.free].toarray()
     assert np.abs(ref - J).max() < 1e-9 * np.abs(ref).max()
-    # a smooth curve (nu linear in b^2 on every segment and beyond): exact central differences
+    _assert_jacobian_is_the_derivative(S, K, x)
+
+
+def _assert_jacobian_is_the_derivative(S, K, x):
+    """On a smooth curve (nu linear in b^2 on every segment and beyond) central differences of the
+    residual are exact to rounding: the Jacobian must match them."""
     B = np.linspace(0, 4, 9)
     smooth = Steel(B=tuple(B), H=tuple(B / (MU0 * 2000) * (1 + 0.2 * B ** 2)))
-    r0, st0 = S._residual(1.5 * x, K, smooth)
+    _, st0 = S._residual(1.5 * x, K, smooth)
     J0 = K + S._jacobian_steel(st0)
     v = np.random.default_rng(3).standard_normal(S.m) * np.abs(x).max() * 1e-2
     fd = (S._residual(1.5 * x + 1e-3 * v, K, smooth)[0] - S._residual(1.5 * x - 1e-3 * v, K, smooth)[0]) / 2e-3
@@ -249,13 +254,7 @@ def test_second_order_jacobian_is_the_derivative_of_the_residual(design):
     K = S.K_body + S.band_matrix(ang)[0]
     x = sol.A[S.free]
     assert np.linalg.norm(S._residual(x, K, Steel())[0]) < 1e-8 * S.fnorm
-    B = np.linspace(0, 4, 9)
-    smooth = Steel(B=tuple(B), H=tuple(B / (MU0 * 2000) * (1 + 0.2 * B ** 2)))
-    _, st0 = S._residual(1.5 * x, K, smooth)
-    J0 = K + S._jacobian_steel(st0)
-    v = np.random.default_rng(4).standard_normal(S.m) * np.abs(x).max() * 1e-2
-    fd = (S._residual(1.5 * x + 1e-3 * v, K, smooth)[0] - S._residual(1.5 * x - 1e-3 * v, K, smooth)[0]) / 2e-3
-    assert np.linalg.norm(fd - J0 @ v) < 1e-8 * np.linalg.norm(fd)
+    _assert_jacobian_is_the_derivative(S, K, x)
     sw = Sweep(S, Steel())
     for a in ((0.0, 0.0, THETA_R), (0.01, 0.0, THETA_R - 0.005)):
         warm = sw.solve(a).torques["sun"]

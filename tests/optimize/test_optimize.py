@@ -230,3 +230,34 @@ def test_fem_evaluator_search(tmp_path):
     # the evaluator solved it warm (from the design before, same topology); Newton stops at a residual
     # of 1e-5 of the source, torques to a few 1e-6 (fem.GearSystem.solve)
     assert r["quantities"]["T_sun"] == pytest.approx(direct, rel=1e-5)
+
+
+def test_fem_study_compares_with_the_analytical_optima(tmp_path):
+    """The FEM-driven study with ``compare = "analytic"``: the analytical optimum's torque as the model
+    predicted it equals an independent evaluation of that design by the subdomain model, and as the
+    FEM computed it equals a direct FEM solve of it; with ideal iron and 2 mm yokes the model promises
+    more torque than the FEM delivers (saturation, the reason the FEM search exists); the study reports
+    its FEM speed; its verification runs on second-order elements."""
+    from drivetrain.magnetics.analytic import peak_torques
+    from drivetrain.magnetics.fem import solve
+    from drivetrain.magnetics.materials import Magnet, Steel
+    from drivetrain.magnetics.mesh import GearMesh
+
+    d = example_data("pmg_optimisation_fem.toml")
+    d["fixed"]["R_ext_mm"] = 62.5
+    d["weighted_sum"].update(alphas=[0.9], max_evals=14)
+    d["nsga2"].update(population=6, generations=1)
+    d["verify"].update(alphas=[0.9], front_points=0)
+    cfg = validate(OptimizeStudy, d)
+    ds = run_optimize(cfg, Runner(workers=1, progress=False, cache_path=str(tmp_path / "c.sqlite")))
+    s = summary_optimize(ds)
+    x = ds.cmp_x.isel(algorithm=0, alpha=0).values
+    ev = Evaluator(dict(cfg.fixed.design_kwargs()), kind="fem")
+    design = ev.design(x)
+    ana = peak_torques(design)
+    assert float(ds.cmp_T_sun_model.isel(algorithm=0, alpha=0)) == pytest.approx(ana["sun"], rel=1e-9)
+    fem = solve(GearMesh.build(design, 1), (0.0, 0.0, ana["theta_r_peak"]), Steel(), Magnet(design.Br, design.mu_r_pm))
+    assert float(ds.cmp_T_sun_fem.isel(algorithm=0, alpha=0)) == pytest.approx(fem.torques["sun"], rel=1e-5)
+    assert abs(float(ds.cmp_T_sun_model.isel(algorithm=0, alpha=0))) > abs(float(ds.cmp_T_sun_fem.isel(algorithm=0, alpha=0)))
+    assert s["fem_evals_per_s"] > 0 and ds.attrs["verify_element_order"] == 2
+    assert s["comparison"]["analytic"]["0.9"]["pattern"]["distance_to_fem_optimum_mm"] >= 0

@@ -1,6 +1,6 @@
-"""2D nonlinear magnetostatics in the A_z formulation (thesis Eq. 5.6-5.9) on first-order triangles,
-solved by Newton's method with a line search, a sparse Cholesky and preconditioned conjugate
-gradients.
+"""2D nonlinear magnetostatics in the A_z formulation (thesis Eq. 5.6-5.9) on Lagrange triangles of
+order 1 or 2, solved by Newton's method with a line search, a sparse Cholesky and preconditioned
+conjugate gradients.
 
     div( nu(|grad A|^2) grad A ) = -curl(nu Br)   in the gear,   A = 0 on the outer air boundary,
 
@@ -15,16 +15,19 @@ Where the time goes, and what is done about it (bench/bench_pmg.py measures each
   (:class:`GearSystem`): the bodies turn rigidly, and the element matrices, the magnet source and
   the torque integrands are invariant under a rotation of the element, so they are formed in the
   body frames. Per position only the two sliding bands (2 N1 + 2 N2 air triangles) are new.
-- First-order elements have constant gradients, so K(nu) = sum_e nu_e area_e G_e G_e^T and the
-  Newton term are element-wise products gathered into fixed CSR patterns by ``np.bincount``; the
-  linear (air, magnet) part of the bodies is one fixed matrix. (Written by hand: scikit-fem's
-  generic assembly re-runs its quadrature kernels at every Newton step and costs more than the
-  solve; the tests check these matrices against scikit-fem's ``asm``.)
+- The element matrices are products of shape-function gradients at the quadrature points (the
+  centroid for order 1, three points for order 2) with the reluctivity there, gathered into fixed
+  CSR patterns by ``np.bincount``; the linear (air, magnet) part of the bodies is one fixed matrix.
+  (Written by hand: scikit-fem's generic assembly re-runs its quadrature kernels at every Newton
+  step and costs more than the solve; the tests check these matrices against scikit-fem's ``asm``.)
 - The Newton systems are solved by conjugate gradients preconditioned with a Cholesky factor of an
-  earlier Jacobian of the same gear (the same nodes at every position and, for designs of one
+  earlier Jacobian of the same gear (the same unknowns at every position and, for designs of one
   topology, every design): a few triangular solves per step instead of a factorisation. The factor
   is renewed (numeric phase only while the pattern is unchanged) when the preconditioned CG stops
-  converging fast. Warm starts from the previous position (extrapolated by the caller) do the rest.
+  converging fast. Warm starts from the previous position (:class:`Sweep`) do the rest.
+- Second-order elements (``order=2``) reach 0.1 % of the converged torque on the coarsest mesh,
+  which first-order ones do not reach on a mesh three times finer (bench/bench_p2.py); they cost
+  2-3x more per position than first-order elements on the default level.
 """
 from __future__ import annotations
 
@@ -44,7 +47,8 @@ from .materials import MU0, NU0, Magnet, Steel
 from .mesh import AIR, BODIES, PM, STEEL, Assembled, GearMesh, band_radii
 
 CG_MAX = 25            # preconditioned CG iterations before a step is solved directly
-REFACTOR_CG = 10       # a CG step that needed more iterations renews the factor for the next step
+REFACTOR_CG = 5        # a CG step that needed more iterations renews the factor for the next step
+DIRECT_ABOVE = 1e-2    # far from the solution (|r|/|f| above this) the Jacobian changes too much: direct steps
 ETA_MAX, ETA_C = 0.1, 10.0   # inexact Newton: CG to min(ETA_MAX, ETA_C |r|/|f|) of |r|
 
 
@@ -404,10 +408,11 @@ class GearSystem:
         preconditioned with ``factor``, a Cholesky factor of an earlier Jacobian of this gear (passed
         from position to position and from design to design of one topology), to a relative
         residual of min(ETA_MAX, ETA_C |r|/|f|) (inexact Newton); the factor is renewed, and the step
-        solved directly, when there is none yet or the last CG needed more than REFACTOR_CG
-        iterations. ``A0``: a starting potential (all degrees of freedom, as ``Solution.A``).
-        Converged when the residual is below ``tol`` of the magnet source (1e-5: torques to a few
-        1e-6, measured). A failed line search or too many iterations raise SolverError."""
+        solved directly, when there is none yet, the last CG needed more than REFACTOR_CG iterations,
+        or the residual is above DIRECT_ABOVE (constants tuned on bench/bench_pmg.py). ``A0``: a
+        starting potential (all degrees of freedom, as ``Solution.A``). Converged when the residual
+        is below ``tol`` of the magnet source (1e-5: torques to a few 1e-6, measured). A failed line
+        search or too many iterations raise SolverError."""
         angles = tuple(float(a) for a in angles)
         Kb, tb, eb = self.band_matrix(angles)
         K = self.K_body + Kb
@@ -427,7 +432,7 @@ class GearSystem:
                 return self._solution(x, angles, eb, it - 1, res, n_cg, factor.numeric - n_fact0)
             J = K + self._jacobian_steel(state)
             dx = None
-            if last_cg <= REFACTOR_CG:
+            if last_cg <= REFACTOR_CG and res < DIRECT_ABOVE:
                 dx, last_cg = _pcg(J, -r, factor, rtol=min(ETA_MAX, ETA_C * res))
                 n_cg += last_cg
             if dx is None:

@@ -111,13 +111,14 @@ class Evaluator:
         miss = [i for i, v in enumerate(values) if v is None]
         if miss:
             tasks = [dict(kind=self.kind, x=X[i], ev=self) for i in miss]
-            if self.kind == "fem" or len(miss) >= self.parallel_min:
-                n_chunks = max(1, min(len(tasks), 4 * self.runner.n_workers()))
+            workers = self.runner.n_workers() if not self.runner.scheduler else 2
+            if (self.kind == "fem" and len(tasks) > 1 and workers > 1) or len(miss) >= self.parallel_min:
+                n_chunks = max(1, min(len(tasks), 4 * workers))
                 bounds = np.linspace(0, len(tasks), n_chunks + 1).astype(int)
                 chunks = [tasks[a:b] for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
                 got = [r for c in self.runner.map(_evaluate_chunk, chunks, f"{self.kind} evaluations") for r in c]
-            else:
-                got = _evaluate_chunk(tasks)
+            else:           # here, one after another: FEM designs continue the chain of this process
+                got = _evaluate_chunk(tasks, _CHAIN)
             for i, r in zip(miss, got):
                 values[i] = r
             if store is not None:
@@ -142,14 +143,27 @@ class Evaluator:
         return out, computed
 
 
-def _evaluate_chunk(tasks: list[dict]) -> list[dict]:
+# the FEM evaluations made one after another in this process (a search running in one worker): the
+# sweep of the last design, so that the next design of the same topology starts from its factor and
+# potential. new_chain() empties it at the start of every search, so that a search's numbers depend
+# only on the search itself (not on what the worker did before); chunks sent to a pool start afresh.
+_CHAIN: dict = {}
+
+
+def new_chain() -> None:
+    _CHAIN.clear()
+
+
+def _evaluate_chunk(tasks: list[dict], chain: dict | None = None) -> list[dict]:
     """Peak torques of a chunk of designs (runs in a pool worker or here). FEM designs are solved one
-    after another through one :class:`~drivetrain.magnetics.fem.Sweep`: a design whose mesh has the
-    topology of the one before (a radial morph: same triangles, nodes moved) keeps its sparsity
-    pattern, Cholesky factor and potential as the starting point."""
+    after another through one :class:`~drivetrain.magnetics.fem.Sweep` (``chain["sweep"]`` carries
+    it on from an earlier chunk): a design whose mesh has the topology of the one before (a radial
+    morph: same triangles, nodes moved) keeps its sparsity pattern, Cholesky factor and potential as
+    the starting point."""
     from ..magnetics.analytic import peak_torques
 
-    out, sweep = [], None
+    chain = {} if chain is None else chain
+    out, sweep = [], chain.get("sweep")
     for t in tasks:
         ev: Evaluator = t["ev"]
         d = ev.design(t["x"])
@@ -159,6 +173,7 @@ def _evaluate_chunk(tasks: list[dict]) -> list[dict]:
             p = peak_torques(d, scan_points=ev.scan_points)
             p, sweep = fem_torques(d, ev.fem_level, p["theta_r_peak"], nonlinear=True, fit=False, sweep=sweep,
                                    with_sweep=True, order=ev.fem_order)
+            chain["sweep"] = sweep
         out.append(p)
     return out
 

@@ -175,6 +175,25 @@ def plot_optimize(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
                                + ", ".join(f"{v:.2f}" for v in x) + " mm")
             fig.suptitle("Fig. 5.17: optimised gears (PM s, PM r, poles, yoke s, yoke r)")
             paths.append(save(fig, out / "cross_sections.png"))
+    if "cmp_x" in ds:
+        alpha = ds.alpha.values
+        r0 = str(ds.run.values[0])
+        fig, axes = figure(1, 2, figsize=(11, 4.2), squeeze=False)
+        ax = axes[0, 0]
+        a0 = ds.algorithm.values[0]
+        for k, v in enumerate(ds.variable.values):
+            line, = ax.plot(alpha, ds.best_x.sel(run=r0, algorithm=a0, variable=v), marker=".", label=f"{v} (FEM)")
+            ax.plot(alpha, ds.cmp_x.sel(algorithm=a0, variable=v), ls="--", color=line.get_color())
+        ax.set_xlabel("alpha"), ax.set_ylabel("thickness [mm]")
+        ax.set_title(f"optima: FEM search (solid) vs {ds.attrs['compare']} (dashed), {a0}")
+        ax.legend(fontsize=7)
+        ax = axes[0, 1]
+        ax.plot(alpha, np.abs(ds.best_T_sun.sel(run=r0, algorithm=a0)), "k.-", label="FEM optimum, FEM torque")
+        ax.plot(alpha, np.abs(ds.cmp_T_sun_model.sel(algorithm=a0)), "b.--", label="analytical optimum, model torque")
+        ax.plot(alpha, np.abs(ds.cmp_T_sun_fem.sel(algorithm=a0)), "b.-", label="analytical optimum, FEM torque")
+        ax.set_xlabel("alpha"), ax.set_ylabel("peak sun torque [N m]"), ax.legend(fontsize=7)
+        ax.set_title("what the analytical optimum promises and delivers")
+        paths.append(save(fig, out / "fem_vs_analytic_optima.png"))
     if "verified" in ds.coords:
         fig, ax = figure(figsize=(9, 4.2))
         lab = [str(v).replace("first ", "") for v in ds.verified.values]
@@ -185,7 +204,8 @@ def plot_optimize(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
             ax.bar(xs + (k - 1.5) * wdt, np.abs(ds[f"verified_T_{name}"].values), wdt, color=col, label=name.replace("_", " "))
         ax.set_xticks(xs, lab, rotation=30, ha="right", fontsize=7)
         ax.set_ylabel("peak sun torque [N m]")
-        ax.set_title(f"FEM verification (level {ds.attrs.get('verify_fem_level')}): analytical model vs FEM")
+        ax.set_title(f"FEM verification (level {ds.attrs.get('verify_fem_level')}, order "
+                     f"{ds.attrs.get('verify_element_order', 1)}): analytical model vs FEM")
         ax.legend(fontsize=7)
         paths.append(save(fig, out / "fem_verification.png"))
     return paths

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .objectives import Evaluator, weighted_objective
+from .objectives import Evaluator, new_chain, weighted_objective
 
 
 @dataclass(frozen=True)
@@ -133,6 +133,7 @@ def weighted_run(task: dict) -> dict:
     ev: Evaluator = task["ev"]
     space: Space = task["space"]
     alpha, ref = float(task["alpha"]), tuple(task["ref"])
+    new_chain()                  # this search's FEM warm starts begin here, whatever the worker did before
     counted = _Counted(ev, space)
     u0 = np.clip(space.to_u(task["x0"]), 0.0, 1.0)
     history: list[np.ndarray] = [u0.copy()]
@@ -215,6 +216,8 @@ def nsga2(ev: Evaluator, space: Space, population: int, generations: int, seed: 
     from pymoo.algorithms.moo.nsga2 import NSGA2
 
     from ..parallel import progress_bar
+
+    new_chain()
 
     algo = None
     if checkpoint is not None and checkpoint.exists():

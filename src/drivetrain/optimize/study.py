@@ -124,6 +124,9 @@ class WeightedSumConfig(StrictModel):
     xtol: float = Field(1e-4, gt=0, lt=0.5, description="pattern search: step tolerance in the unit cube")
     fd_step: float = Field(1e-6, gt=0, lt=0.1, description="SLSQP forward-difference step in the unit cube")
     runs: list[RunConfig] = Field(default_factory=lambda: [RunConfig(name="first")], max_length=10)
+    compare: Literal["none", "analytic", "analytic_yokes"] = Field(
+        "none", description="with the FEM evaluator: the same weighted sums (first run, reference start) on the "
+                            "analytical model (ideal iron, or with the yoke correction), its optima solved by the FEM")
 
     @field_validator("alphas")
     @classmethod
@@ -283,6 +286,7 @@ def run_optimize(cfg: OptimizeStudy, runner: Runner | None = None) -> xr.Dataset
     state = _state_dir(runner, cfg)
     ds = xr.Dataset(coords={"variable": ("variable", list(VARIABLES), {"units": "1"})})
     counts = dict(requested=0, solved=0)
+    search_solved = dict(weighted_sum=0, nsga2=0)       # designs solved by the searches (FEM speed)
 
     # 0. speed of one evaluation, measured on distinct designs outside the cache
     from scipy.stats import qmc
@@ -393,6 +397,7 @@ def run_optimize(cfg: OptimizeStudy, runner: Runner | None = None) -> xr.Dataset
             H[idx][len(h):] = h[-1]
             counts["requested"] += r["n_evals"]
             counts["solved"] += r["n_computed"] if i in todo_set else 0
+            search_solved["weighted_sum"] += r["n_computed"] if i in todo_set else 0
         ds = ds.assign_coords(run=("run", runs, {"units": "1"}), algorithm=("algorithm", list(ws.algorithms), {"units": "1"}),
                               alpha=("alpha", np.array(ws.alphas), {"units": "1", "long_name": "weight of T_rho, Eq. 5.14"}),
                               start=("start", np.arange(ws.starts), {"units": "1", "long_name": "0: reference point"}),
@@ -420,12 +425,46 @@ def run_optimize(cfg: OptimizeStudy, runner: Runner | None = None) -> xr.Dataset
         ws_points = np.stack([ds["best_T_rho"].values.ravel(), ds["best_J_eq"].values.ravel()], axis=1)
         ws_best = dict(runs=runs)
 
+    # 2b. the same weighted sums on the analytical model, its optima checked by the search's FEM
+    if ws is not None and ws.alphas and ws.compare != "none" and cfg.evaluator.kind == "fem":
+        from ..magnetics.materials import Steel
+
+        cev = Evaluator(**{**ev.__dict__, "kind": "analytic", "steel_mu_r": None,
+                           "saturation": Steel() if ws.compare == "analytic_yokes" else None})
+        r0 = ws.runs[0].name
+        ctasks = []
+        for a in ws.algorithms:
+            x_ref, T_ref, J_ref = refs[(r0, a)]
+            qa, _ = cev(x_ref[None])
+            for alpha in ws.alphas:
+                ctasks.append(dict(ev=Evaluator(**{**cev.__dict__, "runner": runner.serial().quiet()}), space=space,
+                                   alpha=alpha, algorithm=a, x0=x_ref, ref=(float(qa["T_rho"][0]), float(qa["J_eq"][0])),
+                                   seed=ws.seed, max_evals=ws.max_evals * 20, xtol=min(ws.xtol, 1e-3),
+                                   fd_step=1e-6))
+        cres = runner.map(weighted_run, ctasks, f"{ws.compare} weighted sums (comparison)")
+        shape = (len(ws.algorithms), len(ws.alphas))
+        CX = np.array([r["x"] for r in cres]).reshape(shape + (5,))
+        qf, solved = ev(CX.reshape(-1, 5))
+        counts["solved"] += solved
+        dims = ("algorithm", "alpha")
+        ds["cmp_x"] = (dims + ("variable",), CX, {"units": "mm", "long_name": f"optimum on the {ws.compare} model"})
+        ds["cmp_T_sun_model"] = (dims, np.array([r["quantities"]["T_sun"] for r in cres]).reshape(shape),
+                                 {"units": "N m", "long_name": "peak sun torque the analytical search predicted"})
+        ds["cmp_T_sun_fem"] = (dims, qf["T_sun"].reshape(shape), {"units": "N m",
+                               "long_name": "peak sun torque of the analytical optimum by the search's FEM"})
+        ds["cmp_distance_mm"] = (dims, np.linalg.norm(CX - ds["best_x"].sel(run=r0).values, axis=-1),
+                                 {"units": "mm", "long_name": "distance between the FEM and the analytical optimum"})
+        ds.attrs["compare"] = ws.compare
+
     # 3. NSGA-II
     front = None
     if cfg.nsga2 is not None and cfg.nsga2.generations > 0:
         c = cfg.nsga2
+        t0 = time.perf_counter()
         front = nsga2(ev, space, c.population, c.generations, c.seed,
                       checkpoint=(state / "nsga2.dill") if state is not None else None, progress=runner.progress)
+        ds["nsga2_wall_s"] = ((), time.perf_counter() - t0, {"units": "s", "long_name": "wall time of NSGA-II"})
+        search_solved["nsga2"] = front["n_computed"]
         counts["requested"] += front["n_evals"]
         counts["solved"] += front["n_computed"]
         nf = len(front["x"])
@@ -477,6 +516,11 @@ def run_optimize(cfg: OptimizeStudy, runner: Runner | None = None) -> xr.Dataset
                                                      f"evaluator ({cfg.evaluator.kind}), outside the cache"})
     ds["n_evaluations"] = ((), counts["requested"], {"units": "1", "long_name": "design evaluations requested by the searches"})
     ds["n_solved"] = ((), counts["solved"], {"units": "1", "long_name": "of which solved in this run (not cached)"})
+    wall = float(ds["sweep_wall_s"]) if "sweep_wall_s" in ds else 0.0
+    wall += float(ds["nsga2_wall_s"]) if "nsga2_wall_s" in ds else 0.0
+    if cfg.evaluator.kind == "fem" and wall > 0 and sum(search_solved.values()):
+        ds["fem_evals_per_s"] = ((), sum(search_solved.values()) / wall,
+                                 {"units": "1/s", "long_name": "designs solved by the FEM searches per second of their wall time"})
     ds.attrs.update(title=cfg.title, evaluator=cfg.evaluator.kind, saturation=cfg.evaluator.saturation, j_eq=cfg.j_eq,
                     min_bore_mm=cfg.fixed.min_bore_mm)
     ds = results.stamp(ds, study="optimize", inputs=cfg.model_dump(mode="json"),
@@ -495,6 +539,8 @@ def summary_optimize(ds: xr.Dataset) -> dict:
     out: dict = dict(evaluator=ds.attrs["evaluator"], saturation=ds.attrs["saturation"],
                      analytic_ms_per_eval=float(ds.analytic_ms_per_eval),
                      sweep_wall_s=float(ds.sweep_wall_s) if "sweep_wall_s" in ds else None,
+                     nsga2_wall_s=float(ds.nsga2_wall_s) if "nsga2_wall_s" in ds else None,
+                     fem_evals_per_s=float(ds.fem_evals_per_s) if "fem_evals_per_s" in ds else None,
                      n_evaluations=int(ds.n_evaluations), n_solved=int(ds.n_solved))
     if "verified" in ds.coords:
         a = ds.verified_T_analytic_linear.values
@@ -521,6 +567,13 @@ def summary_optimize(ds: xr.Dataset) -> dict:
                 per[str(a)] = entry
             optima[f"{alpha:g}"] = per
         out["optima"] = optima
+    if "cmp_x" in ds:
+        out["comparison"] = {ds.attrs["compare"]: {
+            f"{float(al):g}": {str(a): dict(params_mm=[float(v) for v in ds.cmp_x.sel(algorithm=a, alpha=al).values],
+                                            T_sun_model_Nm=float(ds.cmp_T_sun_model.sel(algorithm=a, alpha=al)),
+                                            T_sun_fem_Nm=float(ds.cmp_T_sun_fem.sel(algorithm=a, alpha=al)),
+                                            distance_to_fem_optimum_mm=float(ds.cmp_distance_mm.sel(algorithm=a, alpha=al)))
+                               for a in ds.algorithm.values} for al in ds.alpha.values}}
     if "front" in ds.coords:
         out["nsga2_front"] = [[float(t), float(j)] for t, j in zip(ds.front_T_rho.values, ds.front_J_eq.values)]
         out["weighted_sum_points_dominating_front"] = int(ds.ws_dominates_front.values.sum()) if "ws_dominates_front" in ds else 0
