@@ -1,6 +1,8 @@
-"""The cache can make a run slower, never wrong, never failed, and never runs code: a corpus of bad
-cache files (malicious pickles, edited rows, garbage, truncation, foreign schemas, unwritable and
-vanished files) each ends in the correct value and at most one warning line."""
+"""The cache can make a run slower, never wrong, never failed, never runs code and never touches a file
+that is not its own: a corpus of bad cache files (malicious pickles, edited and forged rows, garbage,
+truncation, foreign schemas, somebody else's files, unwritable and vanished files) each ends in the
+correct value and at most one warning line, and every file that is not a drivetrain cache is left byte
+for byte as it was."""
 from __future__ import annotations
 
 import pickle
@@ -40,7 +42,7 @@ def check(path, capsys, expect_warning: bool):
     err = capsys.readouterr().err
     assert "Traceback" not in err
     lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert all(ln.startswith("warning: cache ") for ln in lines), err
+    assert all(ln.startswith(("warning: cache ", "warning: key ")) for ln in lines), err
     if expect_warning:
         assert lines, "the problem must be reported"
     return calls, lines
@@ -57,8 +59,9 @@ class Evil:
 
 
 def test_old_pickle_cache_with_a_malicious_row_runs_nothing(tmp_path, capsys):
-    """A cache of the first schema (pickled values) whose row is a malicious pickle: opening and reading
-    it runs nothing (the marker file is never created); the table is discarded and the value computed."""
+    """A database with a table ``entries`` (drivetrain's first schema, pickled values, or another
+    program's table of that name) whose row is a malicious pickle: opening and reading it runs nothing
+    (the marker file is never created), the file is not touched, the cache is off and the value computed."""
     marker = tmp_path / "pwned"
     path = tmp_path / "c.sqlite"
     conn = sqlite3.connect(path)
@@ -66,14 +69,15 @@ def test_old_pickle_cache_with_a_malicious_row_runs_nothing(tmp_path, capsys):
     conn.execute("INSERT INTO entries VALUES (?, 'ns', ?, 0)", (cache.make_key("ns", {"x": 1}), pickle.dumps(Evil(marker))))
     conn.commit()
     conn.close()
+    before = path.read_bytes()
     calls, lines = check(path, capsys, expect_warning=True)
     assert not marker.exists()
-    assert len(calls) == 1                   # computed once, then served from the rebuilt cache
+    assert path.read_bytes() == before and len(calls) == 2 and "not a drivetrain cache" in lines[0]
 
 
 def test_pickle_in_a_new_row_with_a_valid_checksum_runs_nothing(tmp_path, capsys):
-    """Whoever writes the file can also forge the checksum: a pickle stored as the value still runs
-    nothing, because values are read as JSON only; the row is rejected and recomputed."""
+    """Even a row signed with the user's own key (so its MAC is right) cannot run code: a pickle stored
+    as the value runs nothing, because values are read as JSON only; the row is rejected and recomputed."""
     marker = tmp_path / "pwned"
     path = tmp_path / "c.sqlite"
     c = cache.Cache(path)
@@ -104,22 +108,93 @@ def test_edited_row_fails_its_checksum_and_is_recomputed(tmp_path, capsys):
     conn.commit()
     conn.close()
     calls, lines = check(path, capsys, expect_warning=True)
-    assert len(calls) == 1 and "checksum" in lines[0]
+    assert len(calls) == 1 and "signature" in lines[0]
+
+
+def test_row_forged_with_a_recomputed_hash_is_not_trusted(tmp_path, capsys):
+    """The attack that defeated an unkeyed checksum: a torque edited and the row's SHA-256 recomputed
+    (as anyone can) is rejected, because the row's tag is a MAC under the user's secret key."""
+    import hashlib
+
+    path = tmp_path / "c.sqlite"
+    c = cache.Cache(path)
+    key = cache.make_key("ns", {"x": 1})
+    c.put(key, value(), "ns")
+    c.close()
+    forged = cache.encode_value(dict(value(), torque=np.array([36.23, 0.0, 0.0])))
+    sha = hashlib.sha256(f"{key}\x00ns\x00{forged}".encode()).hexdigest()
+    conn = sqlite3.connect(path)
+    conn.execute("UPDATE rows SET value = ?, checksum = ?", (forged, sha))
+    conn.commit()
+    conn.close()
+    calls, lines = check(path, capsys, expect_warning=True)
+    assert len(calls) == 1 and "signature" in lines[0]
+
+
+def test_row_of_the_wrong_structure_is_recomputed(tmp_path, capsys):
+    """A valid row that lacks what its user reads (here 'sun', as a pmg position needs): recomputed
+    with one line, never a KeyError."""
+    path = tmp_path / "c.sqlite"
+    c = cache.Cache(path)
+    c.put(cache.make_key("ns", {"x": 1}), {"ring": 1.0}, "ns")
+    calls = []
+
+    def f():
+        calls.append(1)
+        return {"sun": 2.0, "ring": 1.0}
+
+    v = c.get_or_compute("ns", {"x": 1}, f, check=cache.has_numbers("sun", "ring"))
+    c.close()
+    assert v["sun"] == 2.0 and len(calls) == 1
+    assert "wrong structure" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("content", [b"meeting notes\n", b"", None])
+def test_somebody_elses_file_as_the_cache_is_left_alone(tmp_path, capsys, content):
+    """$DRIVETRAIN_CACHE pointing at a text file, an empty file, or another program's SQLite database
+    with a table 'entries': the file is never dropped, renamed or rewritten (no '.corrupt' copy
+    appears); the cache is off with one line."""
+    path = tmp_path / ("notes.txt" if content is not None else "other_app.db")
+    if content is None:
+        conn = sqlite3.connect(path)
+        conn.execute("CREATE TABLE entries (id INTEGER, what TEXT)")
+        conn.execute("INSERT INTO entries VALUES (1, 'precious')")
+        conn.commit()
+        conn.close()
+    else:
+        path.write_bytes(content)
+    before = path.read_bytes()
+    calls, lines = check(path, capsys, expect_warning=True)
+    assert path.read_bytes() == before and len(calls) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]
+
+
+def test_a_key_others_can_read_switches_the_cache_off(tmp_path, monkeypatch, capsys):
+    """A signing key readable by the group or others is not trusted: the cache is off (one line each)."""
+    from drivetrain import signing
+
+    key = tmp_path / "key"
+    key.write_bytes(b"k" * 32)
+    key.chmod(0o644)
+    monkeypatch.setenv("DRIVETRAIN_KEY", str(key))
+    monkeypatch.setattr(signing, "_KEY", {})
+    calls, lines = check(tmp_path / "c.sqlite", capsys, expect_warning=True)
+    assert len(calls) == 2 and lines[0].startswith("warning: key") and "mode 644" in lines[0]
+    assert not (tmp_path / "c.sqlite").exists()                  # nothing stored that could not be trusted
 
 
 @pytest.mark.parametrize("name", sorted(p.name for p in CORPUS.glob("*")) if CORPUS.is_dir() else [])
 def test_checked_in_corpus_of_bad_cache_files(tmp_path, capsys, name):
     """Each file of tests/data/cache_corpus (garbage, an empty file, a truncated database, a foreign
-    database, a future schema, an HTML page saved under the cache's name): the right value, reported."""
+    database, a future schema, an HTML page saved under the cache's name): the right value, reported,
+    and the file left as it was (whatever it is, drivetrain did not make it as it is now)."""
     path = tmp_path / "c.sqlite"
     shutil.copy(CORPUS / name, path)
-    expect = name not in ("empty.sqlite",)
     before = path.read_bytes()
-    calls, lines = check(path, capsys, expect_warning=expect)
-    if name.startswith("foreign"):
-        assert any("not a drivetrain cache" in ln for ln in lines)
-        assert path.read_bytes() == before          # somebody else's database is left alone
-        assert len(calls) == 2                      # bypassed: computed every time
+    calls, lines = check(path, capsys, expect_warning=True)
+    assert any("not a drivetrain cache" in ln or "cannot be used" in ln for ln in lines)
+    assert path.read_bytes() == before and len(calls) == 2       # bypassed: computed every time
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.sqlite"]
 
 
 def test_unwritable_location_is_bypassed(tmp_path, capsys):
@@ -127,6 +202,21 @@ def test_unwritable_location_is_bypassed(tmp_path, capsys):
     (tmp_path / "file").write_text("x")
     calls, lines = check(tmp_path / "file" / "c.sqlite", capsys, expect_warning=True)
     assert len(calls) == 2 and "caching is off" in lines[0]
+
+
+def test_old_drivetrain_schema_is_upgraded(tmp_path, capsys):
+    """A drivetrain cache of the unkeyed schema 2 is ours: emptied (its rows cannot be trusted) and
+    upgraded in place, then used."""
+    path = tmp_path / "c.sqlite"
+    conn = sqlite3.connect(path)
+    conn.execute("CREATE TABLE meta (name TEXT PRIMARY KEY, value TEXT)")
+    conn.execute("INSERT INTO meta VALUES ('schema', 'drivetrain-cache/2')")
+    conn.execute("CREATE TABLE rows (key TEXT PRIMARY KEY, namespace TEXT, value TEXT, checksum TEXT, created REAL)")
+    conn.execute("INSERT INTO rows VALUES ('k', 'ns', '1', 'x', 0)")
+    conn.commit()
+    conn.close()
+    calls, lines = check(path, capsys, expect_warning=True)
+    assert len(calls) == 1 and "schema" in lines[0]
 
 
 def test_vanished_cache_file(tmp_path, capsys):

@@ -5,12 +5,17 @@ in the payload are hashed by dtype, shape and bytes. Namespaces carry the finger
 files that compute the value (:func:`code_fingerprint`), so edited code never reuses old values.
 
 Values are stored as plain JSON (numbers, strings, lists, mappings; numeric NumPy arrays as dtype, shape
-and base64 bytes), never pickled: reading the cache cannot run code. Each row carries a SHA-256 checksum
-of its key, namespace and value; a row that fails it (edited, corrupt) is reported and recomputed. A
-file that is not a database, a foreign or older schema, a read-only or vanished file is reported in one
-line on stderr and then rebuilt (ours) or bypassed (somebody else's, or not writable): the cache can
-make a run slower, never wrong and never failed. WAL mode lets several worker processes read while
-one writes; writes retry while the database is busy.
+and base64 bytes), never pickled: reading the cache cannot run code. Each row carries a keyed MAC
+(HMAC-SHA256 with the per-user key of :mod:`drivetrain.signing`) of its key, namespace and value, so a
+row edited or forged by another tool, even with a recomputed hash, is reported and recomputed; a row of
+the wrong structure for its use (the caller's ``check``) is recomputed too.
+
+Only a drivetrain cache (the ``meta`` table with its schema marker) or a path that does not exist yet is
+opened. Anything else (another program's database, a text file, an empty file, a file that is not a
+database at all) is reported in one line on stderr and left byte for byte as it was: the cache is off
+for that run. An older drivetrain schema is emptied and upgraded; a read-only or vanished file is
+bypassed. The cache can make a run slower, never wrong and never failed. WAL mode lets several worker
+processes read while one writes; writes retry while the database is busy.
 """
 from __future__ import annotations
 
@@ -27,9 +32,10 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
+from . import __version__, signing
 
-SCHEMA = "drivetrain-cache/2"
+SCHEMA = "drivetrain-cache/3"          # 3: rows carry a keyed MAC (2: an unkeyed SHA-256)
+_OLDER = ("drivetrain-cache/2",)
 _TABLES = ("CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value TEXT)",
            "CREATE TABLE IF NOT EXISTS rows (key TEXT PRIMARY KEY, namespace TEXT, value TEXT, checksum TEXT, "
            "created REAL DEFAULT (julianday('now')))")
@@ -126,8 +132,9 @@ def decode_value(text: str) -> Any:
     return _dec(json.loads(text))
 
 
-def _checksum(key: str, namespace: str, text: str) -> str:
-    return hashlib.sha256(f"{key}\x00{namespace}\x00{text}".encode()).hexdigest()
+def _checksum(key: str, namespace: str, text: str) -> str | None:
+    """The keyed MAC of a row (None without a usable key)."""
+    return signing.mac(key, namespace, text)
 
 
 def _report(path: Path, kind: str, message: str) -> None:
@@ -153,20 +160,33 @@ class Cache:
 
     # -------------------------------------------------------------- opening
     def _open(self) -> sqlite3.Connection:
+        if signing.user_key() is None:
+            raise _NoKey()
+        fresh = not self.path.exists()
+        if not fresh and self.path.is_file() and self.path.stat().st_size == 0 \
+                and not Path(f"{self.path}-wal").exists():
+            raise _Foreign("an empty file that drivetrain did not make")
+        if not fresh and not self.path.is_file():
+            raise _Foreign("not a regular file")
         conn = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
         try:
-            # look before touching: somebody else's database must be left byte for byte as it was
-            tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+            # look before touching: somebody else's file must be left byte for byte as it was
+            try:
+                tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+            except sqlite3.DatabaseError as exc:
+                if "not a database" in str(exc) or "malformed" in str(exc) or "file is encrypted" in str(exc):
+                    raise _Foreign(f"not an SQLite database ({exc})") from None
+                raise
             if "meta" in tables:
                 row = conn.execute("SELECT value FROM meta WHERE name = 'schema'").fetchone()
-                if row is None or row[0] != SCHEMA:
+                if row is not None and row[0] in _OLDER:
+                    _report(self.path, "old", f"a drivetrain cache of schema {row[0]}; its rows are discarded")
+                    conn.execute("DELETE FROM rows")
+                    conn.execute("UPDATE meta SET value = ? WHERE name = 'schema'", (SCHEMA,))
+                elif row is None or row[0] != SCHEMA:
                     raise _Foreign(f"schema {row[0] if row else 'unknown'!r}, expected {SCHEMA!r}")
-            elif tables == {"entries"}:
-                # our first schema: pickled values, unsafe to read; dropped
-                _report(self.path, "old", "an old cache with pickled values; its rows are discarded")
-                conn.execute("DROP TABLE entries")
-            elif tables:
-                raise _Foreign(f"tables {', '.join(sorted(tables))[:80]}")
+            elif tables or not fresh:
+                raise _Foreign(f"tables {', '.join(sorted(tables))[:80]}" if tables else "a database without tables")
             conn.execute("PRAGMA journal_mode=WAL")
             conn.execute("PRAGMA synchronous=NORMAL")
             for sql in _TABLES:
@@ -185,26 +205,17 @@ class Cache:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._conn = self._open()
+        except _NoKey:
+            _report(self.path, "key", "caching is off for this run (no usable signing key, see the line above)")
+            self._off = True
         except _Foreign as exc:
-            _report(self.path, "foreign", f"not a drivetrain cache ({exc}); caching is off for this run")
+            _report(self.path, "foreign", f"not a drivetrain cache ({exc}); left as it is, caching is off for "
+                    "this run (point $DRIVETRAIN_CACHE at a new file)")
             self._off = True
         except sqlite3.DatabaseError as exc:
-            if "readonly" in str(exc) or "read-only" in str(exc) or "unable to open" in str(exc):
-                _report(self.path, "readonly", f"cannot be written ({exc}); caching is off for this run")
-                self._off = True
-                return None
-            # not a database (truncated, overwritten): moved aside, a new one started
-            aside = self.path.with_name(f"{self.path.name}.corrupt-{int(time.time())}")
-            try:
-                os.replace(self.path, aside)
-                for ext in ("-wal", "-shm"):
-                    Path(str(self.path) + ext).unlink(missing_ok=True)
-                self._conn = self._open()
-                _report(self.path, "corrupt", f"was not a valid database ({exc}); moved to {aside.name}, rebuilt")
-            except (OSError, sqlite3.DatabaseError, _Foreign) as exc2:
-                _report(self.path, "corrupt", f"is not a valid database and cannot be replaced ({exc2}); "
-                        "caching is off for this run")
-                self._off = True
+            kind = "readonly" if ("readonly" in str(exc) or "read-only" in str(exc) or "unable to open" in str(exc)) else "failed"
+            _report(self.path, kind, f"cannot be used ({exc}); left as it is, caching is off for this run")
+            self._off = True
         except OSError as exc:
             _report(self.path, "os", f"cannot be opened ({exc.strerror or exc}); caching is off for this run")
             self._off = True
@@ -239,9 +250,10 @@ class Cache:
 
     # -------------------------------------------------------------- rows
     def _decode_row(self, key: str, namespace: str, text: str, checksum: str) -> tuple[bool, Any]:
-        if _checksum(key, namespace, text) != checksum:
+        if not signing.verify(checksum, key, namespace, text):
             self.rejected += 1
-            _report(self.path, f"checksum-{key}", f"row {key[:12]} failed its checksum (edited or corrupt); recomputed")
+            _report(self.path, f"checksum-{key}", f"row {key[:12]} failed its signature (edited, forged or "
+                    "corrupt); recomputed")
             return False, None
         try:
             return True, decode_value(text)
@@ -273,14 +285,21 @@ class Cache:
     def put(self, key: str, value: Any, namespace: str = "") -> None:
         self.put_many([(key, value)], namespace)
 
-    def get_or_compute(self, namespace: str, payload: Any, fn: Callable[[], Any]) -> Any:
+    def get_or_compute(self, namespace: str, payload: Any, fn: Callable[[], Any],
+                       check: Callable[[Any], bool] | None = None) -> Any:
         """Return the cached value for (namespace, payload), computing and storing it on a miss."""
-        return self.get_or_compute_status(namespace, payload, fn)[0]
+        return self.get_or_compute_status(namespace, payload, fn, check)[0]
 
-    def get_or_compute_status(self, namespace: str, payload: Any, fn: Callable[[], Any]) -> tuple[Any, bool]:
-        """(value, came from the cache) for (namespace, payload)."""
+    def get_or_compute_status(self, namespace: str, payload: Any, fn: Callable[[], Any],
+                              check: Callable[[Any], bool] | None = None) -> tuple[Any, bool]:
+        """(value, came from the cache) for (namespace, payload). ``check(value)``: whether a cached
+        value has the structure its use needs; one that has not is reported and recomputed."""
         key = make_key(namespace, payload)
         found = self._fetch([key])
+        if key in found and check is not None and not _checked(check, found[key]):
+            self.rejected += 1
+            _report(self.path, f"structure-{key}", f"row {key[:12]} has the wrong structure; recomputed")
+            del found[key]
         if key in found:
             self.hits += 1
             return found[key], True
@@ -289,11 +308,19 @@ class Cache:
         self.put(key, value, namespace)
         return value, False
 
-    def get_many(self, namespace: str, payloads: list[Any]) -> tuple[list[str], list[Any | None]]:
-        """Keys of many payloads and their cached values (None on a miss), in one query per 500."""
+    def get_many(self, namespace: str, payloads: list[Any],
+                 check: Callable[[Any], bool] | None = None) -> tuple[list[str], list[Any | None]]:
+        """Keys of many payloads and their cached values (None on a miss or a value failing ``check``),
+        in one query per 500."""
         keys = [make_key(namespace, p) for p in payloads]
         found = self._fetch(keys)
         values = [found.get(k) for k in keys]
+        if check is not None:
+            bad = [i for i, v in enumerate(values) if v is not None and not _checked(check, v)]
+            for i in bad:
+                _report(self.path, f"structure-{keys[i]}", f"row {keys[i][:12]} has the wrong structure; recomputed")
+                values[i] = None
+            self.rejected += len(bad)
         self.hits += sum(v is not None for v in values)
         self.misses += sum(v is None for v in values)
         return keys, values
@@ -305,7 +332,10 @@ class Cache:
         rows = []
         for k, v in items:
             text = encode_value(v)
-            rows.append((k, namespace, text, _checksum(k, namespace, text)))
+            tag = _checksum(k, namespace, text)
+            if tag is None:            # no usable key: nothing is stored that could not be trusted later
+                return
+            rows.append((k, namespace, text, tag))
 
         def w(conn):
             conn.execute("BEGIN")
@@ -319,6 +349,25 @@ class Cache:
 
     def __len__(self) -> int:
         return self._run("read", lambda conn: conn.execute("SELECT COUNT(*) FROM rows").fetchone()[0], 0)
+
+
+def _checked(check: Callable[[Any], bool], value: Any) -> bool:
+    try:
+        return bool(check(value))
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError):
+        return False
+
+
+def has_numbers(*names: str) -> Callable[[Any], bool]:
+    """A ``check``: the value is a mapping with a finite number under each name."""
+    def check(v: Any) -> bool:
+        return isinstance(v, dict) and all(isinstance(v.get(n), (int, float)) and not isinstance(v.get(n), bool)
+                                           and np.isfinite(v[n]) for n in names)
+    return check
+
+
+class _NoKey(Exception):
+    """No usable signing key (:func:`drivetrain.signing.user_key` reported why)."""
 
 
 class _Foreign(Exception):

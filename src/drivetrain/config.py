@@ -189,6 +189,24 @@ InputPath = Annotated[str, AfterValidator(_resolve_path), AfterValidator(_existi
 """A file the run reads: as ConfigPath, and it must exist when the config is loaded."""
 
 
+def _output_name(value: str) -> str:
+    """A file a run writes: a relative path that stays inside the output folder (no absolute path, no
+    '..', no drive, no home, no empty part), kept as given (the run joins it to its output folder)."""
+    from pathlib import PurePosixPath, PureWindowsPath
+
+    v = value.replace("\\", "/")
+    p = PurePosixPath(v)
+    if (not v.strip() or p.is_absolute() or PureWindowsPath(value).drive or v.startswith("~")
+            or any(part in ("..", "") for part in v.split("/")) or "\x00" in v):
+        raise InputError("file", f"must be a file name or a relative path inside the output folder (--out), "
+                         f"got {value[-120:]!r}")
+    return str(p)
+
+
+OutputName = Annotated[str, AfterValidator(_output_name)]
+"""A file the run writes: a name or relative path inside --out (nothing is ever written outside it)."""
+
+
 def validate(model: type[M], data: dict[str, Any], base_dir: str | Path | None = None) -> M:
     """Validate a mapping against a model; raise InputError with the dotted field path on failure.
     ``base_dir``: the folder relative paths in the config are read from (the config file's)."""

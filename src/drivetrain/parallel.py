@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
+import time
 import warnings
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import CancelledError, ProcessPoolExecutor, as_completed
@@ -54,14 +56,41 @@ def _check_scheduler(address: str) -> None:
 _LIMITS: list = []
 
 
-def _one_blas_thread() -> None:
-    """Pool initializer: one BLAS thread per worker process. The pool already has a process per
-    core, and OpenBLAS thread pools inherited through fork oversubscribe the cores (measured: the
-    2-worker pmg torque map took 54 s with inherited BLAS threads, 26 s with one per worker)."""
-    import signal
+def die_with_parent() -> None:
+    """Make this (worker) process end when the process that started it dies, however it dies (a SIGKILL
+    leaves no chance to stop a pool): Linux's PR_SET_PDEATHSIG, and a watchdog thread on the parent's
+    pid for systems without it. No worker of a killed run stays behind."""
+    import threading
 
+    parent = os.getppid()
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent:          # the parent died before the call took effect
+        os._exit(1)
+
+    def watch():
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="drivetrain-parent-watchdog").start()
+
+
+def _one_blas_thread() -> None:
+    """Pool initializer: the worker ends with its parent (:func:`die_with_parent`), one BLAS thread per
+    worker process. The pool already has a process per core, and OpenBLAS thread pools inherited
+    through fork oversubscribe the cores (measured: the 2-worker pmg torque map took 54 s with
+    inherited BLAS threads, 26 s with one per worker)."""
     from threadpoolctl import threadpool_limits
 
+    die_with_parent()
     _LIMITS.append(threadpool_limits(limits=1, user_api="blas"))
     # Ctrl-C is the main process's to handle (it stops the pool): workers must not print tracebacks
     signal.signal(signal.SIGINT, signal.SIG_IGN)

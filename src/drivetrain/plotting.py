@@ -46,6 +46,23 @@ def figure(nrows: int = 1, ncols: int = 1, **kw):
     return fig, axes
 
 
+def file_stems(names) -> dict[str, str]:
+    """A safe, distinct file-name part for each name taken from a config (a key of a table): letters,
+    digits, '-' and '_' kept, everything else (path separators, dots, spaces) turned into '_', cut to 40
+    characters; a clash gets a number. A figure named after a config key never leaves its folder."""
+    import re
+
+    out, used = {}, set()
+    for n in names:
+        stem = re.sub(r"[^A-Za-z0-9_-]", "_", str(n))[:40] or "unnamed"
+        base, k = stem, 2
+        while stem in used:
+            stem, k = f"{base}_{k}", k + 1
+        used.add(stem)
+        out[n] = stem
+    return out
+
+
 def save(fig, path: str | Path) -> Path:
     """Save a figure (format from the suffix) atomically and close it."""
     path = Path(path)

@@ -106,28 +106,50 @@ def write_summary(summary: dict[str, Any], path: str | Path) -> Path:
 # ------------------------------------------------------------------ whole output folders, atomically
 _STAGE = ".{name}.staging-{pid}"
 _OLD = ".{name}.previous-{pid}"
+MARKER = ".drivetrain-run"     # inside every folder a run makes beside --out: who made it, for what
+
+
+def out_path(out: str | Path) -> Path:
+    """``--out`` as the literal, absolute path it names (``..`` folded; nothing expanded, no glob)."""
+    return Path(os.path.abspath(os.fsdecode(out)))
 
 
 def check_out_dir(out: str | Path) -> Path:
-    """Refuse an output folder that cannot work before any computation: an existing file, or a place
+    """Refuse an output folder that cannot work before any computation, and return the folder the run
+    publishes into: ``out`` itself, or for a symbolic link the folder it points to (the link is kept).
+    Refused: an existing file, a dangling link, the current folder or one of its ancestors, the home
+    folder, a mount point (none of them can be exchanged for a new folder in one step), and a place
     where nothing can be created (probed with a temporary folder in its nearest existing ancestor)."""
     from .errors import InputError
 
-    out = Path(out)
+    given = out
+    out = out_path(out)
+    if out.is_symlink():
+        target = Path(os.path.realpath(out))
+        if not target.is_dir():
+            raise InputError("out", f"'{given}' is a link to '{target}', which is not a folder")
+        out = target
     if out.exists() and not out.is_dir():
-        raise InputError("out", f"'{out}' is a file, not a folder")
+        raise InputError("out", f"'{given}' is a file, not a folder")
+    cwd = Path(os.path.realpath(os.getcwd()))
+    real = Path(os.path.realpath(out))
+    if real == cwd or real in cwd.parents:
+        raise InputError("out", f"'{given}' is the current folder or contains it; give a folder for the results "
+                         "inside it (e.g. --out ./results)")
+    if real == Path(os.path.realpath(Path.home())) or (out.exists() and os.path.ismount(out)):
+        raise InputError("out", f"'{given}' is the home folder or a mount point; give a folder inside it")
     anc = out.parent
     while not anc.exists() and anc != anc.parent:
         anc = anc.parent
     if anc.exists() and not anc.is_dir():
-        raise InputError("out", f"'{anc}' is a file, so '{out}' cannot be created")
+        raise InputError("out", f"'{anc}' is a file, so '{given}' cannot be created")
     try:
         probe = tempfile.mkdtemp(prefix=".drivetrain-probe-", dir=anc)
         os.rmdir(probe)
     except OSError as exc:
-        raise InputError("out", f"cannot create '{out}': {exc.strerror or exc} in '{anc}'") from None
+        raise InputError("out", f"cannot create '{given}': {exc.strerror or exc} in '{anc}'") from None
     if out.is_dir() and not os.access(out, os.W_OK | os.X_OK):
-        raise InputError("out", f"'{out}' is not writable")
+        raise InputError("out", f"'{given}' is not writable")
     return out
 
 
@@ -145,22 +167,60 @@ def _exchange(a: Path, b: Path) -> bool:
     return fn(AT_FDCWD, os.fsencode(a), AT_FDCWD, os.fsencode(b), RENAME_EXCHANGE) == 0
 
 
+def _start_time(pid: int) -> str | None:
+    """When process ``pid`` started (clock ticks since boot, /proc), None if there is no such process:
+    a pid alone can be reused by another process after the run died."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return None if not _alive(pid) else "?"
+
+
+def _mark(folder: Path, out: Path, kind: str) -> None:
+    pid = os.getpid()
+    (folder / MARKER).write_text(json.dumps(dict(pid=pid, start=_start_time(pid), out=str(out), kind=kind)))
+
+
+def _marked(folder: Path, out: Path) -> dict | None:
+    """The marker of a folder a drivetrain run made beside ``out`` (None: not one of ours for ``out``)."""
+    try:
+        m = json.loads((folder / MARKER).read_text())
+    except (OSError, ValueError, UnicodeDecodeError):
+        return None
+    if not isinstance(m, dict) or m.get("out") != str(out) or m.get("kind") not in ("staging", "previous"):
+        return None
+    return m
+
+
 def recover_out_dir(out: str | Path) -> None:
-    """Undo what a run killed while publishing may have left (without the atomic swap): the previous
-    results moved aside and the new ones not yet in place -> the previous ones go back; stale staging
-    folders of dead runs are removed."""
+    """Undo what a run killed while publishing may have left beside ``out`` (a folder resolved by
+    :func:`check_out_dir`): previous results moved aside with the new ones not yet in place go back;
+    staging folders of dead runs are removed. Only folders carrying a marker written by drivetrain for
+    this very ``out``, by a process that no longer runs (pid and start time), are touched; the
+    candidates are found by exact name, never by a pattern."""
     import shutil
 
-    out = Path(out)
+    out = out_path(out)
     parent = out.parent
     if not parent.is_dir():
         return
-    for p in parent.glob(f".{out.name}.*-*"):
-        kind, _, pid = p.name.rpartition("-")
-        if not pid.isdigit() or _alive(int(pid)):
+    prefix = f".{out.name}."
+    for p in parent.iterdir():
+        name = p.name
+        if not name.startswith(prefix) or p.is_symlink() or not p.is_dir():
             continue
-        if kind.endswith(".previous") and not out.exists():
-            os.replace(p, out)
+        kind, _, pid = name[len(prefix):].rpartition("-")
+        if kind not in ("staging", "previous") or not pid.isdigit():
+            continue
+        m = _marked(p, out)
+        if m is None or m.get("kind") != kind or m.get("pid") != int(pid):
+            continue
+        if _alive(int(pid)) and _start_time(int(pid)) == m.get("start"):
+            continue
+        if kind == "previous":
+            if not out.exists():
+                os.replace(p, out)
+                (out / MARKER).unlink(missing_ok=True)
         else:
             shutil.rmtree(p, ignore_errors=True)
 
@@ -178,14 +238,17 @@ def _alive(pid: int) -> bool:
 
 
 def staging_dir(out: str | Path) -> Path:
-    """A fresh folder beside ``out`` to write a run's outputs into before :func:`publish`."""
+    """A fresh folder beside ``out`` to write a run's outputs into before :func:`publish`, marked as
+    this run's."""
     import shutil
 
-    out = Path(out)
+    out = out_path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     stage = out.parent / _STAGE.format(name=out.name, pid=os.getpid())
-    shutil.rmtree(stage, ignore_errors=True)
+    if stage.exists() and _marked(stage, out) is not None:
+        shutil.rmtree(stage, ignore_errors=True)
     stage.mkdir()
+    _mark(stage, out, "staging")
     return stage
 
 
@@ -193,14 +256,15 @@ def publish(stage: Path, out: str | Path) -> Path:
     """Put a complete staging folder in the place of ``out`` in one atomic step: everything in ``out``
     the run did not write (other files, folders) is carried over by hard links first, then the two
     folders are exchanged (renameat2) and the old one removed. Without an atomic exchange the old folder
-    is moved aside first and :func:`recover_out_dir` puts it back if the process dies in between."""
+    is moved aside first (marked) and :func:`recover_out_dir` puts it back if the process dies in between.
+    The staging folder keeps its marker until it is in place (a stage left by a death is recognised)."""
     import shutil
 
-    out = Path(out)
+    out = out_path(out)
     if out.is_dir():
         for item in out.iterdir():
             target = stage / item.name
-            if target.exists() or target.is_symlink() or item.name.endswith(".part"):
+            if target.exists() or target.is_symlink() or item.name.endswith(".part") or item.name == MARKER:
                 continue
             try:
                 if item.is_dir() and not item.is_symlink():
@@ -213,12 +277,16 @@ def publish(stage: Path, out: str | Path) -> Path:
                 else:
                     shutil.copy2(item, target, follow_symlinks=False)
         if _exchange(stage, out):
+            (out / MARKER).unlink(missing_ok=True)
             shutil.rmtree(stage, ignore_errors=True)
             return out
         old = out.parent / _OLD.format(name=out.name, pid=os.getpid())
+        _mark(out, out, "previous")
         os.replace(out, old)
         os.replace(stage, out)
+        (out / MARKER).unlink(missing_ok=True)
         shutil.rmtree(old, ignore_errors=True)
         return out
     os.replace(stage, out)
+    (out / MARKER).unlink(missing_ok=True)
     return out

@@ -24,6 +24,7 @@ class Runner:
     cache_path: str | None = "default"  # SQLite cache file; "default": drivetrain.cache.default_path(); None: off
     progress: bool = True
     state_dir: str | None = None        # where long studies keep checkpoints to resume from (None: none)
+    out_dir: str | None = None          # where a study may write files of its own (the staging folder of --out)
 
     def map(self, fn: Callable[[Any], Any], tasks: Iterable[Any], description: str = "tasks",
             on_result: Callable[[int, Any], None] | None = None) -> list[Any]:

@@ -80,16 +80,27 @@ def run_to_files(config_path: str | Path, out: str | Path, *, expect: str | None
     runner = default_runner(runner)
     if runner.state_dir is None:      # checkpoints of long studies live beside their results
         runner = replace(runner, state_dir=str(out / "checkpoints"))
-    ds = run(cfg, runner)
     # every output is written into a staging folder beside out, which replaces out in one step only
-    # when all is written: a failed, interrupted or killed run leaves the previous results whole
+    # when all is written: a failed, interrupted or killed run leaves the previous results whole; files
+    # a study writes itself (runner.out_dir) go there too, so nothing lands outside --out
     stage = results.staging_dir(out)
     try:
+        try:
+            ds = run(cfg, replace(runner, out_dir=str(stage)))
+        except OSError as exc:       # a file the study reads or writes failed: one line
+            where = f" ({exc.filename})" if exc.filename else ""
+            raise InputError("run", f"{exc.strerror or exc}{where}; the previous results are intact") from None
         results.save(ds, stage / f"{study.name}.nc")
         figures = plot(ds, stage)
         summary = summarise(ds)
         results.write_summary(summary, stage / "summary.json")
         results.publish(stage, out)
+    except OSError as exc:           # disk full, read-only, busy: one line, the previous results intact
+        import shutil
+
+        shutil.rmtree(stage, ignore_errors=True)
+        raise InputError("out", f"cannot write the results into '{out}': {exc.strerror or exc}; the previous "
+                         "results are intact") from None
     except BaseException:
         import shutil
 

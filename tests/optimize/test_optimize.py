@@ -171,7 +171,7 @@ def test_killed_and_restarted_equals_uninterrupted(tmp_path):
     _kill_when(p, lambda: len(ws_files()) >= 3)
     n_ws = len(ws_files())
     p = _launch(cfg, out, cache)
-    _kill_when(p, lambda: any((d / "nsga2.dill").exists() for d in state()) and _rows(cache) > _rows(ref_cache) // 2)
+    _kill_when(p, lambda: any((d / "nsga2.json").exists() for d in state()) and _rows(cache) > _rows(ref_cache) // 2)
     cached_before = _rows(cache)
     p = _launch(cfg, out, cache)
     assert p.wait(timeout=300) == 0
@@ -261,3 +261,65 @@ def test_fem_study_compares_with_the_analytical_optima(tmp_path):
     assert abs(float(ds.cmp_T_sun_model.isel(algorithm=0, alpha=0))) > abs(float(ds.cmp_T_sun_fem.isel(algorithm=0, alpha=0)))
     assert s["fem_evals_per_s"] > 0 and ds.attrs["verify_element_order"] == 2
     assert s["comparison"]["analytic"]["0.9"]["pattern"]["distance_to_fem_optimum_mm"] >= 0
+
+
+PLANT_TOML = """
+study = "optimize"
+[scans]
+points = 0
+[weighted_sum]
+alphas = [0.5]
+starts = 1
+max_evals = 40
+[[weighted_sum.runs]]
+name = "first"
+[nsga2]
+population = 8
+generations = 2
+[verify]
+alphas = []
+front_points = 0
+"""
+
+
+def test_planted_and_forged_checkpoints_are_not_trusted(tmp_path):
+    """A run's checkpoint folder with a planted pickle (whose unpickling would create a marker file),
+    a forged NSGA-II state and a forged weighted-sum result (T_rho 999999, mass 0.001 kg): the payload
+    never runs, the forgeries are ignored with one warning line each and the results equal a clean
+    run's (the summary's optimum is the real one)."""
+    import pickle
+
+    cfg = tmp_path / "opt.toml"
+    cfg.write_text(PLANT_TOML)
+    env = dict(os.environ, DRIVETRAIN_CACHE=str(tmp_path / "c.sqlite"), DRIVETRAIN_WORKERS="1")
+    clean = subprocess.run([sys.executable, "-m", "drivetrain", "optimize", str(cfg), "--out", str(tmp_path / "clean")],
+                           env=env, capture_output=True, text=True, timeout=300)
+    assert clean.returncode == 0, clean.stderr
+    ref = json.loads((tmp_path / "clean" / "summary.json").read_text())
+    # the checkpoint folder the next run will use: same config, same code
+    from drivetrain.config import read_toml
+    from drivetrain.optimize.study import _checkpoints
+    out = tmp_path / "out"
+    folder = _checkpoints(Runner(state_dir=str(out / "checkpoints")), validate(OptimizeStudy, read_toml(cfg))).folder
+    marker = tmp_path / "pwned"
+
+    class Evil:
+        def __reduce__(self):
+            return (Path.touch, (marker,))
+
+    (folder / "nsga2.dill").write_bytes(pickle.dumps(Evil()))
+    (folder / "nsga2.json").write_text(json.dumps({"run": "x", "name": "nsga2.json", "mac": "0" * 64, "data": "{}"}))
+    sig = folder.name
+    forged = {"x": [6.0, 6.0, 4.0, 2.0, 2.0], "objective": 99.0, "history": [[6.0] * 5], "iterations": 1, "n_evals": 1,
+              "n_computed": 0, "message": "", "quantities": {"T_rho": 999999.0, "mass": 0.001}}
+    (folder / "ws-first-slsqp-0-0.json").write_text(json.dumps(
+        {"run": sig, "name": "ws-first-slsqp-0-0.json", "mac": "f" * 64, "data": json.dumps(forged)}))
+    p = subprocess.run([sys.executable, "-m", "drivetrain", "optimize", str(cfg), "--out", str(out)],
+                       env=env, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert not marker.exists()
+    warnings = [ln for ln in p.stderr.splitlines() if ln.startswith("warning: checkpoint")]
+    assert len(warnings) == 2 and all("ignored" in w for w in warnings), p.stderr
+    got = json.loads((out / "summary.json").read_text())
+    assert got["optima"] == ref["optima"] and got["nsga2_front"] == ref["nsga2_front"]
+    assert max(v["T_rho"] for per in got["optima"].values() for v in per.values()) < 1000

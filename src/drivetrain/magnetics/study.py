@@ -110,6 +110,7 @@ def _solve_task(task: dict) -> list[dict]:
     # a fresh sweep per chunk: a position's result depends only on its chunk, never on which worker
     # ran what before (the local pool and Dask give identical numbers)
     sweep = Sweep(system_for(task["design"], task["level"], order=task["order"]), task["steel"])
+    probe_names = [f"flux_{c}" for c in ("radial", "tangential")] if probes else []
     out = []
     with threadpool_limits(limits=1, user_api="blas"):   # sparse Cholesky: one BLAS thread is faster here
         for angles in task["angles"]:
@@ -129,7 +130,8 @@ def _solve_task(task: dict) -> list[dict]:
 
             t0 = time.perf_counter()       # timings are measured, never cached
             res, cached = (compute(), False) if store is None else \
-                store.get_or_compute_status(f"pmg.position.{_CODE}", key_payload, compute)
+                store.get_or_compute_status(f"pmg.position.{_CODE}", key_payload, compute,
+                                            check=cache_mod.has_numbers("sun", "carrier", "ring", *probe_names))
             out.append(dict(res, seconds=time.perf_counter() - t0, cached=cached, cold=cold and not cached))
     if store is not None:
         store.close()

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..plotting import figure, save
+from ..plotting import figure, file_stems, save
 from .events import LABELS
 from .study import nominal, sensitivity
 
@@ -41,16 +41,17 @@ def plot_nvh(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
     v = nominal(ds)
     d = ds.sel(variant=v)
     phases = _phases(ds)
+    stem = file_stems(phases)          # phase names come from the config: safe file names
     for name, (t0, t1) in phases.items():
-        paths.append(_acceleration(ds, d, name, t0, t1, out / f"acceleration_{name}.png", v))
+        paths.append(_acceleration(ds, d, name, t0, t1, out / f"acceleration_{stem[name]}.png", v))
         for j, other in enumerate(str(x) for x in ds.variant.values):     # Fig. 3.20: the design changes
             if other != v:
                 paths.append(_acceleration(ds, ds.sel(variant=other), name, t0, t1,
-                                           out / f"acceleration_{name}_variant{j}.png", other))
+                                           out / f"acceleration_{stem[name]}_variant{j}.png", other))
     sens = sensitivity(ds) if ds.sizes["variant"] > 1 else {}
     if sens:
         for name, (t0, t1) in phases.items():
-            p = _sensitivity(ds, sens, v, name, t0, t1, out / f"sensitivity_{name}.png")
+            p = _sensitivity(ds, sens, v, name, t0, t1, out / f"sensitivity_{stem[name]}.png")
             if p is not None:
                 paths.append(p)
     if "measured_peak_to_peak" in ds:

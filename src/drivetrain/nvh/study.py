@@ -26,7 +26,7 @@ import xarray as xr
 from pydantic import Field, model_validator
 
 from .. import results
-from ..config import ConfigPath, InputPath, StrictModel, read_toml, validate
+from ..config import InputPath, OutputName, StrictModel, read_toml, validate
 from ..errors import InputError
 from ..io.frf import BEARINGS, DIRS, FRFSet, read_frf, write_uff
 from ..io.tables import read_time_table
@@ -91,7 +91,7 @@ class FRFConfig(StrictModel):
     housing: HousingConfig = HousingConfig()
     f_max_Hz: float = Field(12800.0, gt=100, le=1e5, description="band of the synthetic set")
     df_Hz: float = Field(0.5, gt=0, le=50, description="line spacing of the synthetic set")
-    write_uff: ConfigPath | None = Field(None, description="write the synthetic set here (UFF58)")
+    write_uff: OutputName | None = Field(None, description="write the synthetic set as this file inside --out (UFF58)")
     binary: bool = True
 
     @model_validator(mode="after")
@@ -212,7 +212,9 @@ def _x_end(ds) -> float:
     return validate(SynchroniserConfig, sync).build().x_end
 
 
-def build_frf(cfg: NVHStudy, ds) -> FRFSet:
+def build_frf(cfg: NVHStudy, ds, out_dir: str | None = None) -> FRFSet:
+    """The FRF set: read from ``frf.file``, or the synthetic housing's (written as ``frf.write_uff``
+    inside ``out_dir``, the run's output folder, when asked)."""
     F = cfg.frf
     if F.file:
         return read_frf(F.file, dict(F.nodes), F.response_node)
@@ -228,14 +230,19 @@ def build_frf(cfg: NVHStudy, ds) -> FRFSet:
     frf.nodes = dict(F.nodes)
     frf.response_node = F.response_node
     if F.write_uff:
-        write_uff(F.write_uff, frf, binary=F.binary)
+        if out_dir is None:
+            raise InputError("frf.write_uff", "needs an output folder: run `drivetrain nvh CONFIG --out DIR`, or pass "
+                             "Runner(out_dir=...)")
+        target = Path(out_dir) / F.write_uff
+        target.parent.mkdir(parents=True, exist_ok=True)
+        write_uff(target, frf, binary=F.binary)
     return frf
 
 
 def run_nvh(cfg: NVHStudy, runner: Runner | None = None) -> xr.Dataset:
     runner = default_runner(runner)
     names, t, win, F, evs, ds = load_forces(cfg, runner)
-    frf = build_frf(cfg, ds)
+    frf = build_frf(cfg, ds, runner.out_dir)
     keep = win >= 0
     t, win, F = t[keep], win[keep], F[..., keep]
     steps = []

@@ -105,7 +105,7 @@ class Evaluator:
         payloads = [self._payload(x) for x in X]
         store = cache_mod.Cache(self.cache_path) if self.cache_path else None
         if store is not None:
-            keys, values = store.get_many(ns, payloads)
+            keys, values = store.get_many(ns, payloads, check=cache_mod.has_numbers("sun", "carrier", "ring", "theta_r_peak"))
         else:
             keys, values = [None] * len(X), [None] * len(X)
         miss = [i for i, v in enumerate(values) if v is None]

@@ -5,13 +5,13 @@
   gradients evaluated as one batch) and ``pattern`` (pymoo's Hooke-Jeeves pattern search, no
   gradients: the analogue of MATLAB's Pattern Search). Both work in the unit cube of the bounds,
   with the bore constraint (linear in x) as an inequality.
-- The two-objective front (max T_rho, min J_eq) by NSGA-II (pymoo), checkpointed with dill after
-  every generation (pymoo's documented way to save an algorithm) so an interrupted search resumes
-  where it stopped, with the same random stream.
+- The two-objective front (max T_rho, min J_eq) by NSGA-II (pymoo), checkpointed as signed JSON after
+  every generation (population, generation, random-generator state: optimize/checkpoints.py) so an
+  interrupted search resumes where it stopped, with the same random stream.
 """
 from __future__ import annotations
 
-import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -195,52 +195,77 @@ def weighted_run(task: dict) -> dict:
                 iterations=iterations, n_evals=counted.n_evals, n_computed=counted.n_computed, message=message)
 
 
-def _atomic_dump(obj, path: Path) -> None:
-    import dill
+_POP_KEYS = ("X", "F", "G", "rank", "crowding")        # CV and feas follow from G
 
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        dill.dump(obj, fh)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+
+def _nsga2_state(algo, counted: "_Counted") -> dict:
+    """What resuming NSGA-II needs, as plain data: the population in its order with the attributes the
+    survival set (the tournament reads them), the generation, the evaluation counts and the state of
+    pymoo's seeded random generator."""
+    pop = algo.pop
+    return dict(n_iter=int(algo.n_iter), n_eval=int(algo.evaluator.n_eval),
+                n_evals=counted.n_evals, n_computed=counted.n_computed,
+                rng=algo.random_state.bit_generator.state,
+                pop={k: np.asarray(pop.get(k), float).tolist() for k in _POP_KEYS})
+
+
+def _restore_nsga2(algo, state: dict, counted: "_Counted") -> bool:
+    """Put a saved state into a freshly set-up NSGA-II (same problem, size and seed); False when it does
+    not fit (another population size or variable count)."""
+    from pymoo.core.population import Population
+
+    try:
+        cols = {k: np.asarray(state["pop"][k], float) for k in _POP_KEYS}
+        n = len(cols["X"])
+        if n != algo.pop_size or cols["X"].shape[1] != algo.problem.n_var or any(len(v) != n for v in cols.values()):
+            return False
+        pop = Population.new("X", cols["X"])
+        for k in _POP_KEYS[1:]:
+            v = cols[k]
+            pop.set(k, v.astype(int) if k == "rank" else v)
+        algo.random_state.bit_generator.state = state["rng"]
+        algo.pop, algo.off = pop, None
+        algo.is_initialized = True
+        algo.start_time = time.time()                 # pymoo's result() reads it
+        algo.evaluator.n_eval = int(state["n_eval"])
+        counted.n_evals, counted.n_computed = int(state["n_evals"]), int(state["n_computed"])
+        algo._set_optimum()
+        algo.n_iter = int(state["n_iter"]) - 1         # the termination saw the generation just done
+        algo.termination.update(algo)
+        algo.n_iter = int(state["n_iter"])
+    except (KeyError, TypeError, ValueError, AttributeError):
+        return False
+    return True
 
 
 def nsga2(ev: Evaluator, space: Space, population: int, generations: int, seed: int,
-          checkpoint: Path | None = None, progress: bool = True) -> dict:
-    """The (T_rho, J_eq) front by NSGA-II. With ``checkpoint`` the algorithm is saved after every
-    generation and a saved state is resumed (it carries pymoo's random generator, so the resumed
-    search is the uninterrupted one). Returns the feasible non-dominated designs (x mm and their
-    quantities), the evaluations requested in all (resumed runs included) and solved in this call."""
-    import dill
+          checkpoint=None, progress: bool = True) -> dict:
+    """The (T_rho, J_eq) front by NSGA-II. With ``checkpoint`` (the run's signed checkpoints) the
+    state is saved after every generation as plain data and a saved state resumed: it carries pymoo's
+    random generator, so the resumed search is the uninterrupted one. Returns the feasible
+    non-dominated designs (x mm and their quantities), the evaluations requested in all (resumed runs
+    included) and solved in this call."""
     from pymoo.algorithms.moo.nsga2 import NSGA2
 
     from ..parallel import progress_bar
 
     new_chain()
-
-    algo = None
-    if checkpoint is not None and checkpoint.exists():
-        try:
-            with open(checkpoint, "rb") as fh:
-                algo = dill.load(fh)
-        except Exception:                 # unreadable state: start again (evaluations are cached)
-            algo = None
-    if algo is None:
-        counted = _Counted(ev, space)
-        problem = _pymoo_problem(2, _FrontFn(counted))
-        algo = NSGA2(pop_size=population)
-        algo.setup(problem, termination=("n_gen", generations), seed=seed)
-    counted = algo.problem.fn.counted
-    start_gen = int(algo.n_gen or 0)
+    counted = _Counted(ev, space)
+    problem = _pymoo_problem(2, _FrontFn(counted))
+    algo = NSGA2(pop_size=population)
+    algo.setup(problem, termination=("n_gen", generations), seed=seed)
+    saved = checkpoint.load("nsga2.json") if checkpoint is not None else None
+    if saved is not None and not _restore_nsga2(algo, saved, counted):
+        saved = None
+    start_gen = int(algo.n_iter) - 1 if saved is not None else 0
     computed_before = counted.n_computed
     with progress_bar(disable=not progress) as bar:
         tid = bar.add_task("NSGA-II generations", total=generations, completed=min(start_gen, generations))
         while algo.has_next():
             algo.next()
             if checkpoint is not None:
-                _atomic_dump(algo, checkpoint)
-            bar.update(tid, completed=int(algo.n_gen))
+                checkpoint.save("nsga2.json", _nsga2_state(algo, counted))
+            bar.update(tid, completed=int(algo.n_iter) - 1)
     opt = algo.opt
     feas = np.asarray(opt.get("feas")).ravel().astype(bool)
     U = np.asarray(opt.get("X"))[feas]
@@ -248,7 +273,7 @@ def nsga2(ev: Evaluator, space: Space, population: int, generations: int, seed: 
     order = np.argsort(q["J_eq"]) if len(U) else []
     return dict(x=space.to_x(U)[order], quantities={k: v[order] for k, v in q.items()},
                 n_evals=counted.n_evals, n_computed=counted.n_computed - computed_before,
-                generations=int(algo.n_gen), resumed_from=start_gen)
+                generations=int(algo.n_iter) - 1, resumed_from=start_gen)
 
 
 def dominated_by(points: np.ndarray, front: np.ndarray, rel_tol: float = 2e-3) -> np.ndarray:

@@ -32,7 +32,8 @@ from .. import results
 from ..config import StrictModel
 from ..errors import InputError
 from ..runner import Runner, default_runner
-from .objectives import QUANTITIES, VARIABLES, Evaluator, fem_torques
+from .objectives import QUANTITIES, VARIABLES, Evaluator, fem_torques, weighted_objective
+from .checkpoints import Checkpoints
 from .search import Space, dominated_by, nsga2, weighted_run
 
 ALGORITHMS = ("slsqp", "pattern")
@@ -229,19 +230,18 @@ def _starts(space: Space, ev: Evaluator, x_ref: np.ndarray, n: int, seed: int) -
     return np.array(pts)
 
 
-def _state_dir(runner: Runner, cfg: OptimizeStudy) -> Path | None:
+def _checkpoints(runner: Runner, cfg: OptimizeStudy) -> Checkpoints | None:
+    """The run's signed checkpoints (optimize/checkpoints.py) in a folder named by its signature: a
+    digest of the config and of the code that evaluates it."""
     if runner.state_dir is None:
         return None
     h = hashlib.sha256(json.dumps(cfg.model_dump(mode="json", exclude={"title"}), sort_keys=True).encode())
     from .objectives import _CODE
     h.update(_CODE[cfg.evaluator.kind].encode())
+    h.update(cache_mod.code_fingerprint("optimize/study.py", "optimize/search.py").encode())
     d = Path(runner.state_dir) / f"optimize-{h.hexdigest()[:16]}"
     d.mkdir(parents=True, exist_ok=True)
-    return d
-
-
-def _save_json(path: Path, obj) -> None:
-    results.atomic_write(path, lambda p: p.write_text(json.dumps(obj)))
+    return Checkpoints(d, h.hexdigest())
 
 
 def _jsonable(r: dict) -> dict:
@@ -272,7 +272,10 @@ def _verify_task(t: dict) -> dict:
                     fem_nonlinear=fn["sun"], fem_nonlinear_ring=fn["ring"], fem_nonlinear_carrier=fn["carrier"])
 
     from .objectives import _CODE
-    out = compute() if store is None else store.get_or_compute(f"optimize.verify.{_CODE['fem']}", payload, compute)
+    out = compute() if store is None else store.get_or_compute(
+        f"optimize.verify.{_CODE['fem']}", payload, compute,
+        check=cache_mod.has_numbers("analytic_linear", "analytic_saturated", "fem_linear", "fem_nonlinear",
+                                    "fem_nonlinear_ring", "fem_nonlinear_carrier"))
     if store is not None:
         store.close()
     return out
@@ -283,7 +286,7 @@ def run_optimize(cfg: OptimizeStudy, runner: Runner | None = None) -> xr.Dataset
     runner = default_runner(runner)
     ev = _evaluator(cfg, runner)
     space = cfg.bounds.space()
-    state = _state_dir(runner, cfg)
+    state = _checkpoints(runner, cfg)
     ds = xr.Dataset(coords={"variable": ("variable", list(VARIABLES), {"units": "1"})})
     counts = dict(requested=0, solved=0)
     search_solved = dict(weighted_sum=0, nsga2=0)       # designs solved by the searches (FEM speed)
@@ -354,12 +357,16 @@ def run_optimize(cfg: OptimizeStudy, runner: Runner | None = None) -> xr.Dataset
         done: dict = {}
         if state is not None:
             for i, k in enumerate(keys):
-                f = state / f"ws-{k[0]}-{k[1]}-{k[2]}-{k[3]}.json"
-                if f.exists():
-                    try:
-                        done[i] = json.loads(f.read_text())
-                    except (OSError, ValueError):
-                        pass
+                r = state.load(f"ws-{k[0]}-{k[1]}-{k[2]}-{k[3]}.json")
+                if r is not None:
+                    done[i] = r
+            if done:     # re-verified: the resumed optima's quantities and objectives evaluated again
+                idx = sorted(done)
+                q, _ = ev(np.array([done[i]["x"] for i in idx], float))
+                for j, i in enumerate(idx):
+                    done[i]["quantities"] = {k: float(q[k][j]) for k in QUANTITIES}
+                    done[i]["objective"] = float(weighted_objective(q["T_rho"][j], q["J_eq"][j], tasks[i]["alpha"],
+                                                                    *tasks[i]["ref"]))
         todo = [i for i in range(len(tasks)) if i not in done]
         ds.attrs["ws_runs_resumed"] = len(tasks) - len(todo)
         todo_set = set(todo)
@@ -369,7 +376,7 @@ def run_optimize(cfg: OptimizeStudy, runner: Runner | None = None) -> xr.Dataset
             done[i] = _jsonable(res)
             if state is not None:
                 k = keys[i]
-                _save_json(state / f"ws-{k[0]}-{k[1]}-{k[2]}-{k[3]}.json", done[i])
+                state.save(f"ws-{k[0]}-{k[1]}-{k[2]}-{k[3]}.json", done[i])
 
         t0 = time.perf_counter()
         runner.map(weighted_run, [tasks[i] for i in todo], f"weighted-sum runs ({len(todo)} of {len(tasks)})",
@@ -461,8 +468,7 @@ def run_optimize(cfg: OptimizeStudy, runner: Runner | None = None) -> xr.Dataset
     if cfg.nsga2 is not None and cfg.nsga2.generations > 0:
         c = cfg.nsga2
         t0 = time.perf_counter()
-        front = nsga2(ev, space, c.population, c.generations, c.seed,
-                      checkpoint=(state / "nsga2.dill") if state is not None else None, progress=runner.progress)
+        front = nsga2(ev, space, c.population, c.generations, c.seed, checkpoint=state, progress=runner.progress)
         ds["nsga2_wall_s"] = ((), time.perf_counter() - t0, {"units": "s", "long_name": "wall time of NSGA-II"})
         search_solved["nsga2"] = front["n_computed"]
         counts["requested"] += front["n_evals"]
@@ -526,7 +532,7 @@ def run_optimize(cfg: OptimizeStudy, runner: Runner | None = None) -> xr.Dataset
     ds = results.stamp(ds, study="optimize", inputs=cfg.model_dump(mode="json"),
                        seed=cfg.weighted_sum.seed if cfg.weighted_sum else (cfg.nsga2.seed if cfg.nsga2 else None))
     if state is not None:      # the study is complete: its checkpoints are no longer needed
-        shutil.rmtree(state, ignore_errors=True)
+        shutil.rmtree(state.folder, ignore_errors=True)
     return ds
 
 

@@ -149,7 +149,9 @@ def build_demo(out: str | Path, examples: str | Path | None = None, scheduler: s
                 bar.advance(task)
         else:
             ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-            with ProcessPoolExecutor(max_workers=min(n, len(jobs)), mp_context=ctx) as pool:
+            from ..parallel import die_with_parent
+
+            with ProcessPoolExecutor(max_workers=min(n, len(jobs)), mp_context=ctx, initializer=die_with_parent) as pool:
                 futs = [pool.submit(_demo_one, j) for j in jobs]
                 outcomes = []
                 for f in as_completed(futs):
