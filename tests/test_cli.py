@@ -117,10 +117,14 @@ def test_cli_mgbox_writes_files_and_warns(tmp_path):
     assert {"speeds_shift.png", "torque_tvo.png", "modulation.png"} <= {f.name for f in out.glob("*.png")}
 
 
-def test_demo_builds_report(tmp_path):
+@pytest.mark.parametrize("quick", [pytest.param(True, id="quick"), pytest.param(False, id="full", marks=pytest.mark.slow)])
+def test_demo_builds_report(tmp_path, quick):
+    """Every shipped example in the report with its dataset, summary and figures. The default run takes
+    the --quick demo (every example through the same code paths on coarse meshes and short runs);
+    the full demo (17 min of one core here, 8 of them the FEM optimisation) is the slow variant."""
     out = tmp_path / "demo"
     with pytest.raises(SystemExit) as exc:
-        main(["demo", "--out", str(out)])
+        main(["demo", "--out", str(out)] + (["--quick"] if quick else []))
     assert exc.value.code in (0, None)
     index = (out / "index.html").read_text()
     for cfg in EXAMPLES.glob("*.toml"):

@@ -73,8 +73,12 @@ def test_failed_write_keeps_previous_file(tmp_path):
 
 
 def test_summary_json_rejects_nan(tmp_path):
-    with pytest.raises(ValueError):
-        results.write_summary({"x": float("nan")}, tmp_path / "s.json")
+    """JSON has no NaN: a headline that is not finite is a one-line error naming it, nothing written."""
+    from drivetrain.errors import SolverError
+
+    with pytest.raises(SolverError, match=r"summary\.x\.y: is nan"):
+        results.write_summary({"x": {"y": [1.0, float("nan")]}}, tmp_path / "s.json")
+    assert not (tmp_path / "s.json").exists()
 
 
 # ------------------------------------------------------------------ cache

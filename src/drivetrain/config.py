@@ -38,7 +38,8 @@ MIN_MAGNITUDE = 1e-15    # no SI quantity of a drivetrain config is smaller (a 1
 
 def dataclass_model(name: str, dc: type, prefix: str, module: str) -> type[StrictModel]:
     """A config model with the fields and defaults of a parameter dataclass; loading runs the
-    dataclass's own checks (its ``__post_init__``), and ``.build()`` returns the dataclass. Its errors
+    dataclass's own checks (its ``__post_init__``, and the upper bounds of its ``UPPER`` table), and
+    ``.build()`` returns the dataclass. Its errors
     name fields as ``<prefix>.<field>``; the prefix is taken off (the config path is added by pydantic).
     ``module``: the module that binds the model to ``name`` (so that it pickles to pool workers)."""
     import dataclasses
@@ -58,8 +59,11 @@ def dataclass_model(name: str, dc: type, prefix: str, module: str) -> type[Stric
             return self
 
     types = {"float": float, "int": int, "bool": bool, "str": str, float: float, int: int, bool: bool, str: str}
-    fields = {f.name: (types[f.type], Field(f.default)) for f in dataclasses.fields(dc)}
-    return create_model(name, __base__=Base, __module__=module, **fields)
+    upper = getattr(dc, "UPPER", {})        # {field: largest accepted value}, with its rationale in dc
+    fields = {f.name: (types[f.type], Field(f.default, le=upper.get(f.name))) for f in dataclasses.fields(dc)}
+    model = create_model(name, __base__=Base, __module__=module, **fields)
+    model.__dataclass_source__ = dc           # where the checks live (tests/field_bounds.py lists them)
+    return model
 
 
 def _screen(value: Any, field: str = "config", depth: int = 0) -> None:

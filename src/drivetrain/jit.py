@@ -115,7 +115,8 @@ _VEC_T = (_Vec(True),)
 def sel(c, a, b):
     """np.where(c, a, b); under numba, for scalars, ``a if c else b``. Arrays are aligned on their
     leading (instance) axis: over time, a per-instance value (n,) meets a per-sample condition (n, n_t)."""
-    nc, na, nb = np.ndim(c), np.ndim(a), np.ndim(b)
+    # getattr, not np.ndim: this runs ~50 times per right-hand side of the NumPy reference
+    nc, na, nb = getattr(c, "ndim", 0), getattr(a, "ndim", 0), getattr(b, "ndim", 0)
     if nc == 2 and (na == 1 or nb == 1):
         a = a[:, None] if na == 1 else a
         b = b[:, None] if nb == 1 else b

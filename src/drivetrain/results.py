@@ -6,8 +6,10 @@ run never leaves a truncated file over a result the user saved earlier.
 """
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -17,6 +19,7 @@ import numpy as np
 import xarray as xr
 
 from . import __version__
+from .errors import InputError, SolverError
 
 
 def stamp(ds: xr.Dataset, *, study: str, inputs: dict[str, Any], seed: int | None = None) -> xr.Dataset:
@@ -76,8 +79,19 @@ def save(ds: xr.Dataset, path: str | Path) -> Path:
     return atomic_write(path, lambda tmp: out.to_netcdf(tmp, engine="h5netcdf", encoding=encoding))
 
 
-def load(path: str | Path) -> xr.Dataset:
-    """Load a Dataset saved by :func:`save`, re-joining complex variables."""
+#: bytes a result file may declare: loading reads every variable into memory
+MAX_LOAD_BYTES = 8 * 2 ** 30
+
+
+def load(path: str | Path, field: str = "result") -> xr.Dataset:
+    """Load a Dataset saved by :func:`save`, re-joining complex variables. The sizes the file declares
+    are checked before anything is read (a header can declare 1e11 samples): over MAX_LOAD_BYTES an
+    InputError naming ``field``."""
+    with xr.open_dataset(path, engine="h5netcdf") as lazy:
+        need = sum(v.size * v.dtype.itemsize for v in lazy.variables.values())
+    if need > MAX_LOAD_BYTES:
+        raise InputError(field, f"'{Path(path).name}' declares {need / 2 ** 30:.3g} GiB of data; at most "
+                         f"{MAX_LOAD_BYTES / 2 ** 30:g} GiB can be loaded")
     ds = xr.load_dataset(path, engine="h5netcdf")
     for name in list(ds.data_vars):
         if name.endswith("_re") and ds[name].attrs.get("complex_part") == "real":
@@ -99,7 +113,18 @@ def write_summary(summary: dict[str, Any], path: str | Path) -> Path:
             return o.tolist()
         raise TypeError(f"not JSON serialisable: {type(o)}")
 
-    text = json.dumps(summary, indent=2, default=conv, allow_nan=False)
+    def finite(o, key):
+        """JSON has no inf or NaN: a headline that is not finite is a defect of the run, named."""
+        if isinstance(o, dict):
+            return {k: finite(v, f"{key}.{k}" if key else str(k)) for k, v in o.items()}
+        if isinstance(o, (list, tuple, np.ndarray)):
+            return [finite(v, key) for v in (o.tolist() if isinstance(o, np.ndarray) else o)]
+        if isinstance(o, (float, np.floating)) and not math.isfinite(float(o)):
+            raise SolverError(f"summary.{key}", f"is {float(o)}: the run gave no finite value for it "
+                              "(too few output samples, or a quantity that diverged)")
+        return o
+
+    text = json.dumps(finite(summary, ""), indent=2, default=conv, allow_nan=False)
     return atomic_write(path, lambda tmp: tmp.write_text(text + "\n"))
 
 
@@ -120,7 +145,7 @@ def check_out_dir(out: str | Path) -> Path:
     Refused: an existing file, a dangling link, the current folder or one of its ancestors, the home
     folder, a mount point (none of them can be exchanged for a new folder in one step), and a place
     where nothing can be created (probed with a temporary folder in its nearest existing ancestor)."""
-    from .errors import InputError
+
 
     given = out
     out = out_path(out)
@@ -250,6 +275,27 @@ def staging_dir(out: str | Path) -> Path:
     stage.mkdir()
     _mark(stage, out, "staging")
     return stage
+
+
+@contextlib.contextmanager
+def staged(out: Path, what: str = "results"):
+    """The one transaction of every run's outputs: yields a fresh :func:`staging_dir` beside ``out``
+    and :func:`publish`-es it when the block ends normally. A block that fails removes the stage (the
+    previous contents of ``out`` stay as they were); a write that fails (disk full, read-only, busy)
+    becomes one line, InputError("out")."""
+    import shutil
+
+    stage = staging_dir(out)
+    try:
+        yield stage
+        publish(stage, out)
+    except OSError as exc:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise InputError("out", f"cannot write the {what} into '{out}': {exc.strerror or exc}; the previous "
+                         f"{what} are intact") from None
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
 
 
 def publish(stage: Path, out: str | Path) -> Path:

@@ -83,8 +83,7 @@ def run_to_files(config_path: str | Path, out: str | Path, *, expect: str | None
     # every output is written into a staging folder beside out, which replaces out in one step only
     # when all is written: a failed, interrupted or killed run leaves the previous results whole; files
     # a study writes itself (runner.out_dir) go there too, so nothing lands outside --out
-    stage = results.staging_dir(out)
-    try:
+    with results.staged(out) as stage:
         try:
             ds = run(cfg, replace(runner, out_dir=str(stage)))
         except OSError as exc:       # a file the study reads or writes failed: one line
@@ -94,18 +93,6 @@ def run_to_files(config_path: str | Path, out: str | Path, *, expect: str | None
         figures = plot(ds, stage)
         summary = summarise(ds)
         results.write_summary(summary, stage / "summary.json")
-        results.publish(stage, out)
-    except OSError as exc:           # disk full, read-only, busy: one line, the previous results intact
-        import shutil
-
-        shutil.rmtree(stage, ignore_errors=True)
-        raise InputError("out", f"cannot write the results into '{out}': {exc.strerror or exc}; the previous "
-                         "results are intact") from None
-    except BaseException:
-        import shutil
-
-        shutil.rmtree(stage, ignore_errors=True)
-        raise
     figures = [out / Path(f).relative_to(stage) for f in figures]
     return StudyRun(study.name, Path(config_path), out, out / f"{study.name}.nc", figures, summary,
                     getattr(cfg, "title", "") or study.name, time.perf_counter() - t0)

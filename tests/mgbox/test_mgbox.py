@@ -71,8 +71,10 @@ def test_default_test1_keeps_synchronism_with_every_controller():
 
 
 def test_overload_slips_and_torque_stays_bounded():
+    # the engine (no rev limiter in the model) runs away behind the slipping gear: past the default
+    # speed limit of 5000 rad/s within 1.4 s, allowed here up to 2e4 rad/s
     cfg = cfg_of("pmg_driveline_full_throttle.toml", **{"gears.0.T_max": 40.0, "gears.0.damping_ratio": 0.0,
-                                                        "simulation.t_end": 3.0})
+                                                        "simulation.t_end": 3.0, "simulation.max_speed_rad_s": 2e4})
     ds = run_mgbox(cfg, Runner(workers=1, progress=False)).isel(controller=0)
     psi = ds.load_angle.sel(gear=1).values
     assert np.ptp(psi) > 10 * 2 * np.pi                       # many poles slipped: torque limiter
@@ -211,15 +213,14 @@ def test_summary_keys_and_three_tests():
         assert s["steady_speed_gear2_rad_s"] < s["steady_speed_gear1_rad_s"]       # upshift
 
 
-def test_a_stiff_model_ends_in_a_solver_error_within_its_budget(monkeypatch):
+def test_a_stiff_model_ends_in_a_solver_error_within_its_budget():
     """No hangs: a pull-out torque of 1e5 N m makes the coupling mode so fast that the explicit
     integrator crawls; with a 2 s budget the run stops with a SolverError naming the time reached."""
     import time
 
     from drivetrain.errors import SolverError
 
-    monkeypatch.setenv("DRIVETRAIN_SOLVE_BUDGET_S", "2")
-    cfg = cfg_of("mgbox_test1.toml", **{"gears.0.T_max": 1e5, "gears.1.T_max": 1e5})
+    cfg = cfg_of("mgbox_test1.toml", **{"gears.0.T_max": 1e5, "gears.1.T_max": 1e5, "simulation.max_wall_s": 2.0})
     t0 = time.perf_counter()
     with pytest.raises(SolverError, match="budget"):
         run_mgbox(cfg, Runner(workers=1, progress=False))

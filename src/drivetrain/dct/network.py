@@ -358,10 +358,11 @@ def _reference_bdf():
 
 def simulate(net: Network, y0: np.ndarray, t_end: float, sample_times: np.ndarray, on_event, *, rtol: float = 1e-4,
              max_step: float = 2e-3, kernel: str = "compiled", progress=None, max_steps: int = 5_000_000,
-             max_events: int = 5000) -> Run:
+             max_events: int = 5000, max_wall_s: float = 120.0) -> Run:
     """Integrate the network from t = 0 to ``t_end`` and sample it at ``sample_times`` (sorted, within
     [0, t_end]). ``on_event(k, t, y, z)`` is the state machine: it switches z (and may reset y) for
-    guard k and returns the event record (or None). ``progress(t)`` is called now and then."""
+    guard k and returns the event record (or None). ``progress(t)`` is called now and then.
+    Past ``max_steps`` steps or ``max_wall_s`` seconds a :class:`SolverError` says where it was."""
     model = net.model()
     z = np.array(net.z0, float)
     y = np.array(y0, float)
@@ -394,6 +395,12 @@ def simulate(net: Network, y0: np.ndarray, t_end: float, sample_times: np.ndarra
     stats = dict(nfev=0, njev=0, nlu=0, steps=0, rejected=0, restarts=0)
     t = 0.0
     wall0 = time.perf_counter()
+
+    def over_budget(t_now):
+        if time.perf_counter() - wall0 > max_wall_s:
+            raise SolverError("solver.max_wall_s", f"over the {max_wall_s:g} s budget at t = {t_now:.4f} s of "
+                              f"{t_end:g} s (the driveline keeps the step size tiny, or raise the budget)")
+
     if kernel == "compiled":
         D, J, R, piv, sf, si, g_old = bdf.new_state(n, net.nq, net.ns, ng)
         si[bdf.KOUT_] = k0
@@ -407,6 +414,7 @@ def simulate(net: Network, y0: np.ndarray, t_end: float, sample_times: np.ndarra
             t = float(sf[bdf.T_])
             if progress is not None:
                 progress(t)
+            over_budget(t)
             if status == bdf.PAUSE:
                 if si[bdf.NSTEP_] > max_steps:
                     raise SolverError("solver.max_steps", f"more than {max_steps} steps by t = {t:.4f} s "
@@ -432,7 +440,12 @@ def simulate(net: Network, y0: np.ndarray, t_end: float, sample_times: np.ndarra
         while t < t_end:
             zc = z.copy()
 
-            def fun(tt, yy, zc=zc):
+            calls = [0]
+
+            def fun(tt, yy, zc=zc, calls=calls):
+                calls[0] += 1
+                if calls[0] % 200 == 0:
+                    over_budget(tt)
                 return rhs(model, tt, yy, zc, compiled=False)
 
             def jac(tt, yy, zc=zc):

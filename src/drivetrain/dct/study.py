@@ -36,29 +36,29 @@ SAMPLE_MS_MIN = 1.0 / 25.6     # 25.6 kHz
 
 
 class GearConfig(StrictModel):
-    ratio: float = Field(gt=0, description="wheel/pinion teeth ratio of the gear pair")
-    r_pinion_mm: float = Field(gt=0)
-    r_wheel_mm: float = Field(gt=0)
+    ratio: float = Field(ge=0.1, le=20, description="wheel/pinion teeth ratio of the gear pair")
+    r_pinion_mm: float = Field(gt=0, le=500)
+    r_wheel_mm: float = Field(gt=0, le=500)
     shaft: Literal["SS", "SI"]
     sync: int = Field(ge=1, le=4, description="synchroniser (fork) 1..4")
     side: Literal[1, -1]
-    x_mm: float = Field(ge=0, description="axial position on both shafts from their left bearings")
+    x_mm: float = Field(ge=0, le=1000, description="axial position on both shafts from their left bearings")
 
 
 class LayoutConfig(StrictModel):
-    centre_distance_SS_mm: float = Field(gt=0, description="PS to upper secondary shaft")
-    centre_distance_SI_mm: float = Field(gt=0, description="PS to lower secondary shaft")
-    angle_SS_deg: float = Field(100.0, description="direction of the SS centre from the PS centre, from +Y")
-    angle_SI_deg: float = Field(-20.0)
-    final_drive_pinion_SS_mm: float = Field(gt=0)
-    final_drive_pinion_SI_mm: float = Field(gt=0)
-    crown_mm: float = Field(gt=0)
+    centre_distance_SS_mm: float = Field(gt=0, le=1000, description="PS to upper secondary shaft")
+    centre_distance_SI_mm: float = Field(gt=0, le=1000, description="PS to lower secondary shaft")
+    angle_SS_deg: float = Field(100.0, ge=-360, le=360, description="direction of the SS centre from the PS centre, from +Y")
+    angle_SI_deg: float = Field(-20.0, ge=-360, le=360)
+    final_drive_pinion_SS_mm: float = Field(gt=0, le=1000)
+    final_drive_pinion_SI_mm: float = Field(gt=0, le=1000)
+    crown_mm: float = Field(gt=0, le=1000)
     final_drive_x_mm: tuple[float, float] = (20.0, 20.0)
     differential_x_mm: tuple[float, float] = (40.0, 120.0)
     spans_mm: dict[str, float] = Field(default_factory=lambda: {"PS": 220.0, "SS": 200.0, "SI": 200.0, "D": 160.0})
     pressure_angle_deg: float = Field(20.0, gt=0, lt=45)
     helix_angle_deg: float = Field(25.0, ge=0, lt=45)
-    bevel_pitch_radius_mm: float = Field(30.0, gt=0)
+    bevel_pitch_radius_mm: float = Field(30.0, gt=0, le=1000)
     bevel_cone_angle_deg: float = Field(30.0, gt=0, lt=90)
     gears: dict[str, GearConfig]
 
@@ -106,86 +106,92 @@ class LayoutConfig(StrictModel):
 
 
 class InertiaConfig(StrictModel):
-    engine: float = Field(0.13, gt=0, description="engine + DMF primary mass, kg m^2")
-    drum: float = Field(0.07, gt=0, description="DMF secondary mass + clutch drum")
-    disc_K1: float = Field(0.005, gt=0)
-    disc_K2: float = Field(0.005, gt=0)
-    PS1: float = Field(0.0023, gt=0)
-    PS2: float = Field(0.0009, gt=0)
-    gear_1: float = Field(0.001, gt=0, description="idle gears with their blocker rings, kg m^2")
-    gear_2: float = Field(0.001, gt=0)
-    gear_3: float = Field(0.001, gt=0)
-    gear_4: float = Field(0.001, gt=0)
-    gear_5: float = Field(0.001, gt=0)
-    gear_6: float = Field(0.001, gt=0)
-    gear_7: float = Field(0.001, gt=0)
-    gear_R: float = Field(0.001, gt=0)
-    SS: float = Field(0.004, gt=0)
-    SI: float = Field(0.004, gt=0)
-    differential: float = Field(0.02, gt=0)
-    wheels: float = Field(1.02, gt=0, description="both driven wheels with the half-shaft ends")
+    """Inertias (kg m^2), each at most 100 (ten times a heavy-truck flywheel; the wheels 1000)."""
+    engine: float = Field(0.13, gt=0, le=100, description="engine + DMF primary mass, kg m^2")
+    drum: float = Field(0.07, gt=0, le=100, description="DMF secondary mass + clutch drum")
+    disc_K1: float = Field(0.005, gt=0, le=100)
+    disc_K2: float = Field(0.005, gt=0, le=100)
+    PS1: float = Field(0.0023, gt=0, le=100)
+    PS2: float = Field(0.0009, gt=0, le=100)
+    gear_1: float = Field(0.001, gt=0, le=100, description="idle gears with their blocker rings, kg m^2")
+    gear_2: float = Field(0.001, gt=0, le=100)
+    gear_3: float = Field(0.001, gt=0, le=100)
+    gear_4: float = Field(0.001, gt=0, le=100)
+    gear_5: float = Field(0.001, gt=0, le=100)
+    gear_6: float = Field(0.001, gt=0, le=100)
+    gear_7: float = Field(0.001, gt=0, le=100)
+    gear_R: float = Field(0.001, gt=0, le=100)
+    SS: float = Field(0.004, gt=0, le=100)
+    SI: float = Field(0.004, gt=0, le=100)
+    differential: float = Field(0.02, gt=0, le=100)
+    wheels: float = Field(1.02, gt=0, le=1000, description="both driven wheels with the half-shaft ends")
 
 
 class StiffnessConfig(StrictModel):
-    dmf_Nm_per_deg: float = Field(15.0, gt=0)
-    dmf_speed_stiffening: float = Field(2e-6, ge=0, description="k = k0 (1 + a w^2), a in (rad/s)^-2")
-    dmf_damping: float = Field(2.0, ge=0, description="N m s/rad")
-    spline: float = Field(1.0e4, gt=0, description="N m/rad")
-    spline_damping: float = Field(1.0, ge=0)
-    spline_clearance_deg: float = Field(0.5, ge=0, description="total angular play")
-    mesh: float = Field(2.0e8, gt=0, description="N/m along the line of action")
-    mesh_damping: float = Field(700.0, ge=0, description="N s/m")
-    mesh_backlash_mm: float = Field(0.1, ge=0, description="total play along the line of action")
-    final_drive: float = Field(3.0e8, gt=0)
-    final_drive_damping: float = Field(1000.0, ge=0)
-    final_drive_backlash_mm: float = Field(0.14, ge=0)
-    half_shafts: float = Field(1.6e4, gt=0, description="both in parallel, N m/rad")
-    half_shaft_damping: float = Field(20.0, ge=0)
-    dog: float = Field(5.0e4, gt=0, description="sleeve-gear dogs, N m/rad")
-    dog_damping: float = Field(20.0, ge=0)
+    """Shaft, joint and mesh stiffnesses. Upper bounds: well above the stiffest automotive part of
+    each kind (ISO 6336-1 mesh stiffness c_gamma ~ 20 N/(mm um) of face width: a 30 mm face is
+    6e8 N/m, 5e9 N/m is a 250 mm face; a solid 50 mm steel half shaft of 0.5 m is GJ/L ~ 1e5 N m/rad).
+    A stiffer joint adds nothing but a mode the integrator must resolve: the default manoeuvre takes
+    11 s at the default mesh stiffness, 20 s at 5e9 N/m, 175 s at 2e10 and hours at 1e15 (measured)."""
+    dmf_Nm_per_deg: float = Field(15.0, gt=0, le=1e4)
+    dmf_speed_stiffening: float = Field(2e-6, ge=0, le=1e-3, description="k = k0 (1 + a w^2), a in (rad/s)^-2")
+    dmf_damping: float = Field(2.0, ge=0, le=1e4, description="N m s/rad")
+    spline: float = Field(1.0e4, gt=0, le=1e8, description="N m/rad")
+    spline_damping: float = Field(1.0, ge=0, le=1e4)
+    spline_clearance_deg: float = Field(0.5, ge=0, le=10, description="total angular play")
+    mesh: float = Field(2.0e8, gt=0, le=5e9, description="N/m along the line of action")
+    mesh_damping: float = Field(700.0, ge=0, le=1e6, description="N s/m")
+    mesh_backlash_mm: float = Field(0.1, ge=0, le=2, description="total play along the line of action")
+    final_drive: float = Field(3.0e8, gt=0, le=5e9)
+    final_drive_damping: float = Field(1000.0, ge=0, le=1e6)
+    final_drive_backlash_mm: float = Field(0.14, ge=0, le=2)
+    half_shafts: float = Field(1.6e4, gt=0, le=1e7, description="both in parallel, N m/rad")
+    half_shaft_damping: float = Field(20.0, ge=0, le=1e4)
+    dog: float = Field(5.0e4, gt=0, le=1e8, description="sleeve-gear dogs, N m/rad")
+    dog_damping: float = Field(20.0, ge=0, le=1e4)
 
 
 class LossConfig(StrictModel):
-    bearing_torque: float = Field(0.2, ge=0, description="constant loss per shaft (absolute bearings), N m")
-    gear_drag: float = Field(1e-4, ge=0, description="idle-gear churning, N m s/rad")
-    gear_drag_torque: float = Field(0.1, ge=0, description="idle-gear needle bearing, N m")
+    bearing_torque: float = Field(0.2, ge=0, le=100, description="constant loss per shaft (absolute bearings), N m")
+    gear_drag: float = Field(1e-4, ge=0, le=1, description="idle-gear churning, N m s/rad")
+    gear_drag_torque: float = Field(0.1, ge=0, le=100, description="idle-gear needle bearing, N m")
 
 
 class VehicleConfig(StrictModel):
-    mass: float = Field(1600.0, gt=0)
-    wheel_radius: float = Field(0.312, gt=0)
-    frontal_area: float = Field(2.2, gt=0)
-    cx: float = Field(0.30, ge=0)
-    rho_air: float = Field(1.2, gt=0)
-    viscous: float = Field(2.0, ge=0, description="c of Eq. 3.1, N s/m")
-    rolling_resistance: float = Field(0.012, ge=0)
+    mass: float = Field(1600.0, ge=300, le=5e4, description="kg: a 300 kg quadricycle to a 50 t truck")
+    wheel_radius: float = Field(0.312, ge=0.1, le=1.0, description="m")
+    frontal_area: float = Field(2.2, gt=0, le=15, description="m^2")
+    cx: float = Field(0.30, ge=0, le=2)
+    rho_air: float = Field(1.2, ge=0.5, le=1.5, description="kg/m^3, sea level to 5 km")
+    viscous: float = Field(2.0, ge=0, le=1e4, description="c of Eq. 3.1, N s/m")
+    rolling_resistance: float = Field(0.012, ge=0, le=0.3)
     slope_percent: float = Field(0.0, ge=-30, le=30)
     front_load_share: float = Field(0.6, gt=0, lt=1)
 
 
 class TyreConfig(StrictModel):
-    C: float = Field(1.685, gt=0)
+    C: float = Field(1.685, gt=0, le=3, description="Pacejka shape factor (about 1.3-1.9)")
     D: tuple[float, float] = (1.21, -0.037)
     BCD: tuple[float, float, float] = (21.51, -0.163, 0.245)
     E: tuple[float, float, float] = (0.344, 0.095, -0.02)
-    relaxation_length: float = Field(0.2, gt=0, description="m")
+    relaxation_length: float = Field(0.2, ge=0.01, le=5, description="m")
 
 
 class BrakeConfig(StrictModel):
-    gain: float = Field(1.0, gt=0, description="g of Eq. 3.12")
-    mu: float = Field(0.4, gt=0)
-    surfaces: int = Field(2, ge=1)
-    piston_area_front_m2: float = Field(1.96e-3, gt=0)
-    radius_front: float = Field(0.11, gt=0)
-    piston_area_rear_m2: float = Field(1.1e-3, ge=0)
-    radius_rear: float = Field(0.09, gt=0)
+    gain: float = Field(1.0, gt=0, le=100, description="g of Eq. 3.12")
+    mu: float = Field(0.4, gt=0, le=1.5)
+    surfaces: int = Field(2, ge=1, le=20)
+    piston_area_front_m2: float = Field(1.96e-3, gt=0, le=0.1)
+    radius_front: float = Field(0.11, gt=0, le=1)
+    piston_area_rear_m2: float = Field(1.1e-3, ge=0, le=0.1)
+    radius_rear: float = Field(0.09, gt=0, le=1)
 
 
 class EngineConfig(StrictModel):
-    idle_rpm: float = Field(800.0, gt=0)
-    idle_gain: float = Field(5.0, ge=0, description="N m s/rad, idle governor")
-    idle_torque_max: float = Field(20.0, ge=0, description="N m, idle governor limit")
-    torque_max: float = Field(250.0, gt=0, description="N m, for the generated manoeuvre")
+    idle_rpm: float = Field(800.0, ge=300, le=3000)
+    idle_gain: float = Field(5.0, ge=0, le=1e3, description="N m s/rad, idle governor")
+    idle_torque_max: float = Field(20.0, ge=0, le=1e3, description="N m, idle governor limit")
+    torque_max: float = Field(250.0, gt=0, le=5000, description="N m, for the generated manoeuvre")
 
 
 SynchroniserConfig = dataclass_model("SynchroniserConfig", SynchroniserParams, "synchroniser", __name__)
@@ -196,15 +202,15 @@ class ControlConfig(StrictModel):
 
     mode: Literal["closed_loop", "open_loop"] = "closed_loop"
     launch_rpm: float = Field(1300.0, gt=0, le=8000)
-    kp: float = Field(6.0, ge=0, description="N m s/rad")
-    ki: float = Field(30.0, gt=0, description="N m/rad")
-    anti_windup_s: float = Field(0.1, gt=0)
+    kp: float = Field(6.0, ge=0, le=1e4, description="N m s/rad")
+    ki: float = Field(30.0, gt=0, le=1e5, description="N m/rad")
+    anti_windup_s: float = Field(0.1, gt=0, le=10)
     torque_phase_s: float = Field(0.25, gt=0, le=2)
     inertia_phase_s: float = Field(0.35, gt=0, le=3)
-    lock_slip_rad_s: float = Field(2.0, gt=0)
-    lock_ramp_s: float = Field(0.2, gt=0)
+    lock_slip_rad_s: float = Field(2.0, gt=0, le=100)
+    lock_ramp_s: float = Field(0.2, gt=0, le=10)
     margin: float = Field(0.6, ge=0, le=5)
-    capacity_max_Nm: float = Field(400.0, gt=0)
+    capacity_max_Nm: float = Field(400.0, gt=0, le=2e4)
     launch_time_s: float = Field(0.5, ge=0, le=60, description="the driver presses the pedal, K1 starts to close")
     stall_rpm: float = Field(650.0, ge=0, le=5000, description="a holding clutch opens below this engine speed")
 
@@ -232,6 +238,8 @@ class SolverConfig(StrictModel):
     sample_ms: float = Field(2.0, ge=SAMPLE_MS_MIN * (1 - 1e-12), le=1000, description="output step (ms), "
                              "down to 1/25.6 ms; inside output.windows when they are given")
     max_steps: int = Field(5_000_000, ge=1000, le=10 ** 9)
+    max_wall_s: float = Field(120.0, gt=0, le=86400, description="s, wall-clock budget of one run's integration "
+                              "(the reference kernel integrates ~30x slower than real time: raise it for long runs)")
 
 
 class OutputConfig(StrictModel):
@@ -300,6 +308,12 @@ class DCTStudy(StrictModel):
 
     @model_validator(mode="after")
     def _variants(self):
+        t_ms = 1e3 * self.manoeuvre.t_end
+        for name, step in (("solver.sample_ms", self.solver.sample_ms),
+                           ("output.outside_sample_ms", self.output.outside_sample_ms)):
+            if step > t_ms / 10:
+                raise InputError(name, f"{step:g} ms gives fewer than 10 samples over manoeuvre.t_end = "
+                                 f"{self.manoeuvre.t_end:g} s; give at most {t_ms / 10:g} ms")
         for w in self.output.windows:
             if w[0] >= self.manoeuvre.t_end:
                 raise InputError("output.windows", f"window [{w[0]}, {w[1]}] starts after the end of the run "
@@ -484,7 +498,8 @@ def run_variant(task: dict) -> dict:
     ts, win = sample_grid(t_end, cfg.solver.sample_ms, cfg.output.windows, cfg.output.outside_sample_ms)
     bar = task.get("bar")
     run = simulate(dct.net, y0, t_end, ts, dct.on_event, rtol=cfg.solver.rtol, max_step=cfg.solver.max_step_ms * 1e-3,
-                   kernel=cfg.solver.kernel, progress=bar, max_steps=cfg.solver.max_steps)
+                   kernel=cfg.solver.kernel, progress=bar, max_steps=cfg.solver.max_steps,
+                   max_wall_s=cfg.solver.max_wall_s)
     t_post = time.perf_counter()
     out = outputs(cfg, dct, run)
     out.update(window=win, commanded=commanded or [], post_wall_s=time.perf_counter() - t_post)

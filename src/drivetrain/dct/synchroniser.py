@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -48,11 +49,22 @@ SYNC_W_TOL = 1e-3         # rad/s: a gear within this of the hub speed is alread
 
 @dataclass(frozen=True)
 class SynchroniserParams:
-    """Defaults: the open Modelica synchroniser of ../shared/reference/dct_parameters.md (Modelica_TDL
-    Synchronizer3: cone half angle 4.4381 deg, cone mu 0.3, mean friction radius 22 mm, roof angle 56 deg,
+    """Defaults: the open Modelica synchroniser (Modelica_TDL Synchronizer3: cone half angle 4.4381 deg, cone mu 0.3, mean friction radius 22 mm, roof angle 56 deg,
     27 dog teeth at 28 mm, sleeve-ring gap 3 mm, sleeve-gear gap 6.12 mm, ring indexing 7 deg, sleeve
     50 g, detent 3.3e4 N/m, 10 N preload, friction 0.2, contact stiffness 1e7 to 1e8 N/m); the rest are
     estimates, marked (est.)."""
+
+    # largest accepted values (lower bounds: __post_init__): a passenger-car synchroniser has a cone
+    # radius of 20-60 mm, a 5-12 mm sleeve travel, a 30-200 g sleeve; the contact, fork and detent
+    # stiffnesses at most ~100x the Modelica TDL values (a stiffer contact only adds a mode the
+    # integrator must resolve), friction coefficients of lubricated steel and brass below 0.5
+    UPPER: ClassVar[dict[str, float]] = dict(
+        cone_mu=0.5, cone_mean_radius=0.2, chamfer_mu=0.5, teeth=200, tooth_radius=0.2, x_ring=0.05, x_dog=0.05,
+        dog_overlap=0.05, ring_play_deg=30.0, dog_backlash_deg=30.0, sleeve_mass=5.0, detent_stiffness=1e7,
+        detent_preload=1e3, detent_mu=0.8, detent_flank_deg=89.0, detent_depth=0.01, sleeve_damping=1e4,
+        fork_stiffness=1e8, fork_damping=1e4, finger_clearance=0.01, contact_stiffness=1e10, contact_damping=1e5,
+        contact_ramp=1e-3, dog_friction=0.5, ring_hysteresis=0.01, dog_hysteresis=0.01, cone_half_angle_deg=45.0,
+        roof_angle_deg=90.0)
 
     cone_half_angle_deg: float = 4.4381
     cone_mu: float = 0.3
@@ -105,6 +117,11 @@ class SynchroniserParams:
             raise InputError("synchroniser.teeth", f"must be >= 1, got {self.teeth}")
         if not math.radians(self.dog_backlash_deg) < 2 * math.pi / self.teeth:
             raise InputError("synchroniser.dog_backlash_deg", f"must be smaller than the dog pitch {360 / self.teeth:.3f} deg")
+        if self.detent_mu * math.tan(math.radians(self.detent_flank_deg)) > 0.8:
+            # the wedge law of detent_force divides by 1 - mu tan(flank): at 0.8 the groove already
+            # holds the sleeve with (tan + mu) / 0.2 times the ball force, at 1 it self-locks
+            raise InputError("synchroniser.detent_mu", "mu tan(detent_flank_deg) must be <= 0.8 (the ball would "
+                             f"self-lock in its groove), got {self.detent_mu * math.tan(math.radians(self.detent_flank_deg)):.3g}")
         if self.chamfer_mu * math.tan(self.theta) >= 1:
             raise InputError("synchroniser.chamfer_mu", "mu tan(roof angle) must be < 1 (the chamfers would jam)")
 

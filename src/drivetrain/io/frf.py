@@ -34,6 +34,10 @@ FUNC_FRF = 4
 SPEC_ACCELERATION, SPEC_FORCE, SPEC_FREQUENCY = 12, 13, 18
 
 
+#: (m/s^2)/N: |A| = 1/m for a free mass m, so 1e6 is a 1 mg structure; a housing is far below it
+MAX_INERTANCE = 1e6
+
+
 @dataclass
 class FRFSet:
     """Inertances A (3, n_bearings, 3, n_f) complex, (m/s^2)/N, at ``frequency`` (Hz, uniform from 0)."""
@@ -61,6 +65,10 @@ class FRFSet:
                              f"got {self.A.shape}")
         if not np.all(np.isfinite(self.A)):
             raise InputError("frf", "inertances contain NaN or infinite values")
+        peak = float(np.max(np.abs(self.A)))
+        if peak > MAX_INERTANCE:
+            raise InputError("frf", f"an inertance of {peak:.3g} (m/s^2)/N: at most {MAX_INERTANCE:.0e} (a free 1 g mass "
+                             "has 1e3; larger values are a unit or file error)")
         if self.nodes is None:
             self.nodes = {b: 11 + i for i, b in enumerate(self.bearings)}
 

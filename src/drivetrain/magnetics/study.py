@@ -70,13 +70,18 @@ class AnalysisConfig(StrictModel):
                                          "(~0.1 % at level 1, 2-3x the cost per position)")
     peak_points: int = Field(12, ge=4, le=360, description="ring positions over one electrical period")
     ripple_points: int = Field(19, ge=0, le=1000, description="positions along the ratio (0: skip)")
-    ripple_span_deg: float | None = Field(None, gt=0, description="sun travel; default one cogging period")
+    ripple_span_deg: float | None = Field(None, gt=0, le=360, description="sun travel; default one cogging period")
     map_points_s: int = Field(0, ge=0, le=720, description="torque map: sun positions over one pole-pair pitch (0: no map)")
     map_points_r: int = Field(0, ge=0, le=720, description="torque map: ring positions over one pole-pair pitch")
     probe_positions: int = Field(0, ge=0, le=2000, description="field probes along the ratio over one sun pole-pair pitch (0: none)")
-    ring_speed_rpm: float = Field(600.0, gt=0, description="low-speed (ring) speed for the EMF (§7.6.3)")
-    coil_turns: int = Field(100, ge=1)
+    ring_speed_rpm: float = Field(600.0, gt=0, le=1e5, description="low-speed (ring) speed for the EMF (§7.6.3)")
+    coil_turns: int = Field(100, ge=1, le=100_000)
     cache: bool = True
+
+
+#: nodes on one sliding-band circle above which a mesh is refused at load (a level-6 mesh of the
+#: 125 mm thesis design has ~5 300; memory and time grow with the square of this count)
+MAX_BAND_NODES = 20_000
 
 
 class PMGStudy(StrictModel):
@@ -85,6 +90,20 @@ class PMGStudy(StrictModel):
     design: DesignConfig
     materials: MaterialsConfig = MaterialsConfig()
     analysis: AnalysisConfig = AnalysisConfig()
+
+    @model_validator(mode="after")
+    def _mesh_size(self):
+        """The mesh is sized by the air gaps (h = gap / layers): a gap tiny against the radius asks for
+        a mesh no machine holds. Refused from the band-circle node count, before any meshing."""
+        from .mesh import MeshLevel, ring_nodes
+
+        n = max(ring_nodes(self.design.design(), MeshLevel(self.analysis.mesh_level)))
+        if n > MAX_BAND_NODES:
+            which = "gap_inner_mm" if self.design.gap_inner_mm <= self.design.gap_outer_mm else "gap_outer_mm"
+            raise InputError(f"design.{which}", f"gaps of {self.design.gap_inner_mm:g} / {self.design.gap_outer_mm:g} mm "
+                             f"at R_ext {self.design.R_ext_mm:g} mm need {n:.3g} nodes on a band circle at mesh_level "
+                             f"{self.analysis.mesh_level} (at most {MAX_BAND_NODES}): larger gaps or a lower mesh_level")
+        return self
 
 
 def steel_of(key: str | float) -> Steel:

@@ -153,32 +153,60 @@ class Run:
     model: Driveline
     nfev: int = 0
     breaks: list[float] = field(default_factory=list)
+    stride: int = 1                     # every stride-th sample is an output sample (dt_out)
+
+
+#: metrics (jerk, speed oscillation, pole slips) are taken from states sampled at most this far apart
+#: (s), whatever the output step: a coarse dt_out thins the stored output, never the metrics
+METRIC_DT = 2e-3
+#: the explicit integrator is refused when it would need more right-hand sides than this (each one a
+#: Python evaluation of the driveline: bench/bench_mgbox.py prints their count and the wall time)
+MAX_EXPLICIT_EVALS = 2e6
+
+
+def coupling_mode_rad_s(g: PMGCoupling, J_in: float, J_out: float) -> float:
+    """Angular frequency (rad/s) of the small-oscillation coupling mode of one PMG between the input
+    and output inertias (kg m^2): with U = -(T_max/n_s) cos(psi), psi = n_s th_s + n_r th_r,
+    psi'' = -(T_max/n_s)(n_s^2/J_in + n_r^2/J_out) sin(psi), so w^2 = (T_max/n_s)(n_s^2/J_in + n_r^2/J_out)."""
+    return math.sqrt(g.T_max / g.n_s * (g.n_s ** 2 / J_in + g.n_r ** 2 / J_out))
+
+
+def explicit_evals_estimate(w_max: float, t_end: float) -> float:
+    """Lower bound of the right-hand sides RK45 needs for t_end seconds of a mode at w_max rad/s: its
+    stability region reaches |h w| ~ 3 on the imaginary axis, six evaluations a step."""
+    return 6.0 * t_end * w_max / 3.0
 
 
 def simulate(model: Driveline, t_end: float, w_in0: float, *, dt_out: float = 2e-3, rtol: float = 1e-6,
              atol: float = 1e-8, max_step: float = 1e-2, method: str = "RK45", max_fev: int = 20_000_000,
-             max_wall_s: float | None = None) -> Run:
+             max_wall_s: float = 120.0, max_speed: float = 5000.0) -> Run:
     """Integrate from 0 to t_end, restarting at every phase boundary of the schedule (kinks in the
-    inputs are never stepped over), and sample the states and signals every ``dt_out`` s.
+    inputs are never stepped over), and sample the states and signals every ``dt_out`` s, or a whole
+    fraction of it no coarser than :data:`METRIC_DT` (``Run.stride``: every stride-th sample is an
+    output sample).
 
-    Budget: at most ``max_fev`` right-hand-side evaluations and ``max_wall_s`` seconds (default
-    ``$DRIVETRAIN_SOLVE_BUDGET_S`` or 900 s); past either a :class:`SolverError` names where the
-    integration was (a stiff or unstable model must not run for ever)."""
-    import os
+    Budgets: at most ``max_fev`` right-hand-side evaluations and ``max_wall_s`` seconds, and shaft
+    speeds below ``max_speed`` rad/s (a coupling that slips poles under a torque it cannot carry lets
+    its shaft run away, and the integrator follows the ever faster slip); past any of them a
+    :class:`SolverError` names where the integration was."""
     import time
 
-    budget = float(os.environ.get("DRIVETRAIN_SOLVE_BUDGET_S", "900")) if max_wall_s is None else max_wall_s
     wall0 = time.perf_counter()
     calls = [0]
 
     def rhs(t, y):
         calls[0] += 1
-        if calls[0] % 2000 == 0:
+        if calls[0] % 500 == 0:
             if calls[0] > max_fev:
                 raise SolverError("simulation", f"more than {max_fev} evaluations by t = {t:.4f} s: the model is too "
                                   "stiff for the explicit integrator (a very large T_max or gain?)")
-            if time.perf_counter() - wall0 > budget:
-                raise SolverError("simulation", f"over the {budget:g} s budget at t = {t:.4f} s of {t_end:g} s")
+            if time.perf_counter() - wall0 > max_wall_s:
+                raise SolverError("simulation.max_wall_s", f"over the {max_wall_s:g} s budget at t = {t:.4f} s of "
+                                  f"{t_end:g} s (raise it for a long run)")
+            w = max(abs(y[W_IN]), abs(y[W_OUT]))
+            if w > max_speed:
+                raise SolverError("simulation.max_speed_rad_s", f"a shaft reached {w:.0f} rad/s at t = {t:.4f} s: "
+                                  "the PMG slips poles under a torque it cannot carry (motor torque above T_max?)")
         return model.rhs(t, y)
 
     if not (t_end > 0):
@@ -192,9 +220,10 @@ def simulate(model: Driveline, t_end: float, w_in0: float, *, dt_out: float = 2e
     breaks = sorted(set(breaks))
     y = model.initial_state(w_in0)
     ts, ys, nfev = [], [], 0
+    stride = max(1, math.ceil(dt_out / METRIC_DT - 1e-9))
     for a, b in zip(breaks[:-1], breaks[1:]):
         n = max(2, int(round((b - a) / dt_out)) + 1)
-        te = np.linspace(a, b, n)
+        te = np.linspace(a, b, (n - 1) * stride + 1)
         sol = solve_ivp(rhs, (a, b), y, method=method, t_eval=te, rtol=rtol, atol=atol, max_step=max_step)
         if not sol.success:
             raise SolverError("simulation", f"integration failed at t = {sol.t[-1]:.4f} s: {sol.message}")
@@ -210,7 +239,7 @@ def simulate(model: Driveline, t_end: float, w_in0: float, *, dt_out: float = 2e
     signals["kinetic_energy"], signals["coupling_energy"] = ke_pe[:, 0], ke_pe[:, 1]
     for i, g in enumerate(model.gears, 1):
         signals[f"psi{i}"] = g.psi(Y[TH_IN], 0.0, Y[TH_OUT])
-    return Run(t, Y, signals, model, nfev, breaks)
+    return Run(t, Y, signals, model, nfev, breaks, stride)
 
 
 # ------------------------------------------------------------------ metrics

@@ -7,6 +7,7 @@ of a gearshift test run as independent tasks through :func:`drivetrain.parallel.
 from __future__ import annotations
 
 import math
+import time
 from typing import Annotated, Literal
 
 import numpy as np
@@ -20,7 +21,8 @@ from ..errors import InputError
 from ..mechanics.blocks import BearingLoss, ElectricMotor, EngineMap, PMGCoupling, TorqueMap, VehicleLoad
 from . import analytic
 from .control import PID, ShiftSchedule, speed_loop_poles, warn_if_unstable
-from .simulate import SHIFT_METRIC_UNITS, E_IN, E_LOSS, E_MOD, W_IN, W_OUT, Driveline, energy_balance_error, shift_metrics, simulate
+from .simulate import (MAX_EXPLICIT_EVALS, SHIFT_METRIC_UNITS, E_IN, E_LOSS, E_MOD, W_IN, W_OUT, Driveline,
+                       coupling_mode_rad_s, energy_balance_error, explicit_evals_estimate, shift_metrics, simulate)
 
 
 # ------------------------------------------------------------------ configuration
@@ -119,6 +121,10 @@ class SimulationConfig(StrictModel):
     initial_motor_speed: float = Field(350.0, ge=0, le=2000, description="rad/s at the sun")
     dt_out: float = Field(2e-3, ge=1e-5, le=1, description="s")
     rtol: float = Field(1e-6, ge=1e-10, le=1e-2)
+    max_wall_s: float = Field(120.0, gt=0, le=86400, description="s, wall-clock budget of the study's "
+                              "integrations (all controller variants); past it a SolverError")
+    max_speed_rad_s: float = Field(5000.0, gt=0, le=1e5, description="rad/s, a shaft faster than this "
+                                   "stops the run (a pole-slipping coupling lets its shaft run away)")
 
     @model_validator(mode="after")
     def _samples(self):
@@ -154,15 +160,47 @@ class MgboxStudy(StrictModel):
                 raise InputError("shift", "the gearshift must end before simulation.t_end")
         if self.case == "pmg_driveline" and len(self.gears) != 1:
             raise InputError("gears", "a PMG driveline simulation takes exactly one gear")
+        if self.case != "analytic_upshift":
+            self._integrable()
         return self
+
+    def _integrable(self):
+        """Refuse what the explicit integrator cannot finish: a coupling mode so fast that RK45 needs
+        more than MAX_EXPLICIT_EVALS evaluations (inertias far below a driveline's), and torque maps
+        too coarse to interpolate (loaded and checked by :func:`build`). A gear that cannot carry its
+        torque is a valid study (a slipping torque limiter); its runaway is stopped at
+        simulation.max_speed_rad_s."""
+        J_in, J_out, t_end = self.motor.inertia, self.load.inertia, self.simulation.t_end
+        for i, g in enumerate(self.gears):
+            w = coupling_mode_rad_s(g, J_in, J_out)
+            evals = explicit_evals_estimate(w, t_end)
+            if evals > MAX_EXPLICIT_EVALS:
+                field = "load.inertia" if g.n_r ** 2 / J_out > g.n_s ** 2 / J_in else "motor.inertia"
+                raise InputError(field, f"with motor.inertia = {J_in:g} and load.inertia = {J_out:g} kg m^2 the "
+                                 f"coupling mode of gears[{i}] is at {w / (2 * math.pi):.3g} Hz: over {evals:.2g} "
+                                 f"solver evaluations for {t_end:g} s (at most {MAX_EXPLICIT_EVALS:.0e}); "
+                                 "give driveline inertias or a lower T_max")
+        build(self)
 
 
 # ------------------------------------------------------------------ building the model
+MAP_POINTS_PER_PERIOD = 12
+
+
 def coupling(g: GearConfig, J_sun: float) -> PMGCoupling:
     """PMG block; the Rayleigh damping D gives the coupling mode (stiffness n_s T_max on the sun
     side, inertia J_sun) the configured damping ratio: D = 2 zeta sqrt(n_s T_max J_sun) / n_s^2."""
     D = 2 * g.damping_ratio * math.sqrt(g.n_s * g.T_max * J_sun) / g.n_s ** 2
     tmap = TorqueMap.from_netcdf(g.map, "gears.map") if g.map else None
+    if tmap is not None:
+        # bilinear interpolation of a sine sampled n times a period errs by up to (2 pi / n)^2 / 8 of
+        # its amplitude (3.4 % at n = 12), and a coarser map has gradients far steeper than the gear's
+        # own stiffness n_s T_max: the explicit integrator then crawls over its kinks
+        for ax, n_pole, per in (("theta_s", g.n_s, tmap.period_s), ("theta_r", g.n_r, tmap.period_r)):
+            n = getattr(tmap, ax).size * (2 * math.pi / n_pole) / per
+            if n < MAP_POINTS_PER_PERIOD:
+                raise InputError("gears.map", f"{ax} has {n:.3g} points per period of the {n_pole}-pole-pair field; "
+                                 f"give at least {MAP_POINTS_PER_PERIOD}")
     return PMGCoupling(g.n_s, g.n_r, g.q, g.T_max, math.radians(g.phase_deg), D, tmap)
 
 
@@ -202,22 +240,27 @@ _SIGNALS = {  # name -> (units, long name)
 
 
 def _run_variant(task: dict) -> dict:
+    """One controller variant: metrics from the run at its internal sample step (<= METRIC_DT), the
+    stored output every ``run.stride``-th sample (dt_out); the wall budget ends at the study's
+    deadline (``task["deadline"]``, time.time() seconds) however the variants share the workers."""
     cfg: MgboxStudy = task["cfg"]
     pid = task["pid"]
     model = build(cfg, pid)
-    run = simulate(model, cfg.simulation.t_end, cfg.simulation.initial_motor_speed,
-                   dt_out=cfg.simulation.dt_out, rtol=cfg.simulation.rtol)
-    out = dict(t=run.t, omega_in=run.y[W_IN], omega_out=run.y[W_OUT],
-               energy=np.stack([run.y[E_IN], run.y[E_LOSS], run.y[E_MOD], run.signals["kinetic_energy"],
-                                run.signals["coupling_energy"]]),
-               signals={k: run.signals[k] for k in _SIGNALS}, psi=np.stack([run.signals[f"psi{i + 1}"]
-                                                                           for i in range(len(model.gears))]),
+    sim = cfg.simulation
+    run = simulate(model, sim.t_end, sim.initial_motor_speed, dt_out=sim.dt_out, rtol=sim.rtol,
+                   max_wall_s=max(task["deadline"] - time.time(), 0.0), max_speed=sim.max_speed_rad_s)
+    k = slice(None, None, run.stride)
+    out = dict(t=run.t[k], omega_in=run.y[W_IN, k], omega_out=run.y[W_OUT, k],
+               energy=np.stack([run.y[E_IN, k], run.y[E_LOSS, k], run.y[E_MOD, k], run.signals["kinetic_energy"][k],
+                                run.signals["coupling_energy"][k]]),
+               signals={name: run.signals[name][k] for name in _SIGNALS},
+               psi=np.stack([run.signals[f"psi{i + 1}"][k] for i in range(len(model.gears))]),
                energy_error=energy_balance_error(run), nfev=run.nfev)
     if model.schedule is not None:
         out["metrics"] = shift_metrics(run)
-        out["sync2"] = model.sync_speed(run.y[W_OUT], 1)
-        out["carrier_position"] = np.array([model.schedule.carrier_position(t) for t in run.t])
-    out["sync1"] = model.sync_speed(run.y[W_OUT], 0)
+        out["sync2"] = model.sync_speed(run.y[W_OUT, k], 1)
+        out["carrier_position"] = np.array([model.schedule.carrier_position(t) for t in out["t"]])
+    out["sync1"] = model.sync_speed(run.y[W_OUT, k], 0)
     return out
 
 
@@ -234,7 +277,8 @@ def run_mgbox(cfg: MgboxStudy, runner: Runner | None = None) -> xr.Dataset:
             poles = speed_loop_poles(cfg.motor.inertia, 0.0, pid)
             warn_if_unstable(poles, f"controller.variants.{name}")
             variants[name] = pid
-    tasks = [dict(cfg=cfg, pid=p) for p in variants.values()]
+    deadline = time.time() + cfg.simulation.max_wall_s
+    tasks = [dict(cfg=cfg, pid=p, deadline=deadline) for p in variants.values()]
     outs = default_runner(runner).map(_run_variant, tasks, "mgbox runs")
     return _assemble(cfg, list(variants), list(variants.values()), outs, K0)
 

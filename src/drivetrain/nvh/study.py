@@ -186,7 +186,7 @@ def load_forces(cfg: NVHStudy, runner: Runner):
         ds = run_dct(dct_config(cfg), runner)
     else:
         try:
-            ds = results.load(f.dct_result)
+            ds = results.load(f.dct_result, "forces.dct_result")
         except (OSError, ValueError) as exc:
             raise InputError("forces.dct_result", f"cannot read '{f.dct_result}': {str(exc)[:120]}") from None
         for v in ("bearing_force", "sync_phase", "window", "clutch_capacity", "backlash_index"):
@@ -239,10 +239,18 @@ def build_frf(cfg: NVHStudy, ds, out_dir: str | None = None) -> FRFSet:
     return frf
 
 
+#: Hz: the housing's first modes lie at 180 Hz and above (HousingConfig.f_first_Hz < 1 kHz), and a
+#: shift clunk is judged in the structure-borne band above them: a force history must resolve 1 kHz
+MIN_NYQUIST_HZ = 1000.0
+
+
 def run_nvh(cfg: NVHStudy, runner: Runner | None = None) -> xr.Dataset:
     runner = default_runner(runner)
+    # a measured FRF file is read (and refused) before any force is computed
+    frf = build_frf(cfg, None, runner.out_dir) if cfg.frf.file else None
     names, t, win, F, evs, ds = load_forces(cfg, runner)
-    frf = build_frf(cfg, ds, runner.out_dir)
+    if frf is None:
+        frf = build_frf(cfg, ds, runner.out_dir)
     keep = win >= 0
     t, win, F = t[keep], win[keep], F[..., keep]
     steps = []
@@ -257,6 +265,11 @@ def run_nvh(cfg: NVHStudy, runner: Runner | None = None) -> xr.Dataset:
     dt = float(np.median(steps))
     if max(abs(s - dt) for s in steps) > 1e-6 * dt:
         raise InputError("forces.windows", "every window must have the same time step")
+    nyquist = 0.5 / dt
+    if nyquist < min(MIN_NYQUIST_HZ, frf.f_max):
+        raise InputError("forces", f"sampled at {1 / dt:.4g} Hz: its Nyquist frequency {nyquist:.4g} Hz is below "
+                         f"{min(MIN_NYQUIST_HZ, frf.f_max):.4g} Hz, where the housing responds (give a step of at most "
+                         f"{1e3 / (2 * min(MIN_NYQUIST_HZ, frf.f_max)):.3g} ms)")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         ir = impulse_responses(frf, dt)

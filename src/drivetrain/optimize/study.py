@@ -52,7 +52,7 @@ class FixedConfig(StrictModel):
     pole_arc_ratio: float = Field(0.5, gt=0, lt=1)
     Br: float = Field(1.28, gt=0, le=2.0, description="T")
     mu_r_pm: float = Field(1.05, ge=1, le=10)
-    min_bore_mm: float = Field(1.0, ge=0, description="feasibility: bore radius >= this")
+    min_bore_mm: float = Field(1.0, ge=0, le=5000, description="feasibility: bore radius >= this")
 
     def design_kwargs(self) -> dict:
         return self.model_dump(exclude={"min_bore_mm"})
@@ -84,11 +84,11 @@ class BoundsConfig(StrictModel):
 
 
 class PointConfig(StrictModel):
-    th_pm_s_mm: float = Field(gt=0)
-    th_pm_r_mm: float = Field(gt=0)
-    th_poles_mm: float = Field(gt=0)
-    th_yoke_s_mm: float = Field(gt=0)
-    th_yoke_r_mm: float = Field(gt=0)
+    th_pm_s_mm: float = Field(gt=0, le=1000)
+    th_pm_r_mm: float = Field(gt=0, le=1000)
+    th_poles_mm: float = Field(gt=0, le=1000)
+    th_yoke_s_mm: float = Field(gt=0, le=1000)
+    th_yoke_r_mm: float = Field(gt=0, le=1000)
 
     def x(self) -> np.ndarray:
         return np.array([getattr(self, f"{v}_mm") for v in VARIABLES])
@@ -100,7 +100,7 @@ TABLE_5_2_REF = PointConfig(th_pm_s_mm=6.5, th_pm_r_mm=13.5, th_poles_mm=11.5, t
 class EvaluatorConfig(StrictModel):
     kind: Literal["analytic", "fem"] = "analytic"
     saturation: Literal["none", "yokes"] = Field("none", description="analytic: yoke saturation correction")
-    steel_mu_r: float | None = Field(None, ge=1, description="analytic, saturation none: linear yokes (None: ideal)")
+    steel_mu_r: float | None = Field(None, ge=1, le=1e6, description="analytic, saturation none: linear yokes (None: ideal)")
     fem_level: int = Field(1, ge=1, le=4, description="kind fem: mesh level of the search")
     fem_order: Literal[1, 2] = Field(1, description="kind fem: element order of the search")
     scan_points: int = Field(12, ge=4, le=96, description="ring angles of the peak scan")
@@ -120,7 +120,7 @@ class WeightedSumConfig(StrictModel):
     alphas: list[float] = Field(default_factory=lambda: [round(0.05 * i, 2) for i in range(21)], max_length=201)
     algorithms: list[Literal["slsqp", "pattern"]] = Field(default_factory=lambda: list(ALGORITHMS), min_length=1)
     starts: int = Field(3, ge=1, le=50, description="the reference point, then seeded Latin-hypercube points")
-    seed: int = Field(1, ge=0)
+    seed: int = Field(1, ge=0, le=2 ** 32 - 1)
     max_evals: int = Field(3000, ge=10, le=10 ** 6, description="pattern search budget per run")
     xtol: float = Field(1e-4, gt=0, lt=0.5, description="pattern search: step tolerance in the unit cube")
     fd_step: float = Field(1e-6, gt=0, lt=0.1, description="SLSQP forward-difference step in the unit cube")
@@ -154,7 +154,7 @@ class WeightedSumConfig(StrictModel):
 class NSGA2Config(StrictModel):
     population: int = Field(60, ge=4, le=10000)
     generations: int = Field(60, ge=0, le=10000, description="0: no NSGA-II")
-    seed: int = Field(1, ge=0)
+    seed: int = Field(1, ge=0, le=2 ** 32 - 1)
 
 
 class VerifyConfig(StrictModel):

@@ -162,6 +162,9 @@ class RatioModulationConfig(StrictModel):
     order: float = Field(2.0, gt=0, le=1000, description="of the ring rotation")
 
 
+MAX_ACQUISITION_BYTES = 2 * 2 ** 30
+
+
 class SimulateConfig(StrictModel):
     seed: int = Field(2021, ge=0, le=2 ** 32 - 1)
     duration_s: float = Field(5.0, gt=0, le=600, description="per acquisition (the thesis' 5 s)")
@@ -201,6 +204,14 @@ class SimulateConfig(StrictModel):
                 raise InputError("ripple", f"each entry is (order 0..1000, amplitude 0..1e4 N m), got ({o}, {a})")
         if not (8 <= self.flux_grid[0] <= 512 and 4 <= self.flux_grid[1] <= 256):
             raise InputError("flux_grid", f"needs 8..512 sun points and 4..256 ring points, got {self.flux_grid}")
+        # memory of one acquisition before it is written: about 16 float64 channels at sample_rate_Hz
+        # (torques, coils, counters and the speeds derived from them) and 12 encoder lines
+        need = 8 * self.duration_s * (16 * self.sample_rate_Hz +
+                                      (12 * self.quadrature_rate_Hz if self.encoder_output == "quadrature" else 0))
+        if need > MAX_ACQUISITION_BYTES:
+            raise InputError("sample_rate_Hz", f"{self.duration_s:g} s at {self.sample_rate_Hz:g} Hz needs about "
+                             f"{need / 2 ** 30:.3g} GiB per acquisition; at most {MAX_ACQUISITION_BYTES / 2 ** 30:g} GiB "
+                             "(a shorter duration_s or a lower rate)")
         return self
 
 

@@ -307,26 +307,15 @@ def simulate_to_folder(config_path: str | Path, out: str | Path, runner=None) ->
     cfg = validate(RigStudy, data, base_dir=Path(config_path).resolve().parent)
     if cfg.simulate is None:
         raise InputError("simulate", "the config has no [simulate] table: nothing to simulate")
-    import shutil
-
-    from ..results import check_out_dir, publish, recover_out_dir, staging_dir
+    from ..results import check_out_dir, recover_out_dir, staged
 
     out = check_out_dir(out)                # as every study: checked first, written whole or not at all
     recover_out_dir(out)
-    stage = staging_dir(out)
-    try:
+    with staged(out, "acquisitions") as stage:
         simulate(cfg, stage / "data", runner)
         analysed = cfg.model_dump(mode="json", by_alias=True, exclude={"simulate"}, exclude_none=True)
         analysed["acquisitions"] = [dict(a, file=f"data/{Path(a['file']).name}") for a in analysed["acquisitions"]]
         if cfg.fem is not None and cfg.fem.pmg:
             analysed["fem"]["pmg"] = str(Path(cfg.fem.pmg).resolve())
         atomic_write(stage / "rig.toml", lambda tmp: tmp.write_text(dumps_toml(analysed)))
-        publish(stage, out)
-    except OSError as exc:
-        shutil.rmtree(stage, ignore_errors=True)
-        raise InputError("out", f"cannot write the acquisitions into '{out}': {exc.strerror or exc}; the previous "
-                         "files are intact") from None
-    except BaseException:
-        shutil.rmtree(stage, ignore_errors=True)
-        raise
     return out / "rig.toml"

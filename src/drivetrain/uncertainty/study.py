@@ -29,7 +29,8 @@ class ElementConfig(StrictModel):
     name: str
     kind: Literal["mass", "spring", "damper"]
     dofs: list[str] = Field(min_length=1, max_length=2)
-    value: float = Field(description="kg | N/m | N s/m (or kg m^2, N m/rad, N m s/rad)")
+    value: float = Field(ge=0, le=1e12, description="kg | N/m | N s/m (or kg m^2, N m/rad, N m s/rad); 1e12 is a "
+                         "steel bar of 1 m^2 section and 0.2 m length")
     uncertain: bool = True
 
 
@@ -39,8 +40,8 @@ class ModelConfig(StrictModel):
 
 
 class FrequencyConfig(StrictModel):
-    omega_min_rad_s: float | None = None
-    omega_max_rad_s: float | None = None
+    omega_min_rad_s: float | None = Field(None, ge=0, le=1e7, description="rad/s (1e7: 1.6 MHz, far above structural dynamics)")
+    omega_max_rad_s: float | None = Field(None, gt=0, le=1e7, description="rad/s")
     points: int = Field(2000, ge=1, le=1_000_000)
     spacing: Literal["linear", "log"] = "linear"
     omega_rad_s: list[float] | None = None
@@ -81,7 +82,7 @@ class UncertaintyConfig(StrictModel):
     levels_percent: list[float] = Field(default_factory=lambda: [0.5, 1.0, 1.5, 2.0], min_length=1)
     distribution: Literal["uniform", "normal"] = "uniform"
     samples: int = Field(1000, ge=2, le=10_000_000)
-    seed: int = Field(0, ge=0)
+    seed: int = Field(0, ge=0, le=2 ** 32 - 1)
     methods: list[Literal[ALL_METHODS]] | None = None  # type: ignore[valid-type]
 
     @field_validator("levels_percent")
