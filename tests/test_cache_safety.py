@@ -8,6 +8,7 @@ from __future__ import annotations
 import pickle
 import shutil
 import sqlite3
+import time
 from pathlib import Path
 
 import numpy as np
@@ -249,3 +250,33 @@ def test_plain_encoding_round_trips_and_refuses_objects():
         cache.encode_value({"o": Evil("x")})
     with pytest.raises(ValueError):
         cache.decode_value('{"__nd__": ["|O", [1], "AAAA"]}')
+
+
+def _first_opener(args):
+    path, i, t0 = args
+    while time.time() < t0:         # all open the not-yet-existing file at the same moment
+        pass
+    c = cache.Cache(path)
+    c.put_many([(cache.make_key("race", [i, j]), i * 100 + j) for j in range(5)], "race")
+
+
+def test_processes_that_create_the_cache_at_once_lose_nothing(tmp_path, monkeypatch):
+    """Eight processes opening a cache file, and a key, that do not exist yet: before both were built
+    under a temporary name and linked into place, the others met them half made (took the file for
+    somebody else's, the key for a short one) and cached nothing (rows lost in 15 of 15 trials); now
+    all 8 x 5 rows are there, under one key, and no temporary file is left."""
+    import multiprocessing as mp
+
+    for trial in range(3):
+        keys = tmp_path / f"keys{trial}"
+        monkeypatch.setenv("DRIVETRAIN_KEY", str(keys / "key"))
+        path = tmp_path / f"c{trial}.sqlite"
+        t0 = time.time() + 0.5
+        with mp.get_context("fork").Pool(8) as pool:
+            pool.map(_first_opener, [(path, i, t0) for i in range(8)])
+        c = cache.Cache(path)
+        assert len(c) == 40
+        assert all(c.get(cache.make_key("race", [i, j])) == i * 100 + j for i in range(8) for j in range(5))
+        assert c.rejected == 0                                  # every row under the one key
+        leftovers = [p.name for d in (tmp_path, keys) for p in d.iterdir() if p.name.startswith(".")]
+        assert leftovers == []

@@ -159,14 +159,40 @@ class Cache:
         self.rejected = 0          # rows that failed their checksum or did not decode
 
     # -------------------------------------------------------------- opening
+    def _create(self) -> None:
+        """A new cache file appears complete or not at all: it is built under a temporary name beside
+        its place and hard-linked into it (a process that wins the race keeps its file, ours is
+        dropped), so a concurrent opener never meets a half-made file and takes it for somebody else's.
+        Without hard links (some file systems) the file is made in place."""
+        import secrets
+
+        tmp = self.path.with_name(f".{self.path.name}.new-{os.getpid()}-{secrets.token_hex(4)}")
+        conn = sqlite3.connect(tmp, isolation_level=None)
+        try:
+            for sql in _TABLES:
+                conn.execute(sql)
+            conn.execute("INSERT OR IGNORE INTO meta (name, value) VALUES ('schema', ?)", (SCHEMA,))
+        finally:
+            conn.close()
+        try:
+            os.link(tmp, self.path)
+        except FileExistsError:
+            pass
+        except OSError:
+            if not self.path.exists():
+                os.replace(tmp, self.path)
+        finally:
+            tmp.unlink(missing_ok=True)
+
     def _open(self) -> sqlite3.Connection:
         if signing.user_key() is None:
             raise _NoKey()
-        fresh = not self.path.exists()
-        if not fresh and self.path.is_file() and self.path.stat().st_size == 0 \
+        if not self.path.exists():
+            self._create()
+        if self.path.is_file() and self.path.stat().st_size == 0 \
                 and not Path(f"{self.path}-wal").exists():
             raise _Foreign("an empty file that drivetrain did not make")
-        if not fresh and not self.path.is_file():
+        if not self.path.is_file():
             raise _Foreign("not a regular file")
         conn = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
         try:
@@ -185,7 +211,7 @@ class Cache:
                     conn.execute("UPDATE meta SET value = ? WHERE name = 'schema'", (SCHEMA,))
                 elif row is None or row[0] != SCHEMA:
                     raise _Foreign(f"schema {row[0] if row else 'unknown'!r}, expected {SCHEMA!r}")
-            elif tables or not fresh:
+            else:
                 raise _Foreign(f"tables {', '.join(sorted(tables))[:80]}" if tables else "a database without tables")
             conn.execute("PRAGMA journal_mode=WAL")
             conn.execute("PRAGMA synchronous=NORMAL")
