@@ -4,7 +4,6 @@ pickle and forged checkpoints: tests/optimize/test_optimize.py; the cache: tests
 no hangs on extreme inputs, one line for every error, no nonsense accepted, no orphaned workers."""
 from __future__ import annotations
 
-import copy
 import errno
 import os
 import signal
@@ -256,20 +255,35 @@ def test_sigkill_of_a_run_leaves_no_worker_alive(tmp_path):
     env = {**ENV, "DRIVETRAIN_CACHE": str(tmp_path / "c.sqlite")}
     p = subprocess.Popen([sys.executable, "-m", "drivetrain", "pmg", str(EXAMPLES / "pmg_prototype.toml"), "--out",
                           str(tmp_path / "o")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    def children(pid):
+        """Processes whose parent is pid (from /proc/*/stat: the field after the command in brackets)."""
+        out = set()
+        for st in Path("/proc").glob("[0-9]*/stat"):
+            try:
+                if int(st.read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                    out.add(int(st.parent.name))
+            except (OSError, IndexError, ValueError):
+                pass
+        return out
+
     kids: set[int] = set()
     t0 = time.monotonic()
     while time.monotonic() - t0 < 60 and len(kids) < 2:
         time.sleep(0.5)
-        kids = {int(x) for x in Path(f"/proc/{p.pid}/task/{p.pid}/children").read_text().split()} \
-            if Path(f"/proc/{p.pid}").exists() else set()
+        kids = children(p.pid)
     assert kids, "the run started no workers"
     os.kill(p.pid, signal.SIGKILL)
     p.wait()
+    def running(k):
+        try:
+            return Path(f"/proc/{k}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+        except (OSError, IndexError):
+            return False
+
     t1 = time.monotonic()
-    while time.monotonic() - t1 < 5 and any(Path(f"/proc/{k}").exists() and
-                                            Path(f"/proc/{k}/stat").read_text().split()[2] != "Z" for k in kids):
+    while time.monotonic() - t1 < 5 and any(running(k) for k in kids):
         time.sleep(0.1)
-    alive = [k for k in kids if Path(f"/proc/{k}").exists() and Path(f"/proc/{k}/stat").read_text().split()[2] != "Z"]
+    alive = [k for k in kids if running(k)]
     assert not alive, f"workers {alive} outlived their killed parent by 5 s"
 
 
