@@ -31,7 +31,7 @@ def cold_compile() -> float:
     """Compile time in a fresh process with an empty numba cache."""
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, DRIVETRAIN_NUMBA_CACHE=tmp)
-        code = "from drivetrain.dct.network import warm_up; print(warm_up())"
+        code = "from drivetrain.dct.synchroniser import warm_up; print(warm_up())"
         out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
         return float(out.stdout.strip().splitlines()[-1])
 
@@ -46,7 +46,7 @@ def main() -> None:
     from threadpoolctl import threadpool_limits
 
     from drivetrain.config import validate
-    from drivetrain.dct.network import warm_up
+    from drivetrain.dct.synchroniser import warm_up
     from drivetrain.dct.study import DCTStudy, run_variant
 
     base = tomllib.loads(EXAMPLE.read_text())

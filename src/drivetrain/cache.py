@@ -159,29 +159,21 @@ class Cache:
 
     # -------------------------------------------------------------- opening
     def _create(self) -> None:
-        """A new cache file appears complete or not at all: it is built under a temporary name beside
-        its place and hard-linked into it (a process that wins the race keeps its file, ours is
-        dropped), so a concurrent opener never meets a half-made file and takes it for somebody else's.
-        Without hard links (some file systems) the file is made in place."""
-        import secrets
+        """A new cache file appears complete (schema marker in place) or not at all
+        (:func:`results.atomic_create`), so a concurrent opener never takes a half-made file for
+        somebody else's."""
+        from .results import atomic_create
 
-        tmp = self.path.with_name(f".{self.path.name}.new-{os.getpid()}-{secrets.token_hex(4)}")
-        conn = sqlite3.connect(tmp, isolation_level=None)
-        try:
-            for sql in _TABLES:
-                conn.execute(sql)
-            conn.execute("INSERT OR IGNORE INTO meta (name, value) VALUES ('schema', ?)", (SCHEMA,))
-        finally:
-            conn.close()
-        try:
-            os.link(tmp, self.path)
-        except FileExistsError:
-            pass
-        except OSError:
-            if not self.path.exists():
-                os.replace(tmp, self.path)
-        finally:
-            tmp.unlink(missing_ok=True)
+        def build(tmp: Path) -> None:
+            conn = sqlite3.connect(tmp, isolation_level=None)
+            try:
+                for sql in _TABLES:
+                    conn.execute(sql)
+                conn.execute("INSERT OR IGNORE INTO meta (name, value) VALUES ('schema', ?)", (SCHEMA,))
+            finally:
+                conn.close()
+
+        atomic_create(self.path, build)
 
     def _open(self) -> sqlite3.Connection:
         if signing.user_key() is None:

@@ -65,6 +65,34 @@ def atomic_write(path: str | Path, write) -> Path:
     return path
 
 
+def atomic_create(path: str | Path, write, mode: int = 0o666) -> bool:
+    """Create ``path`` whole or not at all, never replacing it: ``write(tmp_path)`` builds the file
+    under a temporary name beside it, which is then hard-linked into place. A process that creates the
+    same path at the same moment wins or loses the link, so nobody ever opens a half-made file. True
+    when this call made the file. Without hard links (some file systems) the file is renamed into
+    place if it is still absent. ``mode`` is masked by the umask."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    try:
+        write(Path(tmp))
+        os.chmod(tmp, mode & ~umask)
+        try:
+            os.link(tmp, path)
+            return True
+        except FileExistsError:
+            return False
+        except OSError:
+            if os.path.lexists(path):
+                return False
+            os.replace(tmp, path)
+            return True
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+
+
 def save(ds: xr.Dataset, path: str | Path) -> Path:
     """Save a Dataset as NetCDF4 (h5netcdf), complex variables split into real and imaginary parts."""
     _check_units(ds)
@@ -89,10 +117,10 @@ def load(path: str | Path, field: str = "result") -> xr.Dataset:
     InputError naming ``field``."""
     with xr.open_dataset(path, engine="h5netcdf") as lazy:
         need = sum(v.size * v.dtype.itemsize for v in lazy.variables.values())
-    if need > MAX_LOAD_BYTES:
-        raise InputError(field, f"'{Path(path).name}' declares {need / 2 ** 30:.3g} GiB of data; at most "
-                         f"{MAX_LOAD_BYTES / 2 ** 30:g} GiB can be loaded")
-    ds = xr.load_dataset(path, engine="h5netcdf")
+        if need > MAX_LOAD_BYTES:
+            raise InputError(field, f"'{Path(path).name}' declares {need / 2 ** 30:.3g} GiB of data; at most "
+                             f"{MAX_LOAD_BYTES / 2 ** 30:g} GiB can be loaded")
+        ds = lazy.load()
     for name in list(ds.data_vars):
         if name.endswith("_re") and ds[name].attrs.get("complex_part") == "real":
             base = name[:-3]
@@ -106,11 +134,9 @@ def load(path: str | Path, field: str = "result") -> xr.Dataset:
 
 def write_summary(summary: dict[str, Any], path: str | Path) -> Path:
     """Write the headline scalars of a study as JSON (NumPy scalars and arrays converted)."""
-    def conv(o):
+    def conv(o):                     # NumPy scalars (arrays are lists after finite())
         if isinstance(o, np.generic):
             return o.item()
-        if isinstance(o, np.ndarray):
-            return o.tolist()
         raise TypeError(f"not JSON serialisable: {type(o)}")
 
     def finite(o, key):

@@ -40,22 +40,11 @@ def user_key() -> bytes | None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         if not os.path.lexists(path):
-            # written whole under a temporary name, then linked into place: a process starting at the
-            # same moment finds either no key or the complete one (never an empty file)
-            tmp = path.with_name(f".{path.name}.new-{os.getpid()}-{os.urandom(4).hex()}")
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(os.urandom(32))
-            try:
-                os.link(tmp, path)
-            except FileExistsError:
-                pass
-            except OSError:                 # no hard links on this file system
-                if not os.path.lexists(path):
-                    os.replace(tmp, path)
-            finally:
-                if os.path.lexists(tmp):
-                    os.unlink(tmp)
+            # written whole, then linked into place: a process starting at the same moment finds
+            # either no key or the complete one (never an empty file)
+            from .results import atomic_create
+
+            atomic_create(path, lambda tmp: tmp.write_bytes(os.urandom(32)), mode=0o600)
         st = os.lstat(path)
         if not stat.S_ISREG(st.st_mode):
             _report(f"key {path}: not a regular file; the cache and checkpoints are off for this run")

@@ -299,27 +299,6 @@ def outputs_over_time(net: Network, net_model: tuple, t: np.ndarray, Y: np.ndarr
     return rec
 
 
-def warm_up() -> float:
-    """Compile (or load from the disk cache) the kernels and the integrator; seconds taken."""
-    from .synchroniser import SynchroniserParams, tiny_network
-
-    t0 = time.perf_counter()
-    net, y0, _ = tiny_network(SynchroniserParams())
-    m = net.model()
-    D, J, R, piv, sf, si, g_old = bdf.new_state(net.n, net.nq, net.ns, len(net.guard_names))
-    z = np.array(net.z0)
-    f = np.zeros(net.n)
-    y = y0.copy()
-    rt, at = net.tolerances(1e-4)
-    bdf_start(0.0, y, D, J, R, piv, sf, si, m, z, 1e-4, rt, at, 1e-3, 1e-3, f, g_old)
-    bdf_advance(1e-3, y, D, J, R, piv, sf, si, m, z, 1e-4, rt, at, 1e-3, 5, np.zeros(0), np.zeros((net.n, 0)),
-                g_old, np.ones(len(net.guard_names), np.int64), np.zeros(2))
-    GUARDS(0.0, y, m, z, np.zeros(len(net.guard_names)))
-    OUTPUTS(np.zeros(1), y[:, None].copy(), 0, 1, z, m, np.zeros((max(1, len(net.rec_names)), 1)))
-    EVAL(0.0, y, m, z, f, np.zeros((1, 1)), False)
-    return time.perf_counter() - t0
-
-
 # --------------------------------------------------------------------------- simulation driver
 @dataclass
 class Run:

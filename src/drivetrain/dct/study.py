@@ -29,8 +29,8 @@ from .control import ControlParams, plan_shifts
 from .driveline import (BODY_NAMES, D, DIFF, E, G0, GEARS, K1, K2, NB, P1, P2, SI, SLEEVE0, SS, VEHICLE, WHEEL, Layout,
                         Params, build, initial_state)
 from .inputs import clutch_of, read_inputs, thesis_manoeuvre
-from .network import ACC_NAMES, INPUT_ACCS, outputs_over_time, simulate, warm_up
-from .synchroniser import SynchroniserParams
+from .network import ACC_NAMES, INPUT_ACCS, outputs_over_time, simulate
+from .synchroniser import SynchroniserParams, warm_up
 
 SAMPLE_MS_MIN = 1.0 / 25.6     # 25.6 kHz
 

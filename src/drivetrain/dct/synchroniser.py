@@ -30,6 +30,7 @@ engaged     dogs in, torsional dog backlash (the "index" of Fig. 3.13); the end 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import ClassVar
@@ -37,7 +38,9 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import InputError, SolverError
+from ..mechanics import bdf
 from . import components as C
+from .network import EVAL, GUARDS, OUTPUTS, Network, bdf_advance, bdf_start, outputs_over_time, simulate
 from .components import BLOCKED, DOG, DOGCAM, FLY, FREE, INDEX, SYNC_MODES
 
 PHASES = SYNC_MODES
@@ -344,8 +347,6 @@ def tiny_network(p: SynchroniserParams, actuator=None, *, J_gear: float = 0.01, 
                  dog_c: float = 20.0):
     """The network of one engagement: idle gear (side +1), hub, sleeve, the fork on an actuator
     table, a drag torque (constant N m, viscous N m s/rad) on the gear; returns (network, y0)."""
-    from .network import Network
-
     net = Network()
     g = net.body("gear", J_gear)
     h = net.body("hub", J_hub)
@@ -379,8 +380,6 @@ def engage(p: SynchroniserParams, actuator: Callable[[float], float], *, J_gear:
     on the gear; ``phi0`` the initial angle of the gear dogs relative to the sleeve teeth (rad, 0:
     sleeve teeth centred in the dog gaps), ``x0`` the initial sleeve position (m, at rest). Raises
     SolverError if the sleeve has not engaged by t_end."""
-    from .network import simulate
-
     if J_gear <= 0 or J_hub <= 0:
         raise InputError("synchroniser.inertia", f"J_gear and J_hub must be > 0 kg m^2, got {J_gear}, {J_hub}")
     net, y0, unit = tiny_network(p, actuator, J_gear=J_gear, J_hub=J_hub, omega_gear0=omega_gear0,
@@ -396,8 +395,6 @@ def engage(p: SynchroniserParams, actuator: Callable[[float], float], *, J_gear:
         mode = SYNC_MODES[int(run.z_log[-1][1][C.Z_MODE])]
         raise SolverError("synchroniser", f"not engaged after {t_end} s (stuck in phase '{mode}'): "
                                           "check the actuator travel (needs > x_end) and the fork force")
-    from .network import outputs_over_time
-
     rec = outputs_over_time(net, net.model(), run.t, run.y, run.z_log, compiled=kernel == "compiled")
     out = {n: rec[i] for i, n in enumerate(net.rec_names)}
     g, h, s = 0, 1, 2
@@ -405,3 +402,24 @@ def engage(p: SynchroniserParams, actuator: Callable[[float], float], *, J_gear:
     off = wrap_to_pitch(float(run.y[g, -1] - run.y[h, -1]), p.pitch)
     return Engagement(run.t, run.y[s], run.y[nq + s], run.y[nq + g], run.y[nq + h], run.z([C.Z_MODE], int)[0],
                       out["cone"], out["fork"], out["axial"], run.events, "block_through" in names, off, run.stats)
+
+
+def warm_up() -> float:
+    """Compile (or load from the disk cache) the network kernels and the integrator of
+    :mod:`drivetrain.dct.network` on the smallest network that has every kind of call (one
+    synchroniser engagement); seconds taken."""
+    t0 = time.perf_counter()
+    net, y0, _ = tiny_network(SynchroniserParams())
+    m = net.model()
+    D, J, R, piv, sf, si, g_old = bdf.new_state(net.n, net.nq, net.ns, len(net.guard_names))
+    z = np.array(net.z0)
+    f = np.zeros(net.n)
+    y = y0.copy()
+    rt, at = net.tolerances(1e-4)
+    bdf_start(0.0, y, D, J, R, piv, sf, si, m, z, 1e-4, rt, at, 1e-3, 1e-3, f, g_old)
+    bdf_advance(1e-3, y, D, J, R, piv, sf, si, m, z, 1e-4, rt, at, 1e-3, 5, np.zeros(0), np.zeros((net.n, 0)),
+                g_old, np.ones(len(net.guard_names), np.int64), np.zeros(2))
+    GUARDS(0.0, y, m, z, np.zeros(len(net.guard_names)))
+    OUTPUTS(np.zeros(1), y[:, None].copy(), 0, 1, z, m, np.zeros((max(1, len(net.rec_names)), 1)))
+    EVAL(0.0, y, m, z, f, np.zeros((1, 1)), False)
+    return time.perf_counter() - t0
