@@ -374,9 +374,10 @@ def simulate(net: Network, y0: np.ndarray, t_end: float, sample_times: np.ndarra
     stats = dict(nfev=0, njev=0, nlu=0, steps=0, rejected=0, restarts=0)
     t = 0.0
     wall0 = time.perf_counter()
+    budget0 = [wall0]          # the budget counts integration, not the first compilation of the kernels
 
     def over_budget(t_now):
-        if time.perf_counter() - wall0 > max_wall_s:
+        if time.perf_counter() - budget0[0] > max_wall_s:
             raise SolverError("solver.max_wall_s", f"over the {max_wall_s:g} s budget at t = {t_now:.4f} s of "
                               f"{t_end:g} s (the driveline keeps the step size tiny, or raise the budget)")
 
@@ -386,10 +387,13 @@ def simulate(net: Network, y0: np.ndarray, t_end: float, sample_times: np.ndarra
         f = np.zeros(n)
         ev = np.zeros(2)
         dirs = np.ones(ng, np.int64)
+        cold = not getattr(bdf_advance, "signatures", ())   # compiled (or loaded from numba's disk cache) by the first call
         bdf_start(t, y, D, J, R, piv, sf, si, model, z, rtol, rtols, atol, max_step, t_end, f, g_old)
         while True:
             status = bdf_advance(t_end, y, D, J, R, piv, sf, si, model, z, rtol, rtols, atol, max_step, 20_000, ts,
                                  Y, g_old, dirs, ev)
+            if cold:                            # a cold compile (~100 s on a slow machine) is not the run's
+                budget0[0], cold = time.perf_counter(), False
             t = float(sf[bdf.T_])
             if progress is not None:
                 progress(t)
