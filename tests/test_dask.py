@@ -80,6 +80,7 @@ def test_dask_optimisation_equals_local_pool(cluster, tmp_path):
     from drivetrain.optimize.study import OptimizeStudy, run_optimize
 
     d = example_data("pmg_optimisation.toml")
+    d["evaluator"]["saturation"] = "none"      # the runner's machinery: the fastest evaluator
     d["scans"]["points"] = 9
     d["weighted_sum"].update(alphas=[0.0, 0.5, 1.0], starts=1)
     d["weighted_sum"]["runs"] = d["weighted_sum"]["runs"][:1]

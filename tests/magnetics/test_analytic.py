@@ -129,21 +129,6 @@ def test_linear_yokes_tend_to_ideal_iron():
     assert t[0] > t[1] > t[2]
 
 
-def test_yoke_saturation_correction_approaches_nonlinear_fem():
-    """Where the linear model misleads (2 mm yokes: Table 5.2's lower bound) the yoke-saturation
-    correction brings the analytical torque to within 5 % of the nonlinear FEM (measured: linear
-    +16 %, corrected -2.4 %); where the yokes are thick it changes nothing."""
-    thin = design_from_mm(th_yoke_s_mm=2, th_pm_s_mm=10, gap_inner_mm=1.5, th_poles_mm=6, gap_outer_mm=1.5,
-                          th_pm_r_mm=10, th_yoke_r_mm=2, R_ext_mm=62.5, L_mm=200, n_s=5, n_r=13, q=18)
-    lin = peak_torques(thin)
-    sat = peak_torques(thin, saturation=Steel())
-    fem = solve(GearMesh.build(thin, 1), (0.0, 0.0, lin["theta_r_peak"]), Steel(), Magnet()).torques["sun"]
-    assert abs(sat["sun"] / fem - 1) < 0.05 < abs(lin["sun"] / fem - 1)
-    assert sat["yoke_mu_residual"] < 1e-2
-    thick = table_5_1()
-    assert peak_torques(thick, saturation=Steel())["sun"] == pytest.approx(peak_torques(thick)["sun"], rel=5e-3)
-
-
 def test_bad_inputs():
     with pytest.raises(InputError, match="steel_mu_r"):
         SubdomainModel(table_6_5(), steel_mu_r=0.5)

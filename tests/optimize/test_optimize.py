@@ -85,7 +85,11 @@ def test_alpha_one_reaches_the_torque_density_corner():
 
 
 def _small(tmp_path=None, **over):
+    """The example, shortened; on the linear model (the searches' machinery is the same for every
+    evaluator, and the saturating one is 7x slower: test_saturating_study_optima_match_their_fem_check
+    runs it through the study)."""
     d = example_data("pmg_optimisation.toml")
+    d["evaluator"]["saturation"] = "none"
     d["scans"]["points"] = 5
     d["weighted_sum"].update(alphas=[0.0, 0.25, 0.5, 0.75, 1.0], starts=2)
     d["nsga2"].update(population=40, generations=40)
@@ -119,6 +123,8 @@ def _rows(db: Path) -> int:
 
 RESUME_TOML = """
 study = "optimize"
+[evaluator]
+saturation = "none"       # the checkpoint machinery: any evaluator, the fastest
 [scans]
 points = 0
 [weighted_sum]
@@ -233,11 +239,11 @@ def test_fem_evaluator_search(tmp_path):
 
 
 def test_fem_study_compares_with_the_analytical_optima(tmp_path):
-    """The FEM-driven study with ``compare = "analytic"``: the analytical optimum's torque as the model
-    predicted it equals an independent evaluation of that design by the subdomain model, and as the
-    FEM computed it equals a direct FEM solve of it; with ideal iron and 2 mm yokes the model promises
-    more torque than the FEM delivers (saturation, the reason the FEM search exists); the study reports
-    its FEM speed; its verification runs on second-order elements."""
+    """The FEM-driven study with the example's ``compare = "analytic_full"``: the analytical optimum's
+    torque as the model predicted it equals an independent evaluation of that design by the
+    saturating subdomain model, and as the FEM computed it equals a direct FEM solve of it; the two
+    agree to 5 % (first-order FEM, level 1, about 2 % above the converged torque, at the ideal-iron
+    peak angle); the study reports its FEM speed; its verification runs on second-order elements."""
     from drivetrain.magnetics.analytic import peak_torques
     from drivetrain.magnetics.fem import solve
     from drivetrain.magnetics.materials import Magnet, Steel
@@ -254,17 +260,49 @@ def test_fem_study_compares_with_the_analytical_optima(tmp_path):
     x = ds.cmp_x.isel(algorithm=0, alpha=0).values
     ev = Evaluator(dict(cfg.fixed.design_kwargs()), kind="fem")
     design = ev.design(x)
-    ana = peak_torques(design)
-    assert float(ds.cmp_T_sun_model.isel(algorithm=0, alpha=0)) == pytest.approx(ana["sun"], rel=1e-9)
-    fem = solve(GearMesh.build(design, 1), (0.0, 0.0, ana["theta_r_peak"]), Steel(), Magnet(design.Br, design.mu_r_pm))
+    assert ds.attrs["compare"] == "analytic_full"
+    ana = peak_torques(design, saturation=Steel())
+    model = float(ds.cmp_T_sun_model.isel(algorithm=0, alpha=0))
+    assert model == pytest.approx(ana["sun"], rel=1e-9)
+    lin = peak_torques(design)                  # the FEM evaluator solves at the ideal-iron peak angle
+    fem = solve(GearMesh.build(design, 1), (0.0, 0.0, lin["theta_r_peak"]), Steel(), Magnet(design.Br, design.mu_r_pm))
     assert float(ds.cmp_T_sun_fem.isel(algorithm=0, alpha=0)) == pytest.approx(fem.torques["sun"], rel=1e-5)
-    assert abs(float(ds.cmp_T_sun_model.isel(algorithm=0, alpha=0))) > abs(float(ds.cmp_T_sun_fem.isel(algorithm=0, alpha=0)))
+    assert model == pytest.approx(fem.torques["sun"], rel=0.05)
     assert s["fem_evals_per_s"] > 0 and ds.attrs["verify_element_order"] == 2
-    assert s["comparison"]["analytic"]["0.9"]["pattern"]["distance_to_fem_optimum_mm"] >= 0
+    assert s["comparison"]["analytic_full"]["0.9"]["pattern"]["distance_to_fem_optimum_mm"] >= 0
+
+
+def test_saturating_study_optima_match_their_fem_check(tmp_path):
+    """Done-when of the saturating-model issue: the study on the saturating model (the example's
+    evaluator) finds optima whose peak torque is within 3 % of their nonlinear FEM check (second
+    order, level 1), at both radii; the ideal-iron model's alpha 0.5 optimum at 125 mm was 97 % above
+    its check. The first run's distance to the thesis designs (Tables 5.3, 6.1) is reported."""
+    for R in (62.5, 125.0):
+        d = example_data("pmg_optimisation.toml")
+        assert d["evaluator"]["saturation"] == "full"
+        d["fixed"]["R_ext_mm"] = R
+        d["scans"]["points"] = 0
+        d["weighted_sum"].update(alphas=[0.35, 0.5, 0.9], algorithms=["slsqp"], starts=1)
+        d["weighted_sum"]["runs"] = d["weighted_sum"]["runs"][:1]
+        d["nsga2"]["generations"] = 0
+        d["verify"].update(fem_level=1, alphas=[0.5, 0.9], front_points=0)
+        ds = run_optimize(validate(OptimizeStudy, d), Runner(workers=2, progress=False, cache_path=str(tmp_path / "c.sqlite")))
+        err = ds.verified_T_search.values / ds.verified_T_fem_nonlinear.values - 1
+        assert np.all(np.abs(err) < 0.03), (R, err)
+        s = summary_optimize(ds)
+        assert s["analytic_vs_fem_nonlinear_percent"] == pytest.approx(100 * np.max(np.abs(err)))
+        # the thesis designs at this radius: Table 6.1 scaled by R_ext/62.5, Table 5.3 as printed
+        np.testing.assert_allclose(ds.thesis_x.sel(thesis_alpha=0.5, algorithm="slsqp"),
+                                   np.array([4.55, 3.95, 4.45, 1.80, 1.75]) * R / 62.5)
+        dist = np.linalg.norm(ds.best_x.sel(run="first", algorithm="slsqp", alpha=0.35).values
+                              - np.array([6.4006, 6.1215, 9.6756, 2.5367, 3.1483]))
+        assert s["thesis_design_distance_mm"]["0.35"]["slsqp"] == pytest.approx(dist)
 
 
 PLANT_TOML = """
 study = "optimize"
+[evaluator]
+saturation = "none"       # the checkpoint machinery: any evaluator, the fastest
 [scans]
 points = 0
 [weighted_sum]

@@ -1,6 +1,9 @@
-"""Subdomain (Fourier series) model of the coaxial magnetic gear with linear materials (thesis §5.1,
-in the spirit of Lubin, Mezani and Rezzoug, IEEE Trans. Magn. 46(7), 2010). No public implementation
-exists; the derivation is written out here and checked against the FEM (tests/magnetics).
+"""Subdomain (Fourier series) model of the coaxial magnetic gear (thesis §5.1, in the spirit of Lubin,
+Mezani and Rezzoug, IEEE Trans. Magn. 46(7), 2010), with linear materials (:class:`SubdomainModel`,
+below) and with saturating poles and yokes (:class:`SaturatingModel`: the iron's magnetic-potential
+drops as sources of the linear solution, Newton's method on them; its docstring gives the method).
+No public implementation exists; the derivation is written out here and checked against the FEM and
+GetDP (tests/magnetics, docs/magnetics-saturation.md).
 
 Geometry (carrier frame, pole 0 centred on theta = 0; radii R0..R7 of :class:`PMGDesign`):
 
@@ -58,7 +61,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, SolverError
 from .geometry import PMGDesign
 from .materials import MU0
 
@@ -71,6 +74,23 @@ def _harmonic_defaults(d: PMGDesign) -> tuple[int, int]:
     w = 2 * math.pi / d.q * (1 - d.pole_arc_ratio)
     M = max(4, int(math.ceil(N * w / math.pi)) + 2)
     return N, M
+
+
+_GAUSS_48 = np.polynomial.legendre.leggauss(48)
+
+
+def _two_port(lam: np.ndarray, Ra: float, Rb: float) -> tuple[np.ndarray, ...]:
+    """(T11, T12, T21, T22) per mode of an annular sector Ra < r < Rb with Neumann side walls and
+    A = R(r) cos(lam phi): R = E (r/Rb)^lam + F (Ra/r)^lam (lam > 0), E + F ln(r/Ra) (lam = 0), through
+    its values u = R(Ra), v = R(Rb): dR/dr(Ra) = T11 u + T12 v, dR/dr(Rb) = T21 u + T22 v (1/m)."""
+    ell, eps = math.log(Rb / Ra), (Ra / Rb) ** lam
+    with np.errstate(divide="ignore", invalid="ignore"):
+        den = 1 - eps ** 2
+        T11 = np.where(lam == 0, -1 / (Ra * ell), -(lam / Ra) * (1 + eps ** 2) / den)
+        T12 = np.where(lam == 0, 1 / (Ra * ell), (lam / Ra) * 2 * eps / den)
+        T21 = np.where(lam == 0, -1 / (Rb * ell), -(lam / Rb) * 2 * eps / den)
+        T22 = np.where(lam == 0, 1 / (Rb * ell), (lam / Rb) * (1 + eps ** 2) / den)
+    return T11, T12, T21, T22
 
 
 def _sinc_int(x: np.ndarray, w: float) -> np.ndarray:
@@ -138,6 +158,8 @@ class _MagnetRegion:
     cp: tuple[np.ndarray, np.ndarray]
     kappa: np.ndarray
     pprime: np.ndarray
+    cw: tuple[np.ndarray, np.ndarray]
+    wprime: np.ndarray
 
     @classmethod
     def build(cls, n: np.ndarray, Ra: float, Rb: float, mu: float, rho: np.ndarray, near_outer: bool):
@@ -157,19 +179,23 @@ class _MagnetRegion:
         r1, r2 = -(ffp - rho * ff), -f
         cp = ((r1 * m22 - m12 * r2) / det, (m11 * r2 - m21 * r1) / det)
         pprime = (fp + cp[0] * d1(Rn) + cp[1] * d2(Rn)) / mu
-        return cls(n, Ra, Rb, mu, ch, cp, kappa, pprime)
+        # w: the response to a source g in the far-face condition, a' - rho a = g (w(R_n) = 0)
+        cw = (m22 / det, -m21 / det)
+        wprime = (cw[0] * d1(Rn) + cw[1] * d2(Rn)) / mu
+        return cls(n, Ra, Rb, mu, ch, cp, kappa, pprime, cw, wprime)
 
     @staticmethod
     def _f(n, r):
         one = n == 1
         return np.where(one, r * math.log(r), r), np.where(one, math.log(r) + 1.0, 1.0)
 
-    def at(self, r: float) -> tuple[np.ndarray, np.ndarray]:
-        """(h(r), p(r)) per harmonic."""
+    def at(self, r: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(h(r), p(r), w(r)) per harmonic."""
         n = self.n
         phi1, phi2 = (r / self.Rb) ** n, (self.Ra / r) ** n
         f, _ = self._f(n, r)
-        return self.ch[0] * phi1 + self.ch[1] * phi2, f + self.cp[0] * phi1 + self.cp[1] * phi2
+        return (self.ch[0] * phi1 + self.ch[1] * phi2, f + self.cp[0] * phi1 + self.cp[1] * phi2,
+                self.cw[0] * phi1 + self.cw[1] * phi2)
 
     def radial_integrals(self) -> tuple[np.ndarray, np.ndarray]:
         """(int h dr, int p dr) over Ra..Rb, closed form."""
@@ -237,18 +263,16 @@ class SubdomainModel:
         W = np.exp(1j * nn * theta0) * (Ew(nn + lam) + Ew(nn - lam)) / (2 * Nm)
         W = np.where(valid[:, :, None], W, 0.0)
         self._W = W                                    # (q, J, M+1)
+        self._Wt = np.ascontiguousarray(W.transpose(0, 2, 1))
         self._Wb = np.conj(W) * Nm / (2 * math.pi)     # beta_n = sum_m Wb_nm D_hat_m
         self._WWb = q * W[:, :, :, None] * self._Wb[:, :, None, :]    # (q, J, M+1, M+1)
+        # slot-mode coefficients of cos(phi) and sin(phi) on the opening (the wall sources' A_p)
+        self._wall_c = 0.5 * (_sinc_int(1 + lam, w) + _sinc_int(1 - lam, w)) / Nm
+        self._wall_s = 0.5 * (_cosc_int(1 + lam, w) + _cosc_int(1 - lam, w)) / Nm
         # ---- slot two-port per mode: dA/dr at R3 = T11 u + T12 v, at R4 = T21 u + T22 v
-        ell = self._ell = math.log(R[4] / R[3])
-        eps = self._eps = (R[3] / R[4]) ** lam
-        with np.errstate(divide="ignore", invalid="ignore"):
-            den = 1 - eps ** 2
-            T11 = np.where(m == 0, -1 / (R[3] * ell), -(lam / R[3]) * (1 + eps ** 2) / den)
-            T12 = np.where(m == 0, 1 / (R[3] * ell), (lam / R[3]) * 2 * eps / den)
-            T21 = np.where(m == 0, -1 / (R[4] * ell), -(lam / R[4]) * 2 * eps / den)
-            T22 = np.where(m == 0, 1 / (R[4] * ell), (lam / R[4]) * (1 + eps ** 2) / den)
-        self.T = (T11, T12, T21, T22)
+        self._ell = math.log(R[4] / R[3])
+        self._eps = (R[3] / R[4]) ** lam
+        self.T = _two_port(lam, R[3], R[4])
         n_safe = np.where(valid, self._n, 1.0).ravel()
         self._mu = tuple(np.where(valid, magnet_fourier(d, body, n_safe, rev).reshape(q, J), 0.0)
                          for body, rev in (("sun", self.reversed_sun_magnets), ("ring", self.reversed_ring_magnets)))
@@ -284,9 +308,11 @@ class SubdomainModel:
         self._Z3, self._Zs3, self._X2, self._Y2 = take(Z3), take(Zs3), take(X2), take(Y2)
         self._Z4, self._Zs4, self._X5, self._Y5 = take(Z4), take(Zs4), take(X5), take(Y5)
         self._p = (take(self._mag[0].pprime), take(self._mag[1].pprime))
+        self._wp = (take(self._mag[0].wprime), take(self._mag[1].wprime))
         # ---- blocks: G_kappa = q sum_{n in kappa} Z_n W_n Wb_n^T
         G3 = np.einsum("kj,kjml->kml", self._Z3, self._WWb)
         G4 = np.einsum("kj,kjml->kml", self._Z4, self._WWb)
+        self._G3, self._G4 = G3, G4
         T11, T12, T21, T22 = self.T
         M1 = M + 1
         A = np.zeros((q, 2 * M1 + 1, 2 * M1 + 1), complex)
@@ -300,6 +326,7 @@ class SubdomainModel:
         A[0, M1, 2 * M1] = -q                          # kappa = 0: q c0 in v_hat_00
         A[0, 2 * M1, 0], A[0, 2 * M1, M1] = -1.0, 1.0  # F_hat_00 = 0
         self._A = A
+        self._Ainv = np.linalg.inv(A)       # blocks of 2 (M + 1) + 1: one product per solve, any columns
         return self
 
     # ---------------------------------------------------------------- sources and solve
@@ -319,25 +346,93 @@ class SubdomainModel:
         ts, tr = (ts - tc).ravel(), (tr - tc).ravel()
         mu_s, K_s = self._particular(0, ts)
         mu_r, K_r = self._particular(1, tr)
-        s3 = K_s * self._p[0][:, :, None]             # a_g'(R2) = kappa a(R2) + s3
-        s4 = K_r * self._p[1][:, :, None]             # a_g'(R5) = kappa a(R5) + s4
-        S3 = self._Zs3[:, :, None] * s3
-        S4 = self._Zs4[:, :, None] * s4
+        f = self._field(K_s * self._p[0][:, :, None], K_r * self._p[1][:, :, None])
+        return f | dict(mu_s=mu_s, K_s=K_s, mu_r=mu_r, K_r=K_r)
+
+    def block_response(self, blocks: np.ndarray, g_sun: np.ndarray, g_ring: np.ndarray,
+                       wall_hat: np.ndarray | None = None, face_hat: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The field (magnets off) of the iron's magnetic-potential drops, in the harmonic blocks
+        ``blocks`` (kappa values) only, for the saturating model (:class:`SaturatingModel`); arrays
+        (n_blocks, J, n_cols), the columns independent sources:
+
+        g_sun, g_ring: harmonics of dA/dr on the magnets' side of the yoke faces R1 and R6
+        (= -mu0 mu_pm H_theta there; 0 for ideal iron), entering the far-face condition of the
+        magnet regions as a' - rho a = g;
+        wall_hat: (n_blocks, 2, n_cols) the transform over the poles, sum_k x_k e^{-2 pi i kappa k/q},
+        of H_r (A/m) on the left and right side face of pole k, each uniform along the face: slot k
+        (between poles k and k+1) then carries, besides its modes, the particular solution A_p =
+        r (a cos phi + b sin phi) with dA_p/dphi = mu0 r H_r on both walls (b = mu0 H_r(pole k,
+        right), a = (b cos w - mu0 H_r(pole k+1, left))/sin w; the shift by one pole is the factor
+        e^{2 pi i kappa/q}). A_p's value and slope on the slot openings enter the couplings at R3 and
+        R4: u = P alpha - R3 d, beta = Q (T11 u + T12 v + d) (d the slot-mode coefficients of
+        a cos phi + b sin phi), alike at R4. Its circulation round the carrier sums to zero over the
+        slots (the a, b telescope), so the closing condition F_hat_00 = 0 stands;
+        face_hat: (n_blocks, 2, n_face, n_cols) the same transform of the Legendre coefficients (in
+        the local angle, -1..1 across the arc) of H_theta on the inner and outer face of pole k:
+        dA/dr = -mu0 H_theta on the pole arcs at R3 and R4 instead of 0, its harmonics b_n added to
+        beta there (and Z b_n to the gap maps' sources)."""
+        B = np.asarray(blocks)
+        dhat = face = None
+        if wall_hat is not None:
+            bh = MU0 * wall_hat[:, 1]
+            ah = (bh * math.cos(self.w) - MU0 * np.exp(2j * np.pi * B / self.design.q)[:, None] * wall_hat[:, 0]) / math.sin(self.w)
+            dhat = ah[:, None, :] * self._wall_c[None, :, None] + bh[:, None, :] * self._wall_s[None, :, None]
+        if face_hat is not None:
+            I = self.face_integrals(face_hat.shape[2])[B]
+            face = tuple(-MU0 / (2 * np.pi) * np.matmul(I, np.ascontiguousarray(face_hat[:, i])) for i in (0, 1))
+        return self._field(g_sun * self._wp[0][B][:, :, None], g_ring * self._wp[1][B][:, :, None], dhat, face, B)
+
+    def face_integrals(self, n_face: int) -> np.ndarray:
+        """(q, J, n_face): int P_l(2 phi/beta) e^{-i n (phi + theta_0)} dphi over the arc of pole 0
+        (theta_0 = 0, beta the pole angle) for every harmonic of the grouping (Gauss-Legendre, 48
+        points); pole k's is this times e^{-2 pi i n k/q}, summed over k by a DFT."""
+        cache = self.__dict__.setdefault("_face_I", {})
+        if n_face not in cache:
+            beta = 2 * np.pi / self.design.q - self.w
+            x, wx = _GAUSS_48
+            P = np.polynomial.legendre.legvander(x, n_face - 1)                     # (48, n_face)
+            ph = np.exp(-1j * self._n[:, :, None] * (0.5 * beta * x)[None, None, :])  # (q, J, 48)
+            cache[n_face] = np.where(self._valid[:, :, None], 0.5 * beta * np.matmul(ph, wx[:, None] * P), 0.0)
+        return cache[n_face]
+
+    def _field(self, s3: np.ndarray, s4: np.ndarray, dhat: np.ndarray | None = None,
+               face: tuple | None = None, blocks: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The linear solve: s3, s4 the sources of the gap-side conditions a_g' = kappa a + s at R2
+        and R5, dhat and face the transformed slot-wall and pole-face sources of
+        :meth:`block_response` (or None); in the harmonic blocks ``blocks`` (all: None)."""
+        B = slice(None) if blocks is None else np.asarray(blocks)
+        S3 = self._Zs3[B][:, :, None] * s3
+        S4 = self._Zs4[B][:, :, None] * s4
+        R3, R4 = S3, S4                       # the gap maps' sources seen by the slot couplings
+        if face is not None:
+            R3, R4 = S3 + self._Z3[B][:, :, None] * face[0], S4 + self._Z4[B][:, :, None] * face[1]
         q, M1 = self.design.q, self.M + 1
-        rhs = np.zeros((q, 2 * M1 + 1, ts.size), complex)
-        rhs[:, :M1] = q * np.einsum("kjm,kja->kma", self._W, S3)
-        rhs[:, M1:2 * M1] = q * np.einsum("kjm,kja->kma", self._W, S4)
-        x = np.linalg.solve(self._A, rhs)
+        Wt = self._Wt[B]
+        rhs = np.zeros((Wt.shape[0], 2 * M1 + 1, s3.shape[-1]), complex)
+        rhs[:, :M1] = q * np.matmul(Wt, R3)     # (contiguous operands: batched BLAS products)
+        rhs[:, M1:2 * M1] = q * np.matmul(Wt, R4)
+        if dhat is not None:
+            rhs[:, :M1] += np.matmul(self._G3[B], dhat) - self.R[3] * dhat
+            rhs[:, M1:2 * M1] += np.matmul(self._G4[B], dhat) - self.R[4] * dhat
+        x = np.matmul(self._Ainv[B], rhs)
         u, v = x[:, :M1], x[:, M1:2 * M1]
         T11, T12, T21, T22 = (t[None, :, None] for t in self.T)
-        beta3 = np.einsum("kjm,kma->kja", self._Wb, T11 * u + T12 * v)
-        beta4 = np.einsum("kjm,kma->kja", self._Wb, T21 * u + T22 * v)
-        alpha3 = self._Z3[:, :, None] * beta3 + S3
-        alpha4 = self._Z4[:, :, None] * beta4 + S4
-        a2 = self._X2[:, :, None] * beta3 + self._Y2[:, :, None] * s3
-        a5 = self._X5[:, :, None] * beta4 + self._Y5[:, :, None] * s4
+        D3, D4 = T11 * u + T12 * v, T21 * u + T22 * v
+        if dhat is not None:
+            D3, D4 = D3 + dhat, D4 + dhat
+        Wb = self._Wb[B]
+        beta3 = np.matmul(Wb, D3)
+        beta4 = np.matmul(Wb, D4)
+        if face is not None:
+            beta3, beta4 = beta3 + face[0], beta4 + face[1]
+        alpha3 = self._Z3[B][:, :, None] * beta3 + S3
+        alpha4 = self._Z4[B][:, :, None] * beta4 + S4
+        a2 = self._X2[B][:, :, None] * beta3 + self._Y2[B][:, :, None] * s3
+        a5 = self._X5[B][:, :, None] * beta4 + self._Y5[B][:, :, None] * s4
+        kap = np.arange(q)[B]
+        c0 = x[int(np.flatnonzero(kap == 0)[0]), 2 * M1].real if np.any(kap == 0) else np.zeros(s3.shape[-1])
         return dict(alpha3=alpha3, beta3=beta3, alpha4=alpha4, beta4=beta4, u_hat=u, v_hat=v,
-                    c0_outer=x[0, 2 * M1].real, mu_s=mu_s, K_s=K_s, a2=a2, mu_r=mu_r, K_r=K_r, a5=a5)
+                    c0_outer=c0, a2=a2, a5=a5)
 
     def _positive(self):
         """Mask of the n > 0 entries in the grouping (each real field counted once)."""
@@ -386,33 +481,6 @@ class SubdomainModel:
         return {"sun": T_sun.reshape(shape), "carrier": T_car.reshape(shape), "ring": T_ring.reshape(shape)}
 
     # ---------------------------------------------------------------- fields
-    def yoke_flux_density(self, theta_s, theta_c, theta_r) -> np.ndarray:
-        """Peak flux density (T) carried round each yoke, (2, n_angles) for (sun, ring): the flux
-        crossing a radial line through the yoke is the difference of A between its two faces (R1 -
-        R0, R6 - R7), so B_yoke = (max - min over theta of that difference)/2 / yoke thickness. A on
-        the far face follows from the yoke's harmonic, a(R0)/a(R1) = t^n (1 + delta)/(1 + delta t^2n)
-        (t = R0/R1 or R6/R7, delta of :func:`_robin`; 0 for ideal iron, which carries all the flux)."""
-        f = self.solve(theta_s, theta_c, theta_r)
-        n_fft = 1 << int(np.ceil(np.log2(8 * self.N + 1)))      # A sampled on n_fft angles by one FFT
-        bins = np.mod(self._n.ravel().astype(int), n_fft)
-        idx = np.maximum(self._absn, 1) - 1
-        R = self.R
-        out = []
-        for reg, face, K, R_face, t, mu, ratio in (
-                (self._mag[0], f["a2"], f["K_s"], R[1], self.design.th_yoke_s, self._yoke_mu[0], R[0] / R[1]),
-                (self._mag[1], f["a5"], f["K_r"], R[6], self.design.th_yoke_r, self._yoke_mu[1], R[6] / R[7])):
-            h, p = reg.at(R_face)
-            a = face * np.where(self._valid, h[idx], 0.0)[:, :, None] + K * np.where(self._valid, p[idx], 0.0)[:, :, None]
-            if mu is not None:
-                delta = (1 - mu) / (1 + mu)
-                n = np.where(self._valid, self._absn, 1.0)
-                a = a * (1 - (ratio ** n * (1 + delta) / (1 + delta * ratio ** (2 * n))))[:, :, None]
-            spec = np.zeros((n_fft, a.shape[-1]), complex)
-            np.add.at(spec, bins, np.where(self._valid[:, :, None], a, 0.0).reshape(-1, a.shape[-1]))
-            A = np.real(np.fft.ifft(spec, axis=0)) * n_fft          # sum_n a_n e^{i n theta_j}
-            out.append((A.max(axis=0) - A.min(axis=0)) / (2 * t))
-        return np.array(out)
-
     def slot_potential(self, f: dict, slots: np.ndarray, r: float, phi: np.ndarray) -> np.ndarray:
         """A (Wb/m) in slots ``slots`` (indices 0..q-1) at radius r and local angles phi from each
         slot's left wall, from a :meth:`solve` result; shape (len(slots), n_angles)."""
@@ -482,50 +550,369 @@ class SubdomainModel:
         return B_r, B_t
 
 
-def yoke_permeability(steel, B_peak: np.ndarray) -> np.ndarray:
-    """Effective relative permeability of a yoke whose flux density varies as B_peak sin(phi) round
-    it: mu_eq = B_peak/(mu0 H_1), H_1 the fundamental of H(B_peak sin phi) over the steel's B-H
-    curve (a describing function: the reluctance the fundamental flux sees). Beyond the curve's
-    last point H grows with slope 1/mu0, as in the FEM."""
-    B_tab, H_tab = np.asarray(steel.B, float), np.asarray(steel.H, float)
-    phi = (np.arange(64) + 0.5) / 64 * np.pi
-    Bp = np.maximum(np.atleast_1d(np.asarray(B_peak, float)), 1e-6)
-    B = Bp[:, None] * np.sin(phi)[None, :]
-    H = np.where(B > B_tab[-1], H_tab[-1] + (B - B_tab[-1]) / MU0, np.interp(B, B_tab, H_tab))
-    H1 = 2 / 64 * np.sum(H * np.sin(phi), axis=1)
-    return np.maximum(Bp / (MU0 * H1), 1.0)
+def fundamental_peak(x0: float, f0: float, fp: float, fm: float, dx: float, n: int) -> float:
+    """The angle of the maximum of T = c + A cos y + B sin y, y = n (x - x0), from its values f0,
+    fp, fm at x0 and x0 +- dx (phase step phi = n dx): B = (fp - fm)/(2 sin phi), A = (f0 - (fp +
+    fm)/2)/(1 - cos phi), peak at x0 + atan2(B, A)/n (rad)."""
+    phi = n * dx
+    B = (fp - fm) / (2 * np.sin(phi))
+    A = (f0 - 0.5 * (fp + fm)) / (1 - np.cos(phi))
+    return float(x0 + np.arctan2(B, A) / n)
+
+
+@dataclass
+class SaturatingModel:
+    """The subdomain model with saturating steel: poles and both yokes follow the B-H curve of
+    ``steel`` (a :class:`~drivetrain.magnetics.materials.Steel`, FEMM's 1010 by default). Written
+    here: no public model couples a subdomain solution to saturating poles and yokes.
+
+    Method. The air gaps, magnets and slots stay the linear subdomain solution of
+    :class:`SubdomainModel` with ideal iron, and the iron's magnetic-potential drops enter it as
+    sources (:meth:`SubdomainModel.block_response`): the field is affine in those drops, the drops
+    are nonlinear functions of the field the iron carries, and Newton's method solves for them.
+
+    - Yokes, as thin shells: flux density uniform across the thickness th, tangential B_t =
+      (A(R0) - A(R1))/th (sun; (A(R6) - A(R7))/th ring), radial B_n = dA_m/dtheta/r_m (A_m the mean
+      of the faces' A, r_m the mid radius), H_t = nu(B_t^2 + B_n^2) B_t on both faces: on the
+      magnets' side dA/dr = -mu0 mu_pm H_t, and the air beyond (the bore to r = 0; outside to 1.2
+      R_ext, A = 0 there, as the FEM) fixes the other face per harmonic: a(R0) = -mu0 R0 H_n/|n|,
+      a(R7) = mu0 R7 H_n/|n| (1 - t^2)/(1 + t^2), t = (R7/R_out)^|n|. Unknowns: harmonics 1 ..
+      ``n_yoke_harmonics`` (default q + max(n_s, n_r) + 1, so that the ring's modulated harmonic
+      q + n_r is in) of H_t on each yoke, residual by projection of nu B_t sampled on
+      4 n_yoke_harmonics angles (the field's harmonics from 2 n_yoke_harmonics up left out).
+      (Against the exact linear-yoke model: 0.2 % at mu_r 100, tested.)
+    - Poles, each a region of uniform reluctivity nu_k, the secant nu(B_t^2 + B_n^2) (thin-shell
+      estimates from the faces' A) averaged over its arc: inside, A = A_p + sum_m R_m(r)
+      cos(lambda_m phi'), phi' from its left face, lambda_m = m pi/beta (beta the pole angle), R_m
+      through its values on the two faces (the slot's two-port T11..T22 over beta), A_p = r (a cos
+      phi' + b sin phi') carrying the arc's mean radial flux density at its side faces; the faces'
+      H_theta = -nu_k dA/dr (inside) is the source dA/dr = -mu0 H_theta on the pole arcs at R3 and
+      R4 (a Legendre series of ``n_face`` terms across each arc, projected from the arc's points
+      of ``points_per_pitch`` per pole pitch), and the mean H_r = nu B_n the slots' wall source on
+      both side faces. The side faces see the arc's mean, not its end points: the ideal-iron
+      field is singular at the pole corners, and point values there would saturate the corners
+      more the finer the points (measured: the error then grew under refinement; with the means
+      the worst of 24 designs stays at 1.6-2.3 % from the FEM from 12 to 36 points per pitch,
+      4 to 8 Legendre terms and 108 to 216 gap harmonics). For linear poles this is the subdomain
+      solution of a finite-permeability pole, up to the side faces' uniform H_r (against the FEM
+      with mu_r 100 and 10 everywhere: within 0.5 %, tested). ``poles=False`` keeps the poles
+      ideal (the yokes' share of the saturation).
+
+    Odd n_s and n_r with an even q make the field antiperiodic (a half turn changes its sign):
+    then only the odd harmonics and half the poles are unknowns. The unknowns' responses are
+    computed block by block (:meth:`SubdomainModel.block_response`: a harmonic source and a
+    pole pattern e^{2 pi i kappa k/q} each excite one block kappa) and combined into per-pole
+    responses. Ideal iron is the limit nu -> 0 (all drops vanish: the ideal-iron model exactly).
+    Torques as :meth:`SubdomainModel.torques` (Maxwell stress at R3 and R4); the carrier's is
+    their balance, -(T_sun + T_ring) (in 2D the two stress circles enclose it). Each solve is
+    Newton's method with the exact Jacobian and a backtracking line search, to a relative step of
+    ``tol``: the converged result is a smooth function of the design and the angles (up to the
+    kinks of the piecewise-linear nu(B^2) the FEM uses too)."""
+
+    design: PMGDesign
+    steel: object = None
+    n_yoke_harmonics: int | None = None
+    n_face: int = 4
+    points_per_pitch: int = 12
+    poles: bool = True
+    n_harmonics: int | None = None
+    tol: float = 1e-6
+    max_iter: int = 60
+
+    def __post_init__(self):
+        from .materials import Steel
+        from .mesh import OUTER_AIR_FACTOR
+
+        self.steel = self.steel if self.steel is not None else Steel()
+        m = self.base = SubdomainModel(self.design, n_harmonics=self.n_harmonics)
+        d, R, q = self.design, m.R, self.design.q
+        if self.n_yoke_harmonics is None:          # up to the ring's first modulated harmonic q + n_r
+            self.n_yoke_harmonics = q + max(d.n_s, d.n_r) + 1
+        if not (1 <= self.n_yoke_harmonics <= 512 and 1 <= self.n_face <= 16 and 4 <= self.points_per_pitch <= 256):
+            raise InputError("saturation", "n_yoke_harmonics 1..512, n_face 1..16 and points_per_pitch 4..256 expected")
+        nf = self.n_face
+        n, absn, valid = m._n, np.where(m._valid, m._absn, 1), m._valid
+        # odd n_s and n_r with an even q: the field turns sign under a half turn (every magnet meets
+        # one of the other polarity, every pole another pole): only odd harmonics (the odd blocks
+        # kappa) and half the poles are unknowns
+        self.antiperiodic = d.n_s % 2 == 1 and d.n_r % 2 == 1 and q % 2 == 0
+        Bk = self._blocks = np.arange(1, q, 2) if self.antiperiodic else np.arange(q)
+        Nh = min(int(self.n_yoke_harmonics), m.N)
+        harm = np.arange(1, Nh + 1, 2 if self.antiperiodic else 1)
+        nh = self._nh = len(harm)
+        npl = self._npl = q // 2 if self.antiperiodic else q
+        # unknowns z: [Re, Im of the harmonics ``harm`` of H_t: sun yoke, ring yoke], then per
+        # independent pole the Legendre coefficients of H_theta on its inner face and on its outer
+        # face, and its mean H_r
+        per = 2 * nf + 1
+        nz = self.nz = 4 * nh + per * npl
+        nb, J = len(Bk), n.shape[1]
+        # ---- the sources, block by block: yoke harmonics +-j of ``harm`` as columns where they
+        # fall, then the pole sources of the block's pattern (a unit transform in block kappa is
+        # the pattern e^{2 pi i kappa k/q}/q over the poles)
+        nB, vB = n[Bk], valid[Bk]
+        yoke = [np.flatnonzero(vB[b] & np.isin(np.abs(nB[b]), harm)) for b in range(nb)]
+        Cy = max(len(y) for y in yoke)
+        Cb = Cy + per
+        unit = np.zeros((nb, J, Cb), complex)
+        Wc_s = np.zeros((nb, Cb, nz), complex)        # block column -> unknown, sun yoke
+        Wc_r = np.zeros((nb, Cb, nz), complex)
+        Wc_p = np.zeros((nb, Cb, nz), complex)
+        hidx = {j: i for i, j in enumerate(harm)}
+        for b in range(nb):
+            for c, jpos in enumerate(yoke[b]):
+                unit[b, jpos, c] = 1.0
+                nn = int(nB[b, jpos])
+                i = hidx[abs(nn)]
+                Wc_s[b, c, i], Wc_s[b, c, nh + i] = 1.0, (1j if nn > 0 else -1j)       # Re, Im of H_|n|
+                Wc_r[b, c, 2 * nh + i], Wc_r[b, c, 3 * nh + i] = 1.0, (1j if nn > 0 else -1j)
+        kp = np.arange(npl)
+        wk = np.exp(-2j * np.pi * np.outer(Bk, kp) / q) * (2.0 if self.antiperiodic else 1.0)   # (nb, npl)
+        for t in range(per):
+            Wc_p[:, Cy + t, 4 * nh + per * kp + t] = wk
+        face_hat = np.zeros((nb, 2, nf, Cb))
+        wall_hat = np.zeros((nb, 2, Cb))
+        for l in range(nf):
+            face_hat[:, 0, l, Cy + l] = face_hat[:, 1, l, Cy + nf + l] = 1.0
+        wall_hat[:, :, Cy + 2 * nf] = 1.0                  # the mean H_r on both side faces
+        g_s = np.zeros((nb, J, 2 * Cb), complex)
+        g_s[:, :, :Cb] = -MU0 * d.mu_r_pm * unit
+        g_r = np.zeros_like(g_s)
+        g_r[:, :, Cb:] = -MU0 * d.mu_r_pm * unit
+        pad = lambda x: np.concatenate([x, np.zeros_like(x)], axis=-1)      # noqa: E731
+        f = m.block_response(Bk, g_s, g_r, pad(wall_hat), pad(face_hat))
+        f = f | dict(g_sun=g_s, g_ring=g_r, K_s=0.0, K_r=0.0, H_sun=g_s / (-MU0 * d.mu_r_pm), H_ring=g_r / (-MU0 * d.mu_r_pm))
+        # columns of f: [yoke columns of the sun and pole columns | the ring's]; ring pole columns empty
+        Wc = np.concatenate([Wc_s + Wc_p, Wc_r], axis=1)     # (nb, 2 Cb, nz)
+        # ---- observation operators, block by block
+        take = lambda arr: np.where(valid, arr[absn - 1], 0.0)[Bk]        # noqa: E731
+        self._face = [tuple(take(x) for x in m._mag[0].at(R[1])), tuple(take(x) for x in m._mag[1].at(R[6]))]
+        t2 = (R[7] / (OUTER_AIR_FACTOR * R[7])) ** (2 * absn)
+        self._far = (np.where(valid, -MU0 * R[0] / absn, 0.0)[Bk], np.where(valid, MU0 * R[7] / absn * (1 - t2) / (1 + t2), 0.0)[Bk])
+        # the yoke samples: 4 Nh angles round the circle (half of them when antiperiodic: B and
+        # nu B turn sign under a half turn, |B| does not)
+        Ng = self.Ng = 2 * Nh if self.antiperiodic else 4 * Nh
+        thg = (np.pi if self.antiperiodic else 2 * np.pi) * np.arange(Ng) / Ng
+        # fields are real: sum_n c_n e^{i n theta} = 2 Re sum_{n > 0}, as two real products
+        self._pos = np.flatnonzero((vB & (nB > 0)).ravel())
+        npos = nB.ravel()[self._pos]
+        # harmonics from 2 Nh up are left out of the yoke samples (not aliased into the unknowns)
+        E = 2 * np.exp(1j * np.outer(thg, npos)) * (npos < 2 * Nh)
+        self._E = (np.ascontiguousarray(E.real), np.ascontiguousarray(-E.imag))
+        jj = harm[:, None] * thg[None, :]
+        self._P = np.vstack([np.cos(jj), -np.sin(jj)]) / Ng          # yoke samples -> (Re, Im) of ``harm``
+        # (over a half period the odd harmonics' projection is the same mean)
+        Pp = self.points_per_pitch
+        beta = 2 * np.pi / q - m.w
+        phi = (np.arange(Pp) - Pp / 2 + 0.5) * 2 * np.pi / (q * Pp)
+        inside = np.abs(phi) < beta / 2
+        if inside.sum() < 2:
+            raise InputError("saturation.points_per_pitch", f"{Pp} points per pole pitch leave fewer than 2 on a pole")
+        phi = phi[inside]
+        npt = self._npt = len(phi)
+        ph = np.exp(2j * np.pi * np.outer(kp, Bk) / q)                    # (npl, nb): pole k's phase
+        V = np.where(vB[:, None, :], np.exp(1j * phi[None, :, None] * nB[:, None, :]), 0.0)          # (nb, npt, J)
+        Vk = 2 * (ph[:, :, None, None] * V[None]).transpose(0, 2, 1, 3).reshape(npl * npt, nb * J)[:, self._pos]
+        self._Vk = (np.ascontiguousarray(Vk.real), np.ascontiguousarray(-Vk.imag))
+        self._c0 = bool(np.any(Bk == 0))
+        dphi = 2 * np.pi / (q * Pp)
+        Vl = np.polynomial.legendre.legvander(2 * phi / beta, nf - 1)                   # (npt, nf)
+        Pl = self._face_proj = (Vl * (2 * dphi / beta) * (2 * np.arange(nf) + 1) / 2).T  # points -> Legendre
+        # the modal pole: dA/dr at R3 and R4 on its points from [A(R3), A(R4), B_n] there
+        php = phi + beta / 2
+        lam = np.arange(npt) * np.pi / beta
+        C = np.cos(np.outer(php, lam))
+        Pm = (C * dphi / np.where(lam == 0, beta, beta / 2)).T                          # points -> modes
+        T11, T12, T21, T22 = _two_port(lam, R[3], R[4])
+        mean = np.full(npt, 1.0 / npt)                # B_n at the side faces: the arc's mean
+        trig = np.outer(np.cos(php) * (math.cos(beta) - 1) / math.sin(beta) + np.sin(php), mean)
+        self._PG = np.stack([Pl @ np.hstack([ua, ub, trig - R[3] * ua @ trig - R[4] * ub @ trig])
+                             for ua, ub in ((C @ (Ta[:, None] * Pm), C @ (Tb[:, None] * Pm))
+                                            for Ta, Tb in ((T11, T12), (T21, T22)))])          # (2, nf, 3 npt)
+        # ---- the unknowns' responses: observations Y (real), and the gap coefficients for torques
+        Y = self.Y = self._observe(f, Wc)
+        self._src = {k: np.zeros((q, J, nz), complex) for k in ("alpha3", "beta3", "alpha4", "beta4")}
+        for k in self._src:
+            self._src[k][Bk] = np.matmul(f[k], Wc)
+        o = 4 * Ng
+        Yp = [Y[o + i * npl * npt:o + (i + 1) * npl * npt].reshape(npl, npt, nz) for i in range(5)]
+        self._Yp = dict(t=Yp[0], n=0.5 * (Yp[1] + Yp[2]))
+        YV = np.concatenate([Yp[3], Yp[4], self._Yp["n"]], axis=1)
+        self._PGYV = np.stack([np.matmul(self._PG[i], YV) for i in (0, 1)])     # (2, npl, nf, nz)
+        self._z = np.zeros(nz)
+
+    # ------------------------------------------------------------ field -> what the iron carries
+    def _observe(self, f: dict, Wc: np.ndarray | None = None) -> np.ndarray:
+        """What the iron carries, from a field in the blocks of the model (arrays (n_blocks, J,
+        n_cols); Wc (n_blocks, n_cols, n_out) combines the columns into the outputs, None: one
+        column, the magnets' field of :meth:`SubdomainModel.solve` over all blocks). Rows (real):
+        B_t, B_n (T) of the sun yoke and of the ring yoke on the yoke grid; then on the independent
+        poles' points, pole by pole: B_t, B_n at R3, B_n at R4 (T), A at R3 and at R4 (Wb/m)."""
+        m, d, R, Bk = self.base, self.design, self.base.R, self._blocks
+        pos = self._pos
+        if Wc is None:
+            f = {k: f[k][Bk] for k in ("a2", "a5", "K_s", "K_r", "alpha3", "alpha4")} | {"c0_outer": f["c0_outer"]}
+            comb = lambda x: x.reshape(-1, x.shape[-1])[pos]                # noqa: E731
+        else:
+            comb = lambda x: np.matmul(x, Wc).reshape(-1, Wc.shape[-1])[pos]   # noqa: E731  (n > 0 entries, n_out)
+        real = lambda M, x: M[0] @ x.real + M[1] @ x.imag                   # noqa: E731  Re(M x) for complex M, x
+        nB = m._n[Bk][:, :, None]
+        out = []
+        for (h, p, w), key, K, g, H, far, th, sign, rm in (
+                (self._face[0], "a2", "K_s", "g_sun", "H_sun", self._far[0], d.th_yoke_s, 1.0, 0.5 * (R[0] + R[1])),
+                (self._face[1], "a5", "K_r", "g_ring", "H_ring", self._far[1], d.th_yoke_r, -1.0, 0.5 * (R[6] + R[7]))):
+            a_face = f[key] * h[:, :, None] + f[K] * p[:, :, None]
+            if g in f:
+                a_face = a_face + f[g] * w[:, :, None]
+            a_far = far[:, :, None] * f[H] if H in f else 0.0 * a_face
+            out += [sign * (a_far - a_face) / th, 1j * nB * 0.5 * (a_far + a_face) / rm]
+        yoke = real(self._E, np.concatenate([comb(x) for x in out], axis=1))               # (Ng, 4 n_out)
+        X = np.concatenate([comb(x) for x in (f["alpha3"], f["alpha4"], 1j * nB * f["alpha3"], 1j * nB * f["alpha4"])], axis=1)
+        A3, A4, B3, B4 = np.split(real(self._Vk, X), 4, axis=1)
+        if self._c0:                                   # the outer gap's constant (block 0 only)
+            c0 = np.atleast_1d(f["c0_outer"])
+            A4 = A4 + np.real(c0 @ Wc[int(np.flatnonzero(Bk == 0)[0])] if Wc is not None else c0)[None, :]
+        return np.concatenate(np.split(yoke, 4, axis=1) + [(A3 - A4) / d.th_poles, B3 / R[3], B4 / R[4], A3, A4], axis=0)
+
+    # ------------------------------------------------------------ the nonlinear solve
+    def _residual(self, z: np.ndarray, y0: np.ndarray, jac: bool):
+        """The residual (drops from the field they make, minus z) and, with jac, its Jacobian."""
+        Ng, npl, nf, npt, Y = self.Ng, self._npl, self.n_face, self._npt, self.Y
+        y = y0 + Y @ z
+        o = 4 * Ng
+        Bt, B3, B4, A3, A4 = (y[o + i * npl * npt:o + (i + 1) * npl * npt].reshape(npl, npt) for i in range(5))
+        Bn = 0.5 * (B3 + B4)
+        # one B-H evaluation for all iron: yoke samples (sun, ring), then the poles' points
+        Bt_all = np.concatenate([y[:Ng], y[2 * Ng:3 * Ng], Bt.ravel()])
+        Bn_all = np.concatenate([y[Ng:2 * Ng], y[3 * Ng:4 * Ng], Bn.ravel()])
+        nu_all, dnu_all = self.steel.nu(Bt_all ** 2 + Bn_all ** 2)
+        res, J = [], []
+        for k in (0, 1):                                     # the yokes
+            bt, bn = slice(2 * k * Ng, (2 * k + 1) * Ng), slice((2 * k + 1) * Ng, (2 * k + 2) * Ng)
+            nu, dnu, Bty, Bny = nu_all[k * Ng:(k + 1) * Ng], dnu_all[k * Ng:(k + 1) * Ng], y[bt], y[bn]
+            res.append(self._P @ (nu * Bty))
+            if jac:
+                J.append((self._P * (nu + 2 * dnu * Bty ** 2)) @ Y[bt] + (self._P * (2 * dnu * Bty * Bny)) @ Y[bn])
+        nu, dnu = nu_all[2 * Ng:].reshape(npl, npt), dnu_all[2 * Ng:].reshape(npl, npt)
+        nuk = nu.mean(axis=1)
+        V = np.concatenate([A3, A4, Bn], axis=1)                              # (npl, 3 npt)
+        d34 = np.einsum("ilv,kv->ikl", self._PG, V)                           # (2, npl, nf): P dA/dr at R3, R4
+        Hr = (nu * Bn).mean(axis=1)
+        res.append(np.concatenate([-nuk[:, None] * d34[0], -nuk[:, None] * d34[1], Hr[:, None]], axis=1).ravel())
+        if jac:
+            Yt, Yn = self._Yp["t"], self._Yp["n"]
+            dnuk = (np.matmul((2 * dnu * Bt / npt)[:, None, :], Yt) + np.matmul((2 * dnu * Bn / npt)[:, None, :], Yn))[:, 0]
+            J34 = -nuk[None, :, None, None] * self._PGYV - d34[:, :, :, None] * dnuk[None, :, None, :]
+            Jr = (np.matmul(((nu + 2 * dnu * Bn ** 2) / npt)[:, None, :], Yn)
+                  + np.matmul((2 * dnu * Bn * Bt / npt)[:, None, :], Yt))                    # (npl, 1, nz)
+            J.append(np.concatenate([J34[0], J34[1], Jr], axis=1).reshape(npl * (2 * nf + 1), -1))
+        r = np.concatenate(res) - z
+        if not self.poles:                                   # ideal poles: their drops are zero
+            r[4 * self._nh:] = -z[4 * self._nh:]
+            if jac:
+                J[-1] = np.zeros_like(J[-1])
+        if not jac:
+            return r
+        J = np.vstack(J)
+        J.flat[::len(z) + 1] -= 1.0
+        return r, J
+
+    def solve(self, theta_r: float, theta_s: float = 0.0, theta_c: float = 0.0, tol: float | None = None,
+              z0: np.ndarray | None = None, f0: dict | None = None) -> dict:
+        """Newton solve at one set of rotor angles (rad) with a backtracking line search, from z0
+        (default: the previous solve's result), to a relative step of ``tol`` (default
+        ``self.tol``; the convergence is quadratic, so the result is then good to about tol^2).
+        f0: the magnets' field at these angles if already solved (one column). Returns the
+        unknowns z, the magnets' field f0, the relative residual and the iterations."""
+        tol = self.tol if tol is None else tol
+        f0 = self.base.solve(theta_s, theta_c, theta_r) if f0 is None else f0
+        y0 = self._observe(f0)[:, 0]
+        z = (self._z if z0 is None else z0).copy()
+        r, J = self._residual(z, y0, True)
+        rel = np.inf
+        for it in range(1, self.max_iter + 1):
+            dz = np.linalg.solve(J, -r)
+            t, n0 = 1.0, np.linalg.norm(r)
+            while True:
+                r_t, J_t = self._residual(z + t * dz, y0, True)
+                if t <= 1e-3 or np.linalg.norm(r_t) <= (1 - 1e-4 * t) * n0:
+                    break
+                t *= 0.5
+            z, r, J = z + t * dz, r_t, J_t
+            rel = float(np.max(np.abs(t * dz)) / max(np.max(np.abs(z)), 1e-30))
+            if rel < tol:
+                break
+        else:
+            raise SolverError("saturation", f"saturating subdomain model: no convergence in {self.max_iter} Newton "
+                              f"steps (last relative step {rel:.1e})")
+        self._z = z
+        return dict(z=z, f0=f0, y0=y0, jacobian=J, residual=float(np.linalg.norm(r) / max(np.linalg.norm(z), 1e-30)),
+                    iterations=it)
+
+    def torques(self, sol: dict) -> dict[str, float]:
+        """Torques (N m) of a :meth:`solve` result (z and f0): sun and ring by the Maxwell stress in
+        their gaps, the carrier their balance."""
+        m, L, R, z = self.base, self.design.L, self.base.R, sol["z"]
+        pos = m._positive()[:, :, 0]
+        tot = {k: sol["f0"][k][:, :, 0] + self._src[k] @ z for k in ("alpha3", "beta3", "alpha4", "beta4")}
+        t3 = np.sum(np.where(pos, m._n * np.imag(tot["alpha3"] * np.conj(tot["beta3"])), 0.0))
+        t4 = np.sum(np.where(pos, m._n * np.imag(tot["alpha4"] * np.conj(tot["beta4"])), 0.0))
+        T_sun = 4 * math.pi * L * R[3] / MU0 * t3
+        T_ring = -4 * math.pi * L * R[4] / MU0 * t4
+        return {"sun": float(T_sun), "carrier": float(-(T_sun + T_ring)), "ring": float(T_ring)}
+
+    def peak(self, theta_r0: float) -> dict:
+        """Torques at the ring angle of maximum sun torque (theta_s = theta_c = 0). The sun torque's
+        fundamental in the ring angle, A cos y + B sin y, y = n_r (theta - theta_r0), has no
+        constant term at this sun and carrier position (the mirror theta -> -theta turns the
+        magnets' pattern into its negative and keeps the poles, so the sun-carrier cogging torque
+        vanishes there): solved at theta_r0 (the ideal-iron peak pi/(2 n_r)) and theta_r0 - pi/(4
+        n_r) (to a relative step of 1e-4, so about 1e-8; saturation moves the peak that way),
+        A = T(theta_r0), B from the second, the peak at theta_r0 + atan2(B, A)/n_r solved from the
+        two solutions' linear extrapolation (a negative sun torque at theta_r0 moves everything by
+        half a period first). Fixed angles keep the result a continuous function of the design
+        (the torque's derivative in the angle is not: the piecewise-linear nu(B^2) puts kinks in
+        it, and a peak search on it jumps). Adds theta_r_peak, residual and the Newton iterations
+        (total)."""
+        n_r = self.design.n_r
+        dx = np.pi / 4 / n_r
+        s0 = self.solve(theta_r0, tol=1e-4, z0=np.zeros(self.nz))
+        its = s0["iterations"]
+        if self.torques(s0)["sun"] < 0:                    # the other half period
+            theta_r0 += np.pi / n_r
+            s0 = self.solve(theta_r0, tol=1e-4)
+            its += s0["iterations"]
+        sm = self.solve(theta_r0 - dx, tol=1e-4, z0=s0["z"])
+        A, Tm = self.torques(s0)["sun"], self.torques(sm)["sun"]
+        B = (A * math.cos(n_r * dx) - Tm) / math.sin(n_r * dx)
+        th = float(theta_r0 + np.arctan2(B, A) / n_r)
+        u = (th - theta_r0) / dx
+        s = self.solve(th, z0=s0["z"] + u * (s0["z"] - sm["z"]))
+        its += sm["iterations"] + s["iterations"]
+        return self.torques(s) | dict(theta_r_peak=th, residual=s["residual"], iterations=its)
 
 
 def peak_torques(design: PMGDesign, steel_mu_r: float | None = None, *, scan_points: int = 12,
-                 model: SubdomainModel | None = None, saturation=None, iterations: int = 8) -> dict[str, float]:
+                 model: SubdomainModel | None = None, saturation=None) -> dict[str, float]:
     """Torques (N m) on sun, carrier and ring at the ring angle of maximum sun torque, theta_s =
-    theta_c = 0 (§5.1.4): the ring over one electrical period 2 pi/n_r in ``scan_points`` steps, the
-    fundamental's peak from its Fourier coefficient (as the FEM study does), torques solved there.
-    Also returns ``theta_r_peak`` (rad).
+    theta_c = 0 (§5.1.4), and that angle, ``theta_r_peak`` (rad).
 
-    saturation: a :class:`~drivetrain.magnetics.materials.Steel` to correct for yoke saturation
-    (beyond the linear model): each yoke's permeability is set from the B-H curve at the flux
-    density it carries (:func:`yoke_permeability`, :meth:`SubdomainModel.yoke_flux_density`) and
-    the model re-solved at the peak angle, ``iterations`` times (damped fixed point in log mu from
-    the ideal-iron start; a fixed count keeps the result a smooth function of the design, which
-    gradient-based searches need). The poles stay ideal. Returns ``yoke_mu_r_sun``/``_ring`` and
-    ``yoke_mu_residual`` (relative change of mu in the last iteration)."""
+    saturation None: the linear model (ideal iron, or linear yokes of ``steel_mu_r``); the ring over
+    one electrical period 2 pi/n_r in ``scan_points`` steps, the fundamental's peak from its
+    Fourier coefficient (as the FEM study does), torques solved there.
+
+    saturation a :class:`~drivetrain.magnetics.materials.Steel`: poles and yokes saturate
+    (:class:`SaturatingModel`), the peak found by :meth:`SaturatingModel.peak` from the ideal-iron
+    fundamental's peak, pi/(2 n_r) (the torque's fundamental vanishes at theta_r = 0 by the mirror
+    symmetry of the magnet patterns and poles there), or the next half period if the torque there
+    is negative; adds ``residual`` (relative, of the last Newton solve) and ``iterations``."""
     d = design
+    if saturation is not None:
+        return SaturatingModel(d, saturation).peak(np.pi / (2 * d.n_r))
     m = model or SubdomainModel(design, steel_mu_r)
     th = np.arange(scan_points) * (2 * np.pi / d.n_r) / scan_points
     Ts = m.torques(0.0, 0.0, th, carrier=False)["sun"]
     c1 = np.sum(Ts * np.exp(-1j * d.n_r * th)) * 2 / scan_points
     th_peak = float(np.mod(-np.angle(c1) / d.n_r, 2 * np.pi / d.n_r))
-    extra = {}
-    if saturation is not None:
-        at = np.array([th_peak])
-        log_mu, step = None, np.inf
-        for _ in range(iterations):
-            new = np.log(yoke_permeability(saturation, m.yoke_flux_density(0.0, 0.0, at)[:, 0]))
-            step = np.inf if log_mu is None else float(np.max(np.abs(new - log_mu)))
-            log_mu = new if log_mu is None else 0.5 * (log_mu + new)
-            m.set_yokes(tuple(np.exp(log_mu)))
-        extra = dict(yoke_mu_r_sun=float(m._yoke_mu[0]), yoke_mu_r_ring=float(m._yoke_mu[1]),
-                     yoke_mu_residual=float(np.expm1(0.5 * step)))
     T = m.torques(0.0, 0.0, np.array([th_peak]))
-    return {k: float(v[0]) for k, v in T.items()} | {"theta_r_peak": th_peak} | extra
+    return {k: float(v[0]) for k, v in T.items()} | {"theta_r_peak": th_peak}

@@ -53,8 +53,9 @@ class Evaluator:
     batches worth it, ``drivetrain.parallel`` via the runner.
 
     fixed: design_from_mm keywords of the fixed dimensions (``*_mm`` and the rest).
-    kind: "analytic" (subdomain model; steel_mu_r None = ideal iron, or the yokes' linear mu_r;
-    ``saturation`` a Steel to correct for yoke saturation, ``analytic.peak_torques``) or
+    kind: "analytic" (subdomain model, ``analytic.peak_torques``: ``saturation`` a Steel whose B-H
+    curve the poles and yokes follow, or None for linear iron, steel_mu_r None = ideal, else the
+    yokes' linear mu_r) or
     "fem" (nonlinear FEM, mesh ``fem_level``, one solve at the analytical peak angle).
     Designs with a bore below 0.05 mm (allowed to be visited by SLSQP's line search) are evaluated
     with their five thicknesses scaled down to that bore, so the objective stays defined and
@@ -63,7 +64,7 @@ class Evaluator:
     fixed: dict
     kind: Literal["analytic", "fem"] = "analytic"
     steel_mu_r: float | None = None
-    saturation: object | None = None  # analytic: a magnetics.materials.Steel to correct for yoke saturation
+    saturation: object | None = None  # analytic: a magnetics.materials.Steel (saturating poles and yokes)
     fem_level: int = 1
     fem_order: int = 1
     j_eq: Literal["kinetic", "eq513"] = "kinetic"
@@ -183,13 +184,13 @@ def fem_torques(d: PMGDesign, level: int, theta_r: float, nonlinear: bool = True
     """Torques (N m) of a design by the 2D FEM at theta_s = theta_c = 0 near the ring angle theta_r.
 
     fit=False: one solve at theta_r. fit=True: the peak located by the fundamental through three
-    solves at theta_r and theta_r +- pi/(4 n_r) (T = c + A cos y + B sin y, y = n_r (x - theta_r):
-    B = (f+ - f-)/(2 sin phi), A = (f0 - (f+ + f-)/2)/(1 - cos phi), peak at y* = atan2(B, A)), then
-    solved there; warm starts between the solves (the mesh turns rigidly). ``sweep``: the
+    solves at theta_r and theta_r +- pi/(4 n_r) (:func:`~drivetrain.magnetics.analytic.fundamental_peak`),
+    then solved there; warm starts between the solves (the mesh turns rigidly). ``sweep``: the
     :class:`~drivetrain.magnetics.fem.Sweep` of the design before (kept when the topology is the
     same); ``with_sweep=True`` returns (torques, sweep) to pass on. ``order``: element order."""
     from threadpoolctl import threadpool_limits
 
+    from ..magnetics.analytic import fundamental_peak
     from ..magnetics.fem import Sweep, system_for
     from ..magnetics.materials import Steel
 
@@ -209,13 +210,10 @@ def fem_torques(d: PMGDesign, level: int, theta_r: float, nonlinear: bool = True
         if not fit:
             out = dict(at(theta_r), theta_r_peak=theta_r)
         else:
-            phi = np.pi / 4
-            dx = phi / d.n_r
+            dx = np.pi / 4 / d.n_r
             f0 = at(theta_r)["sun"]
             fp = at(theta_r + dx)["sun"]
             fm = at(theta_r - dx)["sun"]
-            B = (fp - fm) / (2 * np.sin(phi))
-            A = (f0 - 0.5 * (fp + fm)) / (1 - np.cos(phi))
-            th = theta_r + np.arctan2(B, A) / d.n_r
-            out = dict(at(th), theta_r_peak=float(th))
+            th = fundamental_peak(theta_r, f0, fp, fm, dx, d.n_r)
+            out = dict(at(th), theta_r_peak=th)
     return (out, sweep) if with_sweep else out

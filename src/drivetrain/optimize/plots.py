@@ -149,8 +149,16 @@ def plot_optimize(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
         for i, a in enumerate(ds.algorithm.values):
             x = ds.best_x.sel(run=r0, algorithm=a)
             for v in ds.variable.values:
-                axes[i, 0].plot(alpha, x.sel(variable=v), marker=".", label=str(v))
-            axes[i, 0].set_title(f"{a}: optimum vs alpha"), axes[i, 0].set_xlabel("alpha")
+                line, = axes[i, 0].plot(alpha, x.sel(variable=v), marker=".", label=str(v))
+                if "thesis_x" in ds:
+                    axes[i, 0].plot(ds.thesis_alpha, ds.thesis_x.sel(algorithm=a, variable=v), "*", ms=9,
+                                    color=line.get_color(), mec="k", mew=0.5)
+            title = f"{a}: optimum vs alpha"
+            if "thesis_x" in ds:
+                dist = ", ".join(f"{float(al):g}: {float(dd):.1f}" for al, dd in
+                                 zip(ds.thesis_alpha.values, ds.thesis_design_distance_mm.sel(algorithm=a).values))
+                title += f"\nstars: thesis (Tables 5.3, 6.1 x R_ext/62.5), distance mm {dist}"
+            axes[i, 0].set_title(title, fontsize=8), axes[i, 0].set_xlabel("alpha")
             axes[i, 0].set_ylabel("thickness [mm]")
             for j, al in enumerate(shown):
                 ia = int(np.argmin(np.abs(alpha - al)))

@@ -96,10 +96,27 @@ class PointConfig(StrictModel):
 
 TABLE_5_2_REF = PointConfig(th_pm_s_mm=6.5, th_pm_r_mm=13.5, th_poles_mm=11.5, th_yoke_s_mm=2.5, th_yoke_r_mm=11.5)
 
+# The thesis' designs the first run is measured against (mm, in the order of VARIABLES): Table 6.1, the
+# prototypes for alpha 0.5 and 0.9 at R_ext 62.5 mm ("all the dimensions halved, except the air gap",
+# §6.1: at the optimisation's radius they are R_ext/62.5 times these), and Table 5.3, the alpha 0.35
+# optima of the first optimisation per algorithm (the second run's references), as printed.
+TABLE_6_1 = {0.5: (4.55, 3.95, 4.45, 1.80, 1.75), 0.9: (6.65, 4.85, 3.95, 2.8, 1.75)}
+TABLE_5_3 = {"slsqp": (6.4006, 6.1215, 9.6756, 2.5367, 3.1483), "pattern": (6.05, 6.00, 8.10, 2.00, 3.00)}
+
+
+def thesis_designs(R_ext_mm: float) -> dict[float, dict[str, np.ndarray]]:
+    """{alpha: {algorithm: x (mm)}} of the thesis at this outer radius: Table 5.3 at alpha 0.35,
+    Table 6.1 scaled by R_ext/62.5 at 0.5 and 0.9 (the same for both algorithms)."""
+    k = R_ext_mm / 62.5
+    out = {0.35: {a: np.array(x) for a, x in TABLE_5_3.items()}}
+    out |= {al: {a: k * np.array(x) for a in ALGORITHMS} for al, x in TABLE_6_1.items()}
+    return out
+
 
 class EvaluatorConfig(StrictModel):
     kind: Literal["analytic", "fem"] = "analytic"
-    saturation: Literal["none", "yokes"] = Field("none", description="analytic: yoke saturation correction")
+    saturation: Literal["none", "full"] = Field("full", description="analytic: 'full' saturates poles and yokes "
+                                                "(1010 steel, magnetics.analytic.SaturatingModel); 'none' linear")
     steel_mu_r: float | None = Field(None, ge=1, le=1e6, description="analytic, saturation none: linear yokes (None: ideal)")
     fem_level: int = Field(1, ge=1, le=4, description="kind fem: mesh level of the search")
     fem_order: Literal[1, 2] = Field(1, description="kind fem: element order of the search")
@@ -125,9 +142,9 @@ class WeightedSumConfig(StrictModel):
     xtol: float = Field(1e-4, gt=0, lt=0.5, description="pattern search: step tolerance in the unit cube")
     fd_step: float = Field(1e-6, gt=0, lt=0.1, description="SLSQP forward-difference step in the unit cube")
     runs: list[RunConfig] = Field(default_factory=lambda: [RunConfig(name="first")], max_length=10)
-    compare: Literal["none", "analytic", "analytic_yokes"] = Field(
+    compare: Literal["none", "analytic", "analytic_full"] = Field(
         "none", description="with the FEM evaluator: the same weighted sums (first run, reference start) on the "
-                            "analytical model (ideal iron, or with the yoke correction), its optima solved by the FEM")
+                            "analytical model (ideal iron, or saturating), its optima solved by the FEM")
 
     @field_validator("alphas")
     @classmethod
@@ -211,7 +228,7 @@ def _evaluator(cfg: OptimizeStudy, runner: Runner) -> Evaluator:
     e = cfg.evaluator
     return Evaluator(fixed=cfg.fixed.design_kwargs(), kind=e.kind, steel_mu_r=e.steel_mu_r, fem_level=e.fem_level,
                      fem_order=e.fem_order,
-                     saturation=Steel() if (e.kind == "analytic" and e.saturation == "yokes") else None,
+                     saturation=Steel() if (e.kind == "analytic" and e.saturation == "full") else None,
                      j_eq=cfg.j_eq, min_bore_mm=cfg.fixed.min_bore_mm, scan_points=e.scan_points,
                      cache_path=runner.cache_file(), runner=runner.quiet())
 
@@ -432,12 +449,29 @@ def run_optimize(cfg: OptimizeStudy, runner: Runner | None = None) -> xr.Dataset
         ws_points = np.stack([ds["best_T_rho"].values.ravel(), ds["best_J_eq"].values.ravel()], axis=1)
         ws_best = dict(runs=runs)
 
+    # 2a. distance of the first run's optima to the thesis' designs (Tables 5.3, 6.1), for its gear
+    f = cfg.fixed
+    if ws_best and (f.n_s, f.n_r, f.q) == (5, 13, 18):
+        th = thesis_designs(f.R_ext_mm)
+        al = [a for a in th if np.any(np.isclose(ds.alpha.values, a))]
+        if al:
+            r0 = ws_best["runs"][0]
+            TX = np.array([[th[a][g] for g in ws.algorithms] for a in al])
+            BX = np.array([[ds.best_x.sel(run=r0, algorithm=g).values[int(np.argmin(np.abs(ds.alpha.values - a)))]
+                            for g in ws.algorithms] for a in al])
+            ds = ds.assign_coords(thesis_alpha=("thesis_alpha", np.array(al), {"units": "1"}))
+            ds["thesis_x"] = (("thesis_alpha", "algorithm", "variable"), TX,
+                              {"units": "mm", "long_name": "thesis design: Table 5.3 (0.35), Table 6.1 x R_ext/62.5 mm"})
+            ds["thesis_design_distance_mm"] = (("thesis_alpha", "algorithm"), np.linalg.norm(BX - TX, axis=-1),
+                                               {"units": "mm", "long_name": f"distance of the {r0} run's optimum "
+                                                "to the thesis design (Euclidean, five thicknesses)"})
+
     # 2b. the same weighted sums on the analytical model, its optima checked by the search's FEM
     if ws is not None and ws.alphas and ws.compare != "none" and cfg.evaluator.kind == "fem":
         from ..magnetics.materials import Steel
 
         cev = Evaluator(**{**ev.__dict__, "kind": "analytic", "steel_mu_r": None,
-                           "saturation": Steel() if ws.compare == "analytic_yokes" else None})
+                           "saturation": Steel() if ws.compare == "analytic_full" else None})
         r0 = ws.runs[0].name
         ctasks = []
         for a in ws.algorithms:
@@ -573,6 +607,9 @@ def summary_optimize(ds: xr.Dataset) -> dict:
                 per[str(a)] = entry
             optima[f"{alpha:g}"] = per
         out["optima"] = optima
+    if "thesis_design_distance_mm" in ds:
+        out["thesis_design_distance_mm"] = {f"{float(a):g}": {str(g): float(ds.thesis_design_distance_mm.sel(thesis_alpha=a, algorithm=g))
+                                                              for g in ds.algorithm.values} for a in ds.thesis_alpha.values}
     if "cmp_x" in ds:
         out["comparison"] = {ds.attrs["compare"]: {
             f"{float(al):g}": {str(a): dict(params_mm=[float(v) for v in ds.cmp_x.sel(algorithm=a, alpha=al).values],
