@@ -550,16 +550,6 @@ class SubdomainModel:
         return B_r, B_t
 
 
-def fundamental_peak(x0: float, f0: float, fp: float, fm: float, dx: float, n: int) -> float:
-    """The angle of the maximum of T = c + A cos y + B sin y, y = n (x - x0), from its values f0,
-    fp, fm at x0 and x0 +- dx (phase step phi = n dx): B = (fp - fm)/(2 sin phi), A = (f0 - (fp +
-    fm)/2)/(1 - cos phi), peak at x0 + atan2(B, A)/n (rad)."""
-    phi = n * dx
-    B = (fp - fm) / (2 * np.sin(phi))
-    A = (f0 - 0.5 * (fp + fm)) / (1 - np.cos(phi))
-    return float(x0 + np.arctan2(B, A) / n)
-
-
 @dataclass
 class SaturatingModel:
     """The subdomain model with saturating steel: poles and both yokes follow the B-H curve of
@@ -846,8 +836,7 @@ class SaturatingModel:
             raise SolverError("saturation", f"saturating subdomain model: no convergence in {self.max_iter} Newton "
                               f"steps (last relative step {rel:.1e})")
         self._z = z
-        return dict(z=z, f0=f0, y0=y0, jacobian=J, residual=float(np.linalg.norm(r) / max(np.linalg.norm(z), 1e-30)),
-                    iterations=it)
+        return dict(z=z, f0=f0, residual=float(np.linalg.norm(r) / max(np.linalg.norm(z), 1e-30)), iterations=it)
 
     def torques(self, sol: dict) -> dict[str, float]:
         """Torques (N m) of a :meth:`solve` result (z and f0): sun and ring by the Maxwell stress in

@@ -184,13 +184,13 @@ def fem_torques(d: PMGDesign, level: int, theta_r: float, nonlinear: bool = True
     """Torques (N m) of a design by the 2D FEM at theta_s = theta_c = 0 near the ring angle theta_r.
 
     fit=False: one solve at theta_r. fit=True: the peak located by the fundamental through three
-    solves at theta_r and theta_r +- pi/(4 n_r) (:func:`~drivetrain.magnetics.analytic.fundamental_peak`),
-    then solved there; warm starts between the solves (the mesh turns rigidly). ``sweep``: the
+    solves at theta_r and theta_r +- pi/(4 n_r) (T = c + A cos y + B sin y, y = n_r (x - theta_r):
+    B = (f+ - f-)/(2 sin phi), A = (f0 - (f+ + f-)/2)/(1 - cos phi), peak at y* = atan2(B, A)), then
+    solved there; warm starts between the solves (the mesh turns rigidly). ``sweep``: the
     :class:`~drivetrain.magnetics.fem.Sweep` of the design before (kept when the topology is the
     same); ``with_sweep=True`` returns (torques, sweep) to pass on. ``order``: element order."""
     from threadpoolctl import threadpool_limits
 
-    from ..magnetics.analytic import fundamental_peak
     from ..magnetics.fem import Sweep, system_for
     from ..magnetics.materials import Steel
 
@@ -210,10 +210,13 @@ def fem_torques(d: PMGDesign, level: int, theta_r: float, nonlinear: bool = True
         if not fit:
             out = dict(at(theta_r), theta_r_peak=theta_r)
         else:
-            dx = np.pi / 4 / d.n_r
+            phi = np.pi / 4
+            dx = phi / d.n_r
             f0 = at(theta_r)["sun"]
             fp = at(theta_r + dx)["sun"]
             fm = at(theta_r - dx)["sun"]
-            th = fundamental_peak(theta_r, f0, fp, fm, dx, d.n_r)
-            out = dict(at(th), theta_r_peak=th)
+            B = (fp - fm) / (2 * np.sin(phi))
+            A = (f0 - 0.5 * (fp + fm)) / (1 - np.cos(phi))
+            th = theta_r + np.arctan2(B, A) / d.n_r
+            out = dict(at(th), theta_r_peak=float(th))
     return (out, sweep) if with_sweep else out
