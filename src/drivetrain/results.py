@@ -47,14 +47,21 @@ def _check_units(ds: xr.Dataset) -> None:
         raise ValueError(f"variables without a 'units' attribute: {missing}")
 
 
-def atomic_write(path: str | Path, write) -> Path:
-    """Call ``write(tmp_path)`` then move the file over ``path`` in one rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+def _temp_beside(path: Path) -> tuple[str, int]:
+    """An empty temporary file beside ``path`` (same file system, so it can be renamed or linked into
+    place) and the process's umask (read by setting it and back: there is no getter)."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     os.close(fd)
     umask = os.umask(0)
     os.umask(umask)
+    return tmp, umask
+
+
+def atomic_write(path: str | Path, write) -> Path:
+    """Call ``write(tmp_path)`` then move the file over ``path`` in one rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp, umask = _temp_beside(path)
     try:
         write(Path(tmp))
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; results are ordinary files
@@ -72,10 +79,7 @@ def atomic_create(path: str | Path, write, mode: int = 0o666) -> bool:
     when this call made the file. Without hard links (some file systems) the file is renamed into
     place if it is still absent. ``mode`` is masked by the umask."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
+    tmp, umask = _temp_beside(path)
     try:
         write(Path(tmp))
         os.chmod(tmp, mode & ~umask)

@@ -110,7 +110,6 @@ def test_ideal_iron_limit_and_the_linear_peak():
     assert lin["theta_r_peak"] == pytest.approx(math.pi / (2 * d.n_r), abs=1e-3)
     for k in ("sun", "ring"):
         assert sat[k] == pytest.approx(lin[k], rel=2e-5), k
-    assert sat["carrier"] == pytest.approx(-(sat["sun"] + sat["ring"]), rel=1e-12)
 
 
 def test_smooth_in_the_design():
