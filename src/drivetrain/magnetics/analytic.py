@@ -56,10 +56,12 @@ The three sum to zero up to the series truncation (tested).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dgetrf, dgetrs
 
 from ..errors import InputError, SolverError
 from .geometry import PMGDesign
@@ -101,27 +103,6 @@ def _sinc_int(x: np.ndarray, w: float) -> np.ndarray:
 def _cosc_int(x: np.ndarray, w: float) -> np.ndarray:
     """(1 - cos(x w))/x = 2 sin^2(x w/2)/x, finite at x = 0 (= 0)."""
     return 0.5 * x * w * w * np.sinc(x * w / (2 * np.pi)) ** 2
-
-
-def magnet_fourier(d: PMGDesign, body: str, n: np.ndarray, reversed_magnets: tuple[int, ...] = ()) -> np.ndarray:
-    """Complex Fourier coefficients mu_n = (1/2 pi) int m(theta) e^{-i n theta} dtheta of the
-    magnetisation pattern in the rotor's own frame (m = +-1 on the magnet arcs, 0 in gaps), n != 0.
-    ``reversed_magnets``: numbers (1..2 n_p, magnet 1 starting at angle 0) of magnets mounted the wrong
-    way round (the defect of thesis §8.3.1)."""
-    sec = d.magnet_sectors(body)
-    n_mag = 2 * (d.n_s if body == "sun" else d.n_r)
-    per = len(sec) // n_mag                        # sectors (segments) per magnet, in magnet order
-    for m in reversed_magnets:
-        if not 1 <= m <= n_mag:
-            raise InputError("reversed_magnets", f"{body} magnets are numbered 1..{n_mag}, got {m}")
-    flip = np.ones(len(sec))
-    for m in reversed_magnets:
-        flip[(m - 1) * per:m * per] = -1.0
-    a0 = np.array([s.a0 for s in sec])[:, None]
-    a1 = np.array([s.a1 for s in sec])[:, None]
-    sign = np.array([s.magnetisation for s in sec], float) * flip
-    n = np.asarray(n, float)
-    return sign @ ((np.exp(-1j * n * a0) - np.exp(-1j * n * a1)) / (2j * np.pi * n))
 
 
 def _robin(n: np.ndarray, r_yoke_in: float, r_yoke_out: float, mu_region: float, mu_yoke: float | None,
@@ -208,6 +189,103 @@ class _MagnetRegion:
         return self.ch[0] * I1 + self.ch[1] * I2, If + self.cp[0] * I1 + self.cp[1] * I2
 
 
+def _frozen(**arrays) -> dict:
+    """The arrays of a cached pattern, made read-only (they are shared by every model that uses them)."""
+    for a in arrays.values():
+        if isinstance(a, np.ndarray):
+            a.setflags(write=False)
+    return arrays
+
+
+@functools.lru_cache(maxsize=32)
+def _grouping(q: int, N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The gap harmonics -N..N grouped by kappa = n mod q: (n, valid, |n|), arrays (q, J) padded
+    with n = 0 (valid False)."""
+    npos = np.arange(1, N + 1)
+    n_all = np.concatenate([-npos[::-1], npos])
+    kap = np.mod(n_all, q)
+    J = int(max(np.bincount(kap, minlength=q)))
+    idx = np.zeros((q, J), int)
+    valid = np.zeros((q, J), bool)
+    for k in range(q):
+        members = n_all[kap == k]
+        idx[k, :len(members)] = members
+        valid[k, :len(members)] = True
+    out = (idx.astype(float), valid, np.abs(idx))
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+@functools.lru_cache(maxsize=32)
+def _slot_pattern(q: int, N: int, M: int, w: float) -> dict:
+    """What the subdomain model's angles alone fix, shared by every design of the same pole counts,
+    series lengths and slot opening w (rad): the grouping of :func:`_grouping`; the slot modes lambda_m = m pi/w and their
+    projections W_nm = e^{i n theta_0} (1/N_m) int_0^w e^{i n phi} cos(lambda_m phi) dphi (theta_0 =
+    pi/q - w/2, the left wall of slot 0), Wb = conj(W) N_m/(2 pi) (beta_n = sum_m Wb_nm D_hat_m),
+    WWb = q W Wb^T; the slot-mode coefficients of cos(phi) and sin(phi) on the opening (the wall
+    sources); kdiv = 1 - n^2 (2 for |n| = 1) of the magnets' particular solution."""
+    n, valid, absn = _grouping(q, N)
+    theta0 = math.pi / q - w / 2
+    m = np.arange(M + 1, dtype=float)
+    lam = m * math.pi / w
+    Nm = np.where(m == 0, w, w / 2)
+    nn = n[:, :, None]
+    Ew = lambda x: _sinc_int(x, w) + 1j * _cosc_int(x, w)    # noqa: E731  int_0^w e^{i x phi} dphi
+    W = np.where(valid[:, :, None], np.exp(1j * nn * theta0) * (Ew(nn + lam) + Ew(nn - lam)) / (2 * Nm), 0.0)
+    Wb = np.conj(W) * Nm / (2 * math.pi)
+    return _frozen(w=w, lam=lam, n=n, valid=valid, absn=absn, W=W, Wt=np.ascontiguousarray(W.transpose(0, 2, 1)),
+                   Wb=Wb, WWb=q * W[:, :, :, None] * Wb[:, :, None, :],
+                   wall_c=0.5 * (_sinc_int(1 + lam, w) + _sinc_int(1 - lam, w)) / Nm,
+                   wall_s=0.5 * (_cosc_int(1 + lam, w) + _cosc_int(1 - lam, w)) / Nm,
+                   kdiv=np.where(absn == 1, 2.0, 1.0 - absn ** 2.0))
+
+
+@functools.lru_cache(maxsize=64)
+def _face_integrals(q: int, N: int, M: int, w: float, n_face: int) -> np.ndarray:
+    """(q, J, n_face): int P_l(2 phi/beta) e^{-i n phi} dphi over the arc of pole 0 (centred on
+    theta = 0, beta = 2 pi/q - w the pole angle) for every harmonic of :func:`_slot_pattern`'s
+    grouping (Gauss-Legendre, 48 points); pole k's is this times e^{-2 pi i n k/q}."""
+    pat = _slot_pattern(q, N, M, w)
+    beta = 2 * np.pi / q - w
+    x, wx = _GAUSS_48
+    P = np.polynomial.legendre.legvander(x, n_face - 1)                        # (48, n_face)
+    ph = np.exp(-1j * pat["n"][:, :, None] * (0.5 * beta * x)[None, None, :])  # (q, J, 48)
+    out = np.where(pat["valid"][:, :, None], 0.5 * beta * np.matmul(ph, wx[:, None] * P), 0.0)
+    out.setflags(write=False)
+    return out
+
+
+def _magnet_pattern(d: PMGDesign, body: str, reversed_magnets: tuple[int, ...]) -> tuple:
+    """The magnetisation pattern m(theta) of the sun's or ring's magnets in the rotor's own frame
+    (+-1 on the magnet arcs, 0 in gaps), as a hashable key: (a0, a1, sign) per sector.
+    ``reversed_magnets``: numbers (1..2 n_p, magnet 1 starting at angle 0) of magnets mounted the
+    wrong way round (the defect of thesis §8.3.1)."""
+    sec = d.magnet_sectors(body)
+    n_mag = 2 * (d.n_s if body == "sun" else d.n_r)
+    per = len(sec) // n_mag                        # sectors (segments) per magnet, in magnet order
+    for m in reversed_magnets:
+        if not 1 <= m <= n_mag:
+            raise InputError("reversed_magnets", f"{body} magnets are numbered 1..{n_mag}, got {m}")
+    flip = np.ones(len(sec))
+    for m in reversed_magnets:
+        flip[(m - 1) * per:m * per] = -1.0
+    return tuple((s.a0, s.a1, s.magnetisation * f) for s, f in zip(sec, flip))
+
+
+@functools.lru_cache(maxsize=64)
+def _grouped_magnet_fourier(q: int, N: int, pattern: tuple) -> np.ndarray:
+    """Complex Fourier coefficients mu_n = (1/2 pi) int m(theta) e^{-i n theta} dtheta of a
+    :func:`_magnet_pattern`, in the grouping of :func:`_grouping` (0 on the padding)."""
+    n, valid, _ = _grouping(q, N)
+    a0, a1, sign = (np.array(c, float)[:, None] for c in zip(*pattern))
+    nn = np.where(valid, n, 1.0).ravel()
+    mu = sign[:, 0] @ ((np.exp(-1j * nn * a0) - np.exp(-1j * nn * a1)) / (2j * np.pi * nn))
+    out = np.where(valid, mu.reshape(n.shape), 0.0)
+    out.setflags(write=False)
+    return out
+
+
 @dataclass
 class SubdomainModel:
     """The factorised subdomain model of one design (see the module docstring).
@@ -238,45 +316,19 @@ class SubdomainModel:
         self.N, self.M = N, M
         R = self.R = d.R
         q = d.q
-        npos = self._npos = np.arange(1, N + 1, dtype=float)
-        # ---- harmonics grouped by kappa = n mod q: arrays (q, J), padded with n = 0 (weight 0)
-        n_all = np.concatenate([-npos[::-1], npos]).astype(int)
-        kap = np.mod(n_all, q)
-        J = max(np.bincount(kap, minlength=q))
-        idx = np.zeros((q, J), int)
-        valid = np.zeros((q, J), bool)
-        for k in range(q):
-            members = n_all[kap == k]
-            idx[k, :len(members)] = members
-            valid[k, :len(members)] = True
-        self._n = idx.astype(float)                    # signed harmonic of each slot in the grouping
-        self._valid = valid
-        self._absn = np.abs(idx)
-        # ---- slot modes and their projections W_nm = e^{i n theta_0} (1/N_m) int_0^w e^{i n phi} cos(lam phi)
-        w = self.w = 2 * math.pi / q * (1 - d.pole_arc_ratio)
-        theta0 = math.pi / q - w / 2                  # left wall of slot 0 (pole 0 centred on theta = 0)
-        m = np.arange(M + 1, dtype=float)
-        lam = self.lam = m * math.pi / w
-        Nm = np.where(m == 0, w, w / 2)
-        nn = self._n[:, :, None]
-        Ew = lambda x: _sinc_int(x, w) + 1j * _cosc_int(x, w)    # noqa: E731  int_0^w e^{i x phi} dphi
-        W = np.exp(1j * nn * theta0) * (Ew(nn + lam) + Ew(nn - lam)) / (2 * Nm)
-        W = np.where(valid[:, :, None], W, 0.0)
-        self._W = W                                    # (q, J, M+1)
-        self._Wt = np.ascontiguousarray(W.transpose(0, 2, 1))
-        self._Wb = np.conj(W) * Nm / (2 * math.pi)     # beta_n = sum_m Wb_nm D_hat_m
-        self._WWb = q * W[:, :, :, None] * self._Wb[:, :, None, :]    # (q, J, M+1, M+1)
-        # slot-mode coefficients of cos(phi) and sin(phi) on the opening (the wall sources' A_p)
-        self._wall_c = 0.5 * (_sinc_int(1 + lam, w) + _sinc_int(1 - lam, w)) / Nm
-        self._wall_s = 0.5 * (_cosc_int(1 + lam, w) + _cosc_int(1 - lam, w)) / Nm
+        self._npos = np.arange(1, N + 1, dtype=float)
+        pat = _slot_pattern(q, N, M, 2 * math.pi / q * (1 - d.pole_arc_ratio))
+        self.w, self.lam = pat["w"], pat["lam"]
+        self._n, self._valid, self._absn = pat["n"], pat["valid"], pat["absn"]
+        self._W, self._Wt, self._Wb, self._WWb = pat["W"], pat["Wt"], pat["Wb"], pat["WWb"]
+        self._wall_c, self._wall_s, self._kdiv = pat["wall_c"], pat["wall_s"], pat["kdiv"]
+        lam = self.lam
         # ---- slot two-port per mode: dA/dr at R3 = T11 u + T12 v, at R4 = T21 u + T22 v
         self._ell = math.log(R[4] / R[3])
         self._eps = (R[3] / R[4]) ** lam
         self.T = _two_port(lam, R[3], R[4])
-        n_safe = np.where(valid, self._n, 1.0).ravel()
-        self._mu = tuple(np.where(valid, magnet_fourier(d, body, n_safe, rev).reshape(q, J), 0.0)
+        self._mu = tuple(_grouped_magnet_fourier(q, N, _magnet_pattern(d, body, rev))
                          for body, rev in (("sun", self.reversed_sun_magnets), ("ring", self.reversed_ring_magnets)))
-        self._kdiv = np.where(self._absn == 1, 2.0, 1.0 - self._absn ** 2)
         self.set_yokes(self.yoke_mu_r if self.yoke_mu_r is not None else (self.steel_mu_r, self.steel_mu_r))
 
     def set_yokes(self, mus: tuple[float | None, float | None]) -> "SubdomainModel":
@@ -383,17 +435,8 @@ class SubdomainModel:
         return self._field(g_sun * self._wp[0][B][:, :, None], g_ring * self._wp[1][B][:, :, None], dhat, face, B)
 
     def face_integrals(self, n_face: int) -> np.ndarray:
-        """(q, J, n_face): int P_l(2 phi/beta) e^{-i n (phi + theta_0)} dphi over the arc of pole 0
-        (theta_0 = 0, beta the pole angle) for every harmonic of the grouping (Gauss-Legendre, 48
-        points); pole k's is this times e^{-2 pi i n k/q}, summed over k by a DFT."""
-        cache = self.__dict__.setdefault("_face_I", {})
-        if n_face not in cache:
-            beta = 2 * np.pi / self.design.q - self.w
-            x, wx = _GAUSS_48
-            P = np.polynomial.legendre.legvander(x, n_face - 1)                     # (48, n_face)
-            ph = np.exp(-1j * self._n[:, :, None] * (0.5 * beta * x)[None, None, :])  # (q, J, 48)
-            cache[n_face] = np.where(self._valid[:, :, None], 0.5 * beta * np.matmul(ph, wx[:, None] * P), 0.0)
-        return cache[n_face]
+        """:func:`_face_integrals` of this model's grouping and pole angle."""
+        return _face_integrals(self.design.q, self.N, self.M, self.w, n_face)
 
     def _field(self, s3: np.ndarray, s4: np.ndarray, dhat: np.ndarray | None = None,
                face: tuple | None = None, blocks: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -430,7 +473,7 @@ class SubdomainModel:
         a2 = self._X2[B][:, :, None] * beta3 + self._Y2[B][:, :, None] * s3
         a5 = self._X5[B][:, :, None] * beta4 + self._Y5[B][:, :, None] * s4
         kap = np.arange(q)[B]
-        c0 = x[int(np.flatnonzero(kap == 0)[0]), 2 * M1].real if np.any(kap == 0) else np.zeros(s3.shape[-1])
+        c0 = x[int(np.flatnonzero(kap == 0)[0]), 2 * M1] if np.any(kap == 0) else np.zeros(s3.shape[-1], complex)
         return dict(alpha3=alpha3, beta3=beta3, alpha4=alpha4, beta4=beta4, u_hat=u, v_hat=v,
                     c0_outer=c0, a2=a2, a5=a5)
 
@@ -516,7 +559,7 @@ class SubdomainModel:
         axis = 2 * np.pi * pole / q
         e = np.exp(1j * self._n[:, :, None] * axis)
         A3 = np.real(np.sum(f["alpha3"] * e, axis=(0, 1)))
-        A4 = np.real(np.sum(f["alpha4"] * e, axis=(0, 1))) + f["c0_outer"]
+        A4 = np.real(np.sum(f["alpha4"] * e, axis=(0, 1)) + f["c0_outer"])
         tangential = d.L * (A4 - A3)
         return radial.reshape(shape), tangential.reshape(shape)
 
@@ -548,6 +591,84 @@ class SubdomainModel:
         B_r = np.real(ph @ (1j * ns * a)) / r
         B_t = -np.real(ph @ da)
         return B_r, B_t
+
+
+@functools.lru_cache(maxsize=32)
+def _saturation_pattern(q: int, N: int, M: int, w: float, antiperiodic: bool, Nh: int, nf: int, Pp: int) -> dict:
+    """What the saturating model's angles alone fix (:class:`SaturatingModel`), shared by every
+    design of the same pole counts and series: the blocks and harmonics that are unknowns, the
+    unit sources block by block and how they combine into the unknowns, the yoke grid and its
+    projection, the poles' points and their modal operators."""
+    n, valid, absn = _grouping(q, N)
+    Bk = np.arange(1, q, 2) if antiperiodic else np.arange(q)
+    harm = np.arange(1, Nh + 1, 2 if antiperiodic else 1)
+    nh, npl, per = len(harm), (q // 2 if antiperiodic else q), 2 * nf + 1
+    # unknowns z: [Re, Im of the harmonics ``harm`` of H_t: sun yoke, ring yoke], then per
+    # independent pole the Legendre coefficients of H_theta on its inner face and on its outer
+    # face, and its mean H_r
+    nz = 4 * nh + per * npl
+    nB, vB = n[Bk], valid[Bk]
+    nb, J = nB.shape
+    # ---- the sources, block by block: the yoke harmonics +-j of ``harm`` as columns where they
+    # fall (sun, then ring), then the pole sources of the block's pattern (a unit transform in
+    # block kappa is the pattern e^{2 pi i kappa k/q}/q over the poles)
+    yoke = [np.flatnonzero(vB[b] & np.isin(absn[Bk][b], harm)) for b in range(nb)]
+    Cy = max(len(y) for y in yoke)
+    nc = 2 * Cy + per
+    H_sun, H_ring = np.zeros((nb, J, nc)), np.zeros((nb, J, nc))
+    Wc = np.zeros((nb, nc, nz), complex)                # block column -> unknowns (its weight in each)
+    S_re, S_im = np.zeros((nb, 2 * Cy, 4 * nh)), np.zeros((nb, 2 * Cy, 4 * nh))
+    hidx = {j: i for i, j in enumerate(harm)}
+    for b in range(nb):
+        for c, jpos in enumerate(yoke[b]):
+            nn = int(nB[b, jpos])
+            i, s = hidx[abs(nn)], (1.0 if nn > 0 else -1.0)
+            H_sun[b, jpos, c] = H_ring[b, jpos, Cy + c] = 1.0
+            for col, u in ((c, i), (Cy + c, 2 * nh + i)):            # Re, Im of H_|n|: weights 1, +-i
+                Wc[b, col, u], Wc[b, col, u + nh] = 1.0, 1j * s
+                S_re[b, col, u], S_im[b, col, u + nh] = 1.0, -s        # Re(x i s) = -s Im x
+    kp = np.arange(npl)
+    wk = np.exp(-2j * np.pi * np.outer(Bk, kp) / q) * (2.0 if antiperiodic else 1.0)   # (nb, npl)
+    for t in range(per):
+        Wc[:, 2 * Cy + t, 4 * nh + per * kp + t] = wk
+    face_hat, wall_hat = np.zeros((nb, 2, nf, nc)), np.zeros((nb, 2, nc))
+    for l in range(nf):
+        face_hat[:, 0, l, 2 * Cy + l] = face_hat[:, 1, l, 2 * Cy + nf + l] = 1.0
+    wall_hat[:, :, 2 * Cy + 2 * nf] = 1.0                  # the mean H_r on both side faces
+    # ---- the yoke samples: 4 Nh angles round the circle (half of them when antiperiodic: B and
+    # nu B turn sign under a half turn, |B| does not); fields are real, sum_n c_n e^{i n theta} =
+    # 2 Re sum_{n > 0}; harmonics from 2 Nh up are left out of the samples (not aliased into the
+    # unknowns)
+    Ng = 2 * Nh if antiperiodic else 4 * Nh
+    thg = (np.pi if antiperiodic else 2 * np.pi) * np.arange(Ng) / Ng
+    keep = vB & (nB > 0)
+    Eb = np.where((keep & (nB < 2 * Nh))[:, None, :], 2 * np.exp(1j * thg[None, :, None] * nB[:, None, :]), 0.0)
+    jj = harm[:, None] * thg[None, :]
+    P = np.vstack([np.cos(jj), -np.sin(jj)]) / Ng             # yoke samples -> (Re, Im) of ``harm``
+    # ---- the poles' points (Pp per pole pitch, those on the arc) and the modal operators
+    beta = 2 * np.pi / q - w
+    phi = (np.arange(Pp) - Pp / 2 + 0.5) * 2 * np.pi / (q * Pp)
+    inside = np.abs(phi) < beta / 2
+    if inside.sum() < 2:
+        raise InputError("saturation.points_per_pitch", f"{Pp} points per pole pitch leave fewer than 2 on a pole")
+    phi = phi[inside]
+    npt = len(phi)
+    ph = np.exp(2j * np.pi * np.outer(kp, Bk) / q)                    # (npl, nb): pole k's phase
+    V = np.where(keep[:, None, :], np.exp(1j * phi[None, :, None] * nB[:, None, :]), 0.0)     # (nb, npt, J)
+    Vb = (2 * ph.T[:, :, None, None] * V[:, None]).reshape(nb, npl * npt, J)             # rows pole by pole
+    dphi = 2 * np.pi / (q * Pp)
+    Vl = np.polynomial.legendre.legvander(2 * phi / beta, nf - 1)                        # (npt, nf)
+    php = phi + beta / 2                                  # from the pole's left face
+    lam = np.arange(npt) * np.pi / beta
+    C = np.cos(np.outer(php, lam))
+    mean = np.full(npt, 1.0 / npt)                        # B_n at the side faces: the arc's mean
+    return _frozen(Bk=Bk, nh=nh, npl=npl, nz=nz, Cy=Cy, nB=nB, H_sun=H_sun, H_ring=H_ring, Wc=Wc,
+                   S_re=S_re.reshape(nb * 2 * Cy, 4 * nh), S_im=S_im.reshape(nb * 2 * Cy, 4 * nh), wk=wk,
+                   face_hat=face_hat, wall_hat=wall_hat, Ng=Ng, Eb=Eb, P=P, npt=npt, Vb=Vb,
+                   b0=(int(np.flatnonzero(Bk == 0)[0]) if np.any(Bk == 0) else None),
+                   face_proj=(Vl * (2 * dphi / beta) * (2 * np.arange(nf) + 1) / 2).T,      # points -> Legendre
+                   pole_lam=lam, pole_C=C, pole_Pm=(C * dphi / np.where(lam == 0, beta, beta / 2)).T,
+                   pole_trig=np.outer(np.cos(php) * (math.cos(beta) - 1) / math.sin(beta) + np.sin(php), mean))
 
 
 @dataclass
@@ -620,217 +741,197 @@ class SaturatingModel:
             self.n_yoke_harmonics = q + max(d.n_s, d.n_r) + 1
         if not (1 <= self.n_yoke_harmonics <= 512 and 1 <= self.n_face <= 16 and 4 <= self.points_per_pitch <= 256):
             raise InputError("saturation", "n_yoke_harmonics 1..512, n_face 1..16 and points_per_pitch 4..256 expected")
-        nf = self.n_face
-        n, absn, valid = m._n, np.where(m._valid, m._absn, 1), m._valid
         # odd n_s and n_r with an even q: the field turns sign under a half turn (every magnet meets
         # one of the other polarity, every pole another pole): only odd harmonics (the odd blocks
         # kappa) and half the poles are unknowns
         self.antiperiodic = d.n_s % 2 == 1 and d.n_r % 2 == 1 and q % 2 == 0
-        Bk = self._blocks = np.arange(1, q, 2) if self.antiperiodic else np.arange(q)
-        Nh = min(int(self.n_yoke_harmonics), m.N)
-        harm = np.arange(1, Nh + 1, 2 if self.antiperiodic else 1)
-        nh = self._nh = len(harm)
-        npl = self._npl = q // 2 if self.antiperiodic else q
-        # unknowns z: [Re, Im of the harmonics ``harm`` of H_t: sun yoke, ring yoke], then per
-        # independent pole the Legendre coefficients of H_theta on its inner face and on its outer
-        # face, and its mean H_r
-        per = 2 * nf + 1
-        nz = self.nz = 4 * nh + per * npl
-        nb, J = len(Bk), n.shape[1]
-        # ---- the sources, block by block: yoke harmonics +-j of ``harm`` as columns where they
-        # fall, then the pole sources of the block's pattern (a unit transform in block kappa is
-        # the pattern e^{2 pi i kappa k/q}/q over the poles)
-        nB, vB = n[Bk], valid[Bk]
-        yoke = [np.flatnonzero(vB[b] & np.isin(np.abs(nB[b]), harm)) for b in range(nb)]
-        Cy = max(len(y) for y in yoke)
-        Cb = Cy + per
-        unit = np.zeros((nb, J, Cb), complex)
-        Wc_s = np.zeros((nb, Cb, nz), complex)        # block column -> unknown, sun yoke
-        Wc_r = np.zeros((nb, Cb, nz), complex)
-        Wc_p = np.zeros((nb, Cb, nz), complex)
-        hidx = {j: i for i, j in enumerate(harm)}
-        for b in range(nb):
-            for c, jpos in enumerate(yoke[b]):
-                unit[b, jpos, c] = 1.0
-                nn = int(nB[b, jpos])
-                i = hidx[abs(nn)]
-                Wc_s[b, c, i], Wc_s[b, c, nh + i] = 1.0, (1j if nn > 0 else -1j)       # Re, Im of H_|n|
-                Wc_r[b, c, 2 * nh + i], Wc_r[b, c, 3 * nh + i] = 1.0, (1j if nn > 0 else -1j)
-        kp = np.arange(npl)
-        wk = np.exp(-2j * np.pi * np.outer(Bk, kp) / q) * (2.0 if self.antiperiodic else 1.0)   # (nb, npl)
-        for t in range(per):
-            Wc_p[:, Cy + t, 4 * nh + per * kp + t] = wk
-        face_hat = np.zeros((nb, 2, nf, Cb))
-        wall_hat = np.zeros((nb, 2, Cb))
-        for l in range(nf):
-            face_hat[:, 0, l, Cy + l] = face_hat[:, 1, l, Cy + nf + l] = 1.0
-        wall_hat[:, :, Cy + 2 * nf] = 1.0                  # the mean H_r on both side faces
-        g_s = np.zeros((nb, J, 2 * Cb), complex)
-        g_s[:, :, :Cb] = -MU0 * d.mu_r_pm * unit
-        g_r = np.zeros_like(g_s)
-        g_r[:, :, Cb:] = -MU0 * d.mu_r_pm * unit
-        pad = lambda x: np.concatenate([x, np.zeros_like(x)], axis=-1)      # noqa: E731
-        f = m.block_response(Bk, g_s, g_r, pad(wall_hat), pad(face_hat))
-        f = f | dict(g_sun=g_s, g_ring=g_r, K_s=0.0, K_r=0.0, H_sun=g_s / (-MU0 * d.mu_r_pm), H_ring=g_r / (-MU0 * d.mu_r_pm))
-        # columns of f: [yoke columns of the sun and pole columns | the ring's]; ring pole columns empty
-        Wc = np.concatenate([Wc_s + Wc_p, Wc_r], axis=1)     # (nb, 2 Cb, nz)
-        # ---- observation operators, block by block
+        pat = self._pat = _saturation_pattern(q, m.N, m.M, m.w, self.antiperiodic, min(int(self.n_yoke_harmonics), m.N),
+                                              self.n_face, self.points_per_pitch)
+        Bk = self._blocks = pat["Bk"]
+        self._nh, self._npl, self.nz, self.Ng, self._npt = pat["nh"], pat["npl"], pat["nz"], pat["Ng"], pat["npt"]
+        # ---- the field of each unit source, block by block (columns: sun yoke, ring yoke, pole)
+        g = -MU0 * d.mu_r_pm
+        f = m.block_response(Bk, g * pat["H_sun"], g * pat["H_ring"], pat["wall_hat"], pat["face_hat"])
+        f = f | dict(g_sun=g * pat["H_sun"], g_ring=g * pat["H_ring"], K_s=0.0, K_r=0.0, H_sun=pat["H_sun"], H_ring=pat["H_ring"])
+        self._fb = {k: f[k] for k in ("alpha3", "beta3", "alpha4", "beta4")}
+        # ---- observation operators of this design's radii
+        valid, absn = m._valid, np.where(m._valid, m._absn, 1)
         take = lambda arr: np.where(valid, arr[absn - 1], 0.0)[Bk]        # noqa: E731
         self._face = [tuple(take(x) for x in m._mag[0].at(R[1])), tuple(take(x) for x in m._mag[1].at(R[6]))]
         t2 = (R[7] / (OUTER_AIR_FACTOR * R[7])) ** (2 * absn)
         self._far = (np.where(valid, -MU0 * R[0] / absn, 0.0)[Bk], np.where(valid, MU0 * R[7] / absn * (1 - t2) / (1 + t2), 0.0)[Bk])
-        # the yoke samples: 4 Nh angles round the circle (half of them when antiperiodic: B and
-        # nu B turn sign under a half turn, |B| does not)
-        Ng = self.Ng = 2 * Nh if self.antiperiodic else 4 * Nh
-        thg = (np.pi if self.antiperiodic else 2 * np.pi) * np.arange(Ng) / Ng
-        # fields are real: sum_n c_n e^{i n theta} = 2 Re sum_{n > 0}, as two real products
-        self._pos = np.flatnonzero((vB & (nB > 0)).ravel())
-        npos = nB.ravel()[self._pos]
-        # harmonics from 2 Nh up are left out of the yoke samples (not aliased into the unknowns)
-        E = 2 * np.exp(1j * np.outer(thg, npos)) * (npos < 2 * Nh)
-        self._E = (np.ascontiguousarray(E.real), np.ascontiguousarray(-E.imag))
-        jj = harm[:, None] * thg[None, :]
-        self._P = np.vstack([np.cos(jj), -np.sin(jj)]) / Ng          # yoke samples -> (Re, Im) of ``harm``
-        # (over a half period the odd harmonics' projection is the same mean)
-        Pp = self.points_per_pitch
-        beta = 2 * np.pi / q - m.w
-        phi = (np.arange(Pp) - Pp / 2 + 0.5) * 2 * np.pi / (q * Pp)
-        inside = np.abs(phi) < beta / 2
-        if inside.sum() < 2:
-            raise InputError("saturation.points_per_pitch", f"{Pp} points per pole pitch leave fewer than 2 on a pole")
-        phi = phi[inside]
-        npt = self._npt = len(phi)
-        ph = np.exp(2j * np.pi * np.outer(kp, Bk) / q)                    # (npl, nb): pole k's phase
-        V = np.where(vB[:, None, :], np.exp(1j * phi[None, :, None] * nB[:, None, :]), 0.0)          # (nb, npt, J)
-        Vk = 2 * (ph[:, :, None, None] * V[None]).transpose(0, 2, 1, 3).reshape(npl * npt, nb * J)[:, self._pos]
-        self._Vk = (np.ascontiguousarray(Vk.real), np.ascontiguousarray(-Vk.imag))
-        self._c0 = bool(np.any(Bk == 0))
-        dphi = 2 * np.pi / (q * Pp)
-        Vl = np.polynomial.legendre.legvander(2 * phi / beta, nf - 1)                   # (npt, nf)
-        Pl = self._face_proj = (Vl * (2 * dphi / beta) * (2 * np.arange(nf) + 1) / 2).T  # points -> Legendre
-        # the modal pole: dA/dr at R3 and R4 on its points from [A(R3), A(R4), B_n] there
-        php = phi + beta / 2
-        lam = np.arange(npt) * np.pi / beta
-        C = np.cos(np.outer(php, lam))
-        Pm = (C * dphi / np.where(lam == 0, beta, beta / 2)).T                          # points -> modes
-        T11, T12, T21, T22 = _two_port(lam, R[3], R[4])
-        mean = np.full(npt, 1.0 / npt)                # B_n at the side faces: the arc's mean
-        trig = np.outer(np.cos(php) * (math.cos(beta) - 1) / math.sin(beta) + np.sin(php), mean)
-        self._PG = np.stack([Pl @ np.hstack([ua, ub, trig - R[3] * ua @ trig - R[4] * ub @ trig])
-                             for ua, ub in ((C @ (Ta[:, None] * Pm), C @ (Tb[:, None] * Pm))
-                                            for Ta, Tb in ((T11, T12), (T21, T22)))])          # (2, nf, 3 npt)
-        # ---- the unknowns' responses: observations Y (real), and the gap coefficients for torques
-        Y = self.Y = self._observe(f, Wc)
-        self._src = {k: np.zeros((q, J, nz), complex) for k in ("alpha3", "beta3", "alpha4", "beta4")}
-        for k in self._src:
-            self._src[k][Bk] = np.matmul(f[k], Wc)
-        o = 4 * Ng
-        Yp = [Y[o + i * npl * npt:o + (i + 1) * npl * npt].reshape(npl, npt, nz) for i in range(5)]
-        self._Yp = dict(t=Yp[0], n=0.5 * (Yp[1] + Yp[2]))
-        YV = np.concatenate([Yp[3], Yp[4], self._Yp["n"]], axis=1)
-        self._PGYV = np.stack([np.matmul(self._PG[i], YV) for i in (0, 1)])     # (2, npl, nf, nz)
-        self._z = np.zeros(nz)
+        # the modal pole: P dA/dr at R3 and R4 from [A(R3), A(R4), B_n] on its points (the pole's
+        # two-port over its angle; the particular solution's slope carries the side faces' B_n)
+        C, Pm, Pl, trig = pat["pole_C"], pat["pole_Pm"], pat["face_proj"], pat["pole_trig"]
+        T11, T12, T21, T22 = _two_port(pat["pole_lam"], R[3], R[4])
+        self._PG = np.vstack([Pl @ np.hstack([ua, ub, trig - R[3] * ua @ trig - R[4] * ub @ trig])
+                              for ua, ub in ((C @ (Ta[:, None] * Pm), C @ (Tb[:, None] * Pm))
+                                             for Ta, Tb in ((T11, T12), (T21, T22)))])         # (2 nf, 3 npt): R3, then R4
+        # ---- the magnets: in each block a column per harmonic they excite there (sun, then ring)
+        # at angle 0; at other angles the field is these columns times e^{-i n theta} (the model
+        # is linear in them)
+        K = [m._particular(i, np.zeros(1))[1][Bk][:, :, 0] for i in (0, 1)]
+        on = [np.abs(k) > 1e-12 * np.abs(k).max() for k in K]
+        nb, J, nc = f["alpha3"].shape
+        nm = int(max((on[0] | on[1]).sum(axis=1)))
+        Km = np.zeros((2, nb, J, nm), complex)
+        self._mag_n, self._mag_sun = np.zeros((nb, nm)), np.zeros((nb, nm), bool)   # padding: n = 0, K = 0
+        for b in range(nb):
+            js, jr = np.flatnonzero(on[0][b]), np.flatnonzero(on[1][b])
+            c = np.arange(len(js) + len(jr))
+            Km[0, b, js, c[:len(js)]], Km[1, b, jr, c[len(js):]] = K[0][b, js], K[1][b, jr]
+            self._mag_n[b, c], self._mag_sun[b, c[:len(js)]] = pat["nB"][b, np.concatenate([js, jr])], True
+        fm = m._field(Km[0] * m._p[0][Bk][:, :, None], Km[1] * m._p[1][Bk][:, :, None], blocks=Bk)
+        self._fm = {k: fm[k] for k in self._fb}
+        # ---- what the iron carries: per unit unknown (Y, real) and per magnet column (complex)
+        zi, zm = np.zeros((nb, J, nc)), np.zeros((nb, J, nm))
+        fa = {k: np.concatenate([f[k], fm[k]], axis=2) for k in ("a2", "a5", "alpha3", "alpha4")}
+        fa |= {k: np.concatenate([f[k], zm], axis=2) for k in ("g_sun", "g_ring", "H_sun", "H_ring")}
+        fa |= dict(K_s=np.concatenate([zi, Km[0]], axis=2), K_r=np.concatenate([zi, Km[1]], axis=2),
+                   c0_outer=np.concatenate([f["c0_outer"], fm["c0_outer"]]))
+        O = self._observe(fa)
+        self.Y = self._combine(O[:, :, :nc])
+        self._Ym = O[:, :, nc:].transpose(1, 0, 2).reshape(O.shape[1], nb * nm)
+        self._Yviews = self._pole_views(self.Y)
+        self._Yyoke = np.ascontiguousarray(self.Y[:4 * self.Ng].reshape(self.Ng, 2, 2, self.nz).transpose(1, 2, 0, 3)
+                                           ).reshape(2, 2 * self.Ng, self.nz)      # per yoke: [B_t; B_n] rows
+        self._z, self._diag = np.zeros(self.nz), np.arange(self.nz)
 
     # ------------------------------------------------------------ field -> what the iron carries
-    def _observe(self, f: dict, Wc: np.ndarray | None = None) -> np.ndarray:
+    def _observe(self, f: dict) -> np.ndarray:
         """What the iron carries, from a field in the blocks of the model (arrays (n_blocks, J,
-        n_cols); Wc (n_blocks, n_cols, n_out) combines the columns into the outputs, None: one
-        column, the magnets' field of :meth:`SubdomainModel.solve` over all blocks). Rows (real):
-        B_t, B_n (T) of the sun yoke and of the ring yoke on the yoke grid; then on the independent
-        poles' points, pole by pole: B_t, B_n at R3, B_n at R4 (T), A at R3 and at R4 (Wb/m)."""
-        m, d, R, Bk = self.base, self.design, self.base.R, self._blocks
-        pos = self._pos
-        if Wc is None:
-            f = {k: f[k][Bk] for k in ("a2", "a5", "K_s", "K_r", "alpha3", "alpha4")} | {"c0_outer": f["c0_outer"]}
-            comb = lambda x: x.reshape(-1, x.shape[-1])[pos]                # noqa: E731
-        else:
-            comb = lambda x: np.matmul(x, Wc).reshape(-1, Wc.shape[-1])[pos]   # noqa: E731  (n > 0 entries, n_out)
-        real = lambda M, x: M[0] @ x.real + M[1] @ x.imag                   # noqa: E731  Re(M x) for complex M, x
-        nB = m._n[Bk][:, :, None]
-        out = []
+        n_cols), the columns independent sources), per block: complex (n_blocks, n_rows, n_cols),
+        the real field the sum over the blocks' real parts (or their combination by
+        :meth:`_combine`). Rows: per sample of the yoke grid, B_t, B_n (T) of the sun yoke, B_t,
+        B_n of the ring yoke; then per point of the independent poles (pole by pole): A at R3
+        and at R4 (Wb/m), B_n at R3 and at R4 (T)."""
+        pat, d, R = self._pat, self.design, self.base.R
+        nB = pat["nB"][:, :, None]
+        parts = []
         for (h, p, w), key, K, g, H, far, th, sign, rm in (
                 (self._face[0], "a2", "K_s", "g_sun", "H_sun", self._far[0], d.th_yoke_s, 1.0, 0.5 * (R[0] + R[1])),
                 (self._face[1], "a5", "K_r", "g_ring", "H_ring", self._far[1], d.th_yoke_r, -1.0, 0.5 * (R[6] + R[7]))):
             a_face = f[key] * h[:, :, None] + f[K] * p[:, :, None]
             if g in f:
                 a_face = a_face + f[g] * w[:, :, None]
-            a_far = far[:, :, None] * f[H] if H in f else 0.0 * a_face
-            out += [sign * (a_far - a_face) / th, 1j * nB * 0.5 * (a_far + a_face) / rm]
-        yoke = real(self._E, np.concatenate([comb(x) for x in out], axis=1))               # (Ng, 4 n_out)
-        X = np.concatenate([comb(x) for x in (f["alpha3"], f["alpha4"], 1j * nB * f["alpha3"], 1j * nB * f["alpha4"])], axis=1)
-        A3, A4, B3, B4 = np.split(real(self._Vk, X), 4, axis=1)
-        if self._c0:                                   # the outer gap's constant (block 0 only)
-            c0 = np.atleast_1d(f["c0_outer"])
-            A4 = A4 + np.real(c0 @ Wc[int(np.flatnonzero(Bk == 0)[0])] if Wc is not None else c0)[None, :]
-        return np.concatenate(np.split(yoke, 4, axis=1) + [(A3 - A4) / d.th_poles, B3 / R[3], B4 / R[4], A3, A4], axis=0)
+            a_far = far[:, :, None] * f[H] if H in f else 0.0
+            parts += [sign * (a_far - a_face) / th, 1j * nB * 0.5 * (a_far + a_face) / rm]
+        nb, _, nc = parts[0].shape
+        yoke = np.matmul(pat["Eb"], np.concatenate(parts, axis=2))                # (nb, Ng, 4 nc)
+        a3, a4 = f["alpha3"], f["alpha4"]
+        poles = np.matmul(pat["Vb"], np.concatenate([a3, a4, (1j / R[3]) * nB * a3, (1j / R[4]) * nB * a4], axis=2))
+        if pat["b0"] is not None:                      # the outer gap's constant (block 0 only): in A at R4
+            poles[pat["b0"], :, nc:2 * nc] += f["c0_outer"]
+        return np.concatenate([yoke.reshape(nb, -1, nc), poles.reshape(nb, -1, nc)], axis=1)
+
+    def _combine(self, O: np.ndarray) -> np.ndarray:
+        """The real responses (n_rows, nz) to the unknowns from :meth:`_observe` of the unit
+        sources: a yoke harmonic's Re and Im part are two block columns (harmonics +-j, in two
+        blocks) with weights 1 and +-i; a pole source is the pattern over the poles, the inverse
+        transform sum_kappa e^{-2 pi i kappa k/q} of the blocks' pole columns."""
+        pat = self._pat
+        nb, rows, _ = O.shape
+        cy = 2 * pat["Cy"]
+        Oy = O[:, :, :cy].transpose(1, 0, 2).reshape(rows, nb * cy)
+        Yy = Oy.real @ pat["S_re"] + Oy.imag @ pat["S_im"]
+        Op = O[:, :, cy:].transpose(1, 2, 0).reshape(-1, nb)
+        Yp = np.real(Op @ pat["wk"]).reshape(rows, -1, self._npl).transpose(0, 2, 1).reshape(rows, -1)
+        return np.concatenate([Yy, Yp], axis=1)
+
+    def _pole_views(self, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Of observations V (n_rows, k) (rows of :meth:`_observe`): per pole [B_t; B_n] on its
+        points (npl, 2 npt, k), B_t = (A(R3) - A(R4))/th_poles and B_n the faces' mean, and the
+        modal pole's P dA/dr at R3 then R4 (npl, 2 n_face, k)."""
+        Vp = V[4 * self.Ng:].reshape(self._npl, self._npt, 4, -1)
+        A3, A4, Bn = Vp[:, :, 0], Vp[:, :, 1], 0.5 * (Vp[:, :, 2] + Vp[:, :, 3])
+        tn = np.concatenate([(A3 - A4) * (1.0 / self.design.th_poles), Bn], axis=1)
+        return tn, np.matmul(self._PG, np.concatenate([A3, A4, Bn], axis=1))
 
     # ------------------------------------------------------------ the nonlinear solve
-    def _residual(self, z: np.ndarray, y0: np.ndarray, jac: bool):
-        """The residual (drops from the field they make, minus z) and, with jac, its Jacobian."""
-        Ng, npl, nf, npt, Y = self.Ng, self._npl, self.n_face, self._npt, self.Y
-        y = y0 + Y @ z
-        o = 4 * Ng
-        Bt, B3, B4, A3, A4 = (y[o + i * npl * npt:o + (i + 1) * npl * npt].reshape(npl, npt) for i in range(5))
-        Bn = 0.5 * (B3 + B4)
+    def _residual(self, z: np.ndarray, y0: np.ndarray) -> tuple[np.ndarray, tuple]:
+        """The residual (the drops from the field they make, minus z) and what
+        :meth:`_jacobian` needs of this evaluation."""
+        Ng, npl, nf, npt, nh = self.Ng, self._npl, self.n_face, self._npt, self._nh
+        y = y0 + self.Y @ z
+        tn, d34 = self._pole_views(y[:, None])
+        Bt, Bn, d34 = tn[:, :npt, 0], tn[:, npt:, 0], d34[:, :, 0]
+        yk = y[:4 * Ng].reshape(Ng, 2, 2).transpose(1, 2, 0)  # yoke (sun, ring), (B_t, B_n), samples
         # one B-H evaluation for all iron: yoke samples (sun, ring), then the poles' points
-        Bt_all = np.concatenate([y[:Ng], y[2 * Ng:3 * Ng], Bt.ravel()])
-        Bn_all = np.concatenate([y[Ng:2 * Ng], y[3 * Ng:4 * Ng], Bn.ravel()])
-        nu_all, dnu_all = self.steel.nu(Bt_all ** 2 + Bn_all ** 2)
-        res, J = [], []
-        for k in (0, 1):                                     # the yokes
-            bt, bn = slice(2 * k * Ng, (2 * k + 1) * Ng), slice((2 * k + 1) * Ng, (2 * k + 2) * Ng)
-            nu, dnu, Bty, Bny = nu_all[k * Ng:(k + 1) * Ng], dnu_all[k * Ng:(k + 1) * Ng], y[bt], y[bn]
-            res.append(self._P @ (nu * Bty))
-            if jac:
-                J.append((self._P * (nu + 2 * dnu * Bty ** 2)) @ Y[bt] + (self._P * (2 * dnu * Bty * Bny)) @ Y[bn])
+        nu_all, dnu_all = self.steel.nu(np.concatenate([(yk * yk).sum(axis=1).ravel(), (Bt * Bt + Bn * Bn).ravel()]))
+        r = np.empty(self.nz)
+        r[:4 * nh] = (self._pat["P"] @ (nu_all[:2 * Ng].reshape(2, Ng) * yk[:, 0]).T).T.ravel()
         nu, dnu = nu_all[2 * Ng:].reshape(npl, npt), dnu_all[2 * Ng:].reshape(npl, npt)
-        nuk = nu.mean(axis=1)
-        V = np.concatenate([A3, A4, Bn], axis=1)                              # (npl, 3 npt)
-        d34 = np.einsum("ilv,kv->ikl", self._PG, V)                           # (2, npl, nf): P dA/dr at R3, R4
-        Hr = (nu * Bn).mean(axis=1)
-        res.append(np.concatenate([-nuk[:, None] * d34[0], -nuk[:, None] * d34[1], Hr[:, None]], axis=1).ravel())
-        if jac:
-            Yt, Yn = self._Yp["t"], self._Yp["n"]
-            dnuk = (np.matmul((2 * dnu * Bt / npt)[:, None, :], Yt) + np.matmul((2 * dnu * Bn / npt)[:, None, :], Yn))[:, 0]
-            J34 = -nuk[None, :, None, None] * self._PGYV - d34[:, :, :, None] * dnuk[None, :, None, :]
-            Jr = (np.matmul(((nu + 2 * dnu * Bn ** 2) / npt)[:, None, :], Yn)
-                  + np.matmul((2 * dnu * Bn * Bt / npt)[:, None, :], Yt))                    # (npl, 1, nz)
-            J.append(np.concatenate([J34[0], J34[1], Jr], axis=1).reshape(npl * (2 * nf + 1), -1))
-        r = np.concatenate(res) - z
-        if not self.poles:                                   # ideal poles: their drops are zero
-            r[4 * self._nh:] = -z[4 * self._nh:]
-            if jac:
-                J[-1] = np.zeros_like(J[-1])
-        if not jac:
-            return r
-        J = np.vstack(J)
-        J.flat[::len(z) + 1] -= 1.0
-        return r, J
+        nuk = nu.sum(axis=1) * (1.0 / npt)
+        rp = r[4 * nh:].reshape(npl, 2 * nf + 1)
+        if self.poles:
+            rp[:, :2 * nf] = -nuk[:, None] * d34
+            rp[:, 2 * nf] = (nu * Bn).sum(axis=1) * (1.0 / npt)
+        else:                                                # ideal poles: their drops are zero
+            rp[:] = 0.0
+        return r - z, (yk, nu_all, dnu_all, nu, dnu, nuk, d34, Bt, Bn)
+
+    def _jacobian(self, state: tuple) -> np.ndarray:
+        """d residual/dz at a :meth:`_residual` state (exact: the chain rule through nu(B^2) and
+        each pole's secant nu)."""
+        yk, nu_all, dnu_all, nu, dnu, nuk, d34, Bt, Bn = state
+        Ng, npl, nf, npt, nh, nz, P = self.Ng, self._npl, self.n_face, self._npt, self._nh, self.nz, self._pat["P"]
+        S = np.empty((nz, nz))
+        # the yokes: P nu(B^2) B_t, on [B_t; B_n] of each yoke's samples
+        nuy, dnuy = nu_all[:2 * Ng].reshape(2, 1, Ng), dnu_all[:2 * Ng].reshape(2, 1, Ng)
+        Bty, Bny = yk[:, None, 0], yk[:, None, 1]
+        w = np.concatenate([P * (nuy + 2 * dnuy * Bty * Bty), P * (2 * dnuy * Bty * Bny)], axis=2)    # (2, 2nh, 2Ng)
+        np.matmul(w, self._Yyoke, out=S[:4 * nh].reshape(2, 2 * nh, nz))
+        Sp = S[4 * nh:].reshape(npl, 2 * nf + 1, nz)
+        if self.poles:
+            wts = np.empty((npl, 2, 2 * npt))
+            wts[:, 0, :npt], wts[:, 0, npt:] = 2 * dnu * Bt / npt, 2 * dnu * Bn / npt               # d nu_k
+            wts[:, 1, :npt], wts[:, 1, npt:] = 2 * dnu * Bn * Bt / npt, (nu + 2 * dnu * Bn ** 2) / npt   # d H_r
+            G = np.matmul(wts, self._Yviews[0])                                                     # (npl, 2, nz)
+            Sp[:, :2 * nf] = -nuk[:, None, None] * self._Yviews[1] - d34[:, :, None] * G[:, None, 0]
+            Sp[:, 2 * nf] = G[:, 1]
+        else:
+            Sp[:] = 0.0
+        S.reshape(-1)[::nz + 1] -= 1.0
+        return S
+
+    def _magnets(self, theta_s: float, theta_c: float, theta_r: float) -> tuple[dict, np.ndarray]:
+        """The magnets' field at these angles (the gap coefficients alpha3, beta3, alpha4, beta4 in
+        the model's blocks) and what the iron carries of it, y0 (n_rows,)."""
+        ph = np.exp(-1j * self._mag_n * np.where(self._mag_sun, float(theta_s) - float(theta_c),
+                                                 float(theta_r) - float(theta_c)))[:, :, None]
+        return {k: np.matmul(v, ph)[:, :, 0] for k, v in self._fm.items()}, np.real(self._Ym @ ph.ravel())
 
     def solve(self, theta_r: float, theta_s: float = 0.0, theta_c: float = 0.0, tol: float | None = None,
-              z0: np.ndarray | None = None, f0: dict | None = None) -> dict:
+              z0: np.ndarray | None = None) -> dict:
         """Newton solve at one set of rotor angles (rad) with a backtracking line search, from z0
-        (default: the previous solve's result), to a relative step of ``tol`` (default
+        (default: the previous solve's result), until a step is below ``tol`` relative (default
         ``self.tol``; the convergence is quadratic, so the result is then good to about tol^2).
-        f0: the magnets' field at these angles if already solved (one column). Returns the
-        unknowns z, the magnets' field f0, the relative residual and the iterations."""
+        The last, small step reuses the last Newton step's factorisation. Returns the unknowns z,
+        the magnets' field f0, the relative residual and the iterations (Newton steps, each a
+        Jacobian)."""
         tol = self.tol if tol is None else tol
-        f0 = self.base.solve(theta_s, theta_c, theta_r) if f0 is None else f0
-        y0 = self._observe(f0)[:, 0]
+        f0, y0 = self._magnets(theta_s, theta_c, theta_r)
         z = (self._z if z0 is None else z0).copy()
-        r, J = self._residual(z, y0, True)
+        r, state = self._residual(z, y0)
         rel = np.inf
         for it in range(1, self.max_iter + 1):
-            dz = np.linalg.solve(J, -r)
+            # J is C-ordered: LAPACK factorises its transpose in place and solves with trans=1
+            lu, piv, _ = dgetrf(self._jacobian(state).T, overwrite_a=True)
+            dz = dgetrs(lu, piv, -r, trans=1)[0]
             t, n0 = 1.0, np.linalg.norm(r)
             while True:
-                r_t, J_t = self._residual(z + t * dz, y0, True)
+                r_t, state = self._residual(z + t * dz, y0)
                 if t <= 1e-3 or np.linalg.norm(r_t) <= (1 - 1e-4 * t) * n0:
                     break
                 t *= 0.5
-            z, r, J = z + t * dz, r_t, J_t
-            rel = float(np.max(np.abs(t * dz)) / max(np.max(np.abs(z)), 1e-30))
+            z, r = z + t * dz, r_t
+            # the next step with this factorisation: when small, take it and stop (near the
+            # solution it is the Newton step up to the Jacobian's change over the last step)
+            dc = dgetrs(lu, piv, -r, trans=1)[0]
+            rel = float(np.max(np.abs(dc)) / max(np.max(np.abs(z + dc)), 1e-30))
             if rel < tol:
+                z = z + dc
+                r, _ = self._residual(z, y0)
                 break
         else:
             raise SolverError("saturation", f"saturating subdomain model: no convergence in {self.max_iter} Newton "
@@ -840,12 +941,13 @@ class SaturatingModel:
 
     def torques(self, sol: dict) -> dict[str, float]:
         """Torques (N m) of a :meth:`solve` result (z and f0): sun and ring by the Maxwell stress in
-        their gaps, the carrier their balance."""
-        m, L, R, z = self.base, self.design.L, self.base.R, sol["z"]
-        pos = m._positive()[:, :, 0]
-        tot = {k: sol["f0"][k][:, :, 0] + self._src[k] @ z for k in ("alpha3", "beta3", "alpha4", "beta4")}
-        t3 = np.sum(np.where(pos, m._n * np.imag(tot["alpha3"] * np.conj(tot["beta3"])), 0.0))
-        t4 = np.sum(np.where(pos, m._n * np.imag(tot["alpha4"] * np.conj(tot["beta4"])), 0.0))
+        their gaps, the carrier their balance (the model's blocks: the others carry no field)."""
+        m, L, R, z, Bk = self.base, self.design.L, self.base.R, sol["z"], self._blocks
+        coef = np.matmul(self._pat["Wc"], z)[:, :, None]                 # (nb, n_cols, 1): the sources of z
+        tot = {k: sol["f0"][k] + np.matmul(self._fb[k], coef)[:, :, 0] for k in self._fb}
+        n = m._n[Bk]
+        t3 = np.sum(np.where(n > 0, n * np.imag(tot["alpha3"] * np.conj(tot["beta3"])), 0.0))
+        t4 = np.sum(np.where(n > 0, n * np.imag(tot["alpha4"] * np.conj(tot["beta4"])), 0.0))
         T_sun = 4 * math.pi * L * R[3] / MU0 * t3
         T_ring = -4 * math.pi * L * R[4] / MU0 * t4
         return {"sun": float(T_sun), "carrier": float(-(T_sun + T_ring)), "ring": float(T_ring)}
@@ -856,7 +958,7 @@ class SaturatingModel:
         constant term at this sun and carrier position (the mirror theta -> -theta turns the
         magnets' pattern into its negative and keeps the poles, so the sun-carrier cogging torque
         vanishes there): solved at theta_r0 (the ideal-iron peak pi/(2 n_r)) and theta_r0 - pi/(4
-        n_r) (to a relative step of 1e-4, so about 1e-8; saturation moves the peak that way),
+        n_r) (saturation moves the peak that way),
         A = T(theta_r0), B from the second, the peak at theta_r0 + atan2(B, A)/n_r solved from the
         two solutions' linear extrapolation (a negative sun torque at theta_r0 moves everything by
         half a period first). Fixed angles keep the result a continuous function of the design
@@ -865,13 +967,13 @@ class SaturatingModel:
         (total)."""
         n_r = self.design.n_r
         dx = np.pi / 4 / n_r
-        s0 = self.solve(theta_r0, tol=1e-4, z0=np.zeros(self.nz))
+        s0 = self.solve(theta_r0, z0=np.zeros(self.nz))
         its = s0["iterations"]
         if self.torques(s0)["sun"] < 0:                    # the other half period
             theta_r0 += np.pi / n_r
-            s0 = self.solve(theta_r0, tol=1e-4)
+            s0 = self.solve(theta_r0)
             its += s0["iterations"]
-        sm = self.solve(theta_r0 - dx, tol=1e-4, z0=s0["z"])
+        sm = self.solve(theta_r0 - dx, z0=s0["z"])
         A, Tm = self.torques(s0)["sun"], self.torques(sm)["sun"]
         B = (A * math.cos(n_r * dx) - Tm) / math.sin(n_r * dx)
         th = float(theta_r0 + np.arctan2(B, A) / n_r)

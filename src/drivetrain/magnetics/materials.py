@@ -35,8 +35,11 @@ class Steel:
             raise InputError("materials.steel", "the B-H curve needs >= 3 strictly increasing (B, H) points")
         nu = np.where(B > 0, H / np.where(B > 0, B, 1.0), 0.0)
         nu[0] = nu[1]
-        object.__setattr__(self, "_b2", B ** 2)
-        object.__setattr__(self, "_nu", nu)
+        b2 = B ** 2
+        slope = np.diff(nu) / np.diff(b2)                # nu = c0 + c1 b^2 on each segment
+        object.__setattr__(self, "_b2", b2)
+        object.__setattr__(self, "_c1", slope)
+        object.__setattr__(self, "_c0", nu[:-1] - slope * b2[:-1])
 
     @property
     def linear(self) -> bool:
@@ -47,22 +50,22 @@ class Steel:
         b2 = np.asarray(b2, float)
         if self.linear:
             return np.full_like(b2, NU0 / self.mu_r), np.zeros_like(b2)
-        xb, yn = self._b2, self._nu
-        idx = np.clip(np.searchsorted(xb, b2, side="right") - 1, 0, len(xb) - 2)
-        slope = (yn[idx + 1] - yn[idx]) / (xb[idx + 1] - xb[idx])
-        nu = yn[idx] + slope * (b2 - xb[idx])
+        xb, shape = self._b2, b2.shape
+        b2 = b2.ravel()
+        # segment index (b2 >= 0 = xb[0]; beyond the table: the last segment, replaced below)
+        idx = np.minimum(np.searchsorted(xb, b2, side="right") - 1, len(xb) - 2)
+        slope = self._c1[idx]
+        nu = self._c0[idx] + slope * b2
         # saturation beyond the table: H = H_n + (b - B_n)/mu0, nu = H/b
-        big = b2 > xb[-1]
-        if np.any(big):
+        if b2.size and b2.max() > xb[-1]:
+            big = b2 > xb[-1]
             b = np.sqrt(b2[big])
             Bn, Hn = self.B[-1], self.H[-1]
             nu_s = (Hn + (b - Bn) * NU0) / b
             dnu_db = (NU0 * b - (Hn + (b - Bn) * NU0)) / b ** 2
-            nu = nu.copy()
-            slope = slope.copy()
             nu[big] = nu_s
             slope[big] = dnu_db / (2 * b)
-        return nu, slope
+        return nu.reshape(shape), slope.reshape(shape)
 
 
 @dataclass(frozen=True)
