@@ -1,8 +1,9 @@
 """Benchmark of the analytical magnetic-gear model and the design optimisation (thesis §5.2).
 
 Prints, on this machine: ms per analytical peak-torque evaluation (linear; saturating poles and
-yokes, cold: the first in the process, and warm) against one GetDP linear solve of Table 6.5 timed
-in the same run and one nonlinear FEM position, the wall time of the whole two-algorithm alpha sweep
+yokes, cold: the first in the process, and warm, on one BLAS thread) against a GetDP linear solve
+of Table 6.5 timed in the same run (five interleaved rounds: this machine's speed drifts) and one
+nonlinear FEM position, the wall time of the whole two-algorithm alpha sweep
 (21 alphas x SLSQP and pattern search x 3 starts, Table 5.2 reference, the example's evaluator),
 cold cache, and the FEM evaluator's designs per second on 2 workers (random designs of the Table 5.2
 box at both radii) beside 26 / (one GetDP nonlinear solve of Table 6.5 in seconds), the FEM-speed
@@ -53,6 +54,10 @@ def main():
             designs.append(design_from_mm(th_pm_s_mm=x[0], th_pm_r_mm=x[1], th_poles_mm=x[2], th_yoke_s_mm=x[3],
                                           th_yoke_r_mm=x[4], gap_inner_mm=1.5, gap_outer_mm=1.5, R_ext_mm=62.5,
                                           L_mm=200, n_s=5, n_r=13, q=18))
+    import sys as _sys
+    _sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "reference"))
+    import getdp_pmg
+
     st = Steel()
     t0 = time.perf_counter()
     peak_torques(designs[0], saturation=st)
@@ -60,7 +65,20 @@ def main():
     peak_torques(designs[0])
     lin = best_of(lambda: [peak_torques(d) for d in designs]) / len(designs) * 1e3
     both = designs[:20] + [d.__class__(**{**d.__dict__, "R_ext": 0.125}) for d in designs[:20]]
-    sat = best_of(lambda: [peak_torques(d, saturation=st) for d in both]) / len(both) * 1e3
+    # the saturating model against GetDP's linear solve of Table 6.5, interleaved: this machine's
+    # speed drifts by up to 2x within seconds, so each round times both (GetDP its own process,
+    # the model on one core: one BLAS thread, as in a pool worker)
+    mm = {"R_ext": 62.5, "yoke_s": 13, "pm_s": 6.75, "gap": 1.5, "poles": 4.25, "pm_r": 5, "yoke_r": 11,
+          "L": 10, "ns": 5, "nr": 13, "q": 18, "Br": 1.28}
+    rounds = []
+    for _ in range(5):
+        g = getdp_pmg.solve(mm, 0.0, 90 / 13, nonlinear=False)["getdp_seconds"] if getdp_pmg.available() else None
+        t0 = time.perf_counter()
+        for d in both:
+            peak_torques(d, saturation=st)
+        rounds.append(((time.perf_counter() - t0) / len(both) * 1e3, g))
+    sat = float(np.median([r[0] for r in rounds]))
+    ratios = [g * 1e3 / t for t, g in rounds if g]
     d = table_6_5()
     gm = GearMesh.build(d, 3)
     fem = best_of(lambda: solve(gm, (0.0, 0.0, 0.12), Steel(), Magnet())) * 1e3
@@ -76,10 +94,6 @@ def main():
         ds = run_optimize(cfg, Runner(workers=args.workers, cache_path=str(Path(tmp) / "c.sqlite"), progress=False))
     sweep = float(ds.sweep_wall_s)
 
-    import math
-    import sys as _sys
-    _sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "reference"))
-    import getdp_pmg
     from drivetrain.optimize.objectives import Evaluator
 
     fem_rate = {}
@@ -91,18 +105,20 @@ def main():
         t0 = time.perf_counter()
         _, n = ev(X)
         fem_rate[R] = n / (time.perf_counter() - t0)
-    getdp = getdp_lin = None
+    getdp = None
     if getdp_pmg.available():
-        mm = {"R_ext": 62.5, "yoke_s": 13, "pm_s": 6.75, "gap": 1.5, "poles": 4.25, "pm_r": 5, "yoke_r": 11,
-              "L": 10, "ns": 5, "nr": 13, "q": 18, "Br": 1.28}
-        getdp = getdp_pmg.solve(mm, 0.0, math.degrees(math.radians(90 / 13)), nonlinear=True)["getdp_seconds"]
-        getdp_lin = min(getdp_pmg.solve(mm, 0.0, 90 / 13, nonlinear=False)["getdp_seconds"] for _ in range(2))
+        getdp = getdp_pmg.solve(mm, 0.0, 90 / 13, nonlinear=True)["getdp_seconds"]
 
     t = Table(title="PMG analytical model and optimisation")
     for c in ("quantity", "measured", "target"):
         t.add_column(c)
     t.add_row("analytical peak torque, linear (ms per design, 12-angle scan + peak)", f"{lin:.2f}", "< 5")
-    ratio = f"1/{getdp_lin * 1e3 / sat:.0f} of GetDP linear ({getdp_lin:.2f} s)" if getdp_lin else "(GetDP not installed)"
+    if ratios:
+        gl = [g for _, g in rounds]
+        ratio = (f"1/{np.median(ratios):.0f} of GetDP linear (median of {len(ratios)} interleaved rounds: "
+                 f"1/{min(ratios):.0f} .. 1/{max(ratios):.0f}; GetDP {min(gl):.2f}-{max(gl):.2f} s)")
+    else:
+        ratio = "(GetDP not installed)"
     t.add_row("saturating model, poles and yokes (ms per design, 40 designs at 62.5 and 125 mm), warm",
               f"{sat:.1f} = {ratio}", "<= 1/50 of GetDP linear")
     t.add_row("  cold: the first design in the process (ms)", f"{sat_cold:.0f}", "")

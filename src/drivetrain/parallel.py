@@ -7,6 +7,7 @@ its arguments (random tasks carry their own seed).
 """
 from __future__ import annotations
 
+import functools
 import multiprocessing as mp
 import os
 import signal
@@ -81,6 +82,40 @@ def die_with_parent() -> None:
                 os._exit(1)
 
     threading.Thread(target=watch, daemon=True, name="drivetrain-parent-watchdog").start()
+
+
+@functools.lru_cache(maxsize=1)
+def _blas_controller():
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def one_blas_thread():
+    """A context in which BLAS/LAPACK run on one thread: many small dense products and
+    factorisations (the saturating magnetic-gear model's, 145 unknowns) are faster without the
+    thread pool (measured: a 145 x 145 solve 0.17 ms on one thread, 0.39 ms on two). Entering it
+    costs about 20 us (the library scan is done once per process)."""
+    return _blas_controller().limit(limits=1, user_api="blas")
+
+
+@functools.lru_cache(maxsize=1)
+def keep_freed_memory() -> bool:
+    """Let glibc's malloc keep freed memory for reuse (M_MMAP_THRESHOLD 32 MB, M_TRIM_THRESHOLD
+    128 MB) instead of mapping every array above 128 kB afresh and returning it to the system when
+    freed: each fresh page then costs a fault. Measured on the saturating magnetic-gear model
+    (dozens of 0.1-2 MB temporaries per design): 10-13 ms per design instead of 13-21 ms. Once per
+    process; the process keeps up to 128 MB of freed heap. Returns whether it applied (False off
+    glibc)."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+        return bool(libc.mallopt(M_MMAP_THRESHOLD, 32 << 20)) and bool(libc.mallopt(M_TRIM_THRESHOLD, 128 << 20))
+    except (OSError, AttributeError):
+        return False
 
 
 def _one_blas_thread() -> None:

@@ -101,6 +101,41 @@ def test_other_gears_within_3_percent_of_the_fem(kw):
         assert p[k] == pytest.approx(fem[k], rel=0.03), k
 
 
+@pytest.mark.parametrize("kw", [dict(n_s=5, n_r=13, q=18), dict(n_s=4, n_r=14, q=18)])
+def test_jacobian_is_the_derivative_of_the_residual(kw):
+    """Newton's Jacobian (hand-derived, SaturatingModel._jacobian) against central differences of
+    the residual along random directions, at a saturated state (the thin-pole design, 125 mm, half
+    way to the solution): agreement to 1e-5 of |J v| (the piecewise-linear nu(B^2) leaves the
+    differences exact away from its kinks). Both the antiperiodic gear (odd blocks, half the poles)
+    and one without that symmetry (all blocks, the outer gap's constant)."""
+    d = design_from_mm(th_pm_s_mm=6.8, th_pm_r_mm=12.7, th_poles_mm=4.2, th_yoke_s_mm=9.1, th_yoke_r_mm=5.2,
+                       gap_inner_mm=1.5, gap_outer_mm=1.5, R_ext_mm=125, L_mm=200, **kw)
+    sm = SaturatingModel(d)
+    z = 0.5 * sm.solve(0.1, z0=np.zeros(sm.nz))["z"]
+    _, y0 = sm._magnets(0.0, 0.0, 0.1)
+    r, state = sm._residual(z, y0)
+    J = sm._jacobian(state).copy()
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        v = rng.standard_normal(sm.nz) * np.abs(z).max()
+        h = 1e-7
+        fd = (sm._residual(z + h * v, y0)[0] - sm._residual(z - h * v, y0)[0]) / (2 * h)
+        assert np.abs(J @ v - fd).max() < 1e-5 * np.abs(J @ v).max()
+
+
+def test_magnet_columns_are_the_subdomain_solution():
+    """The magnets' field the Newton solves start from is precomputed as one column per excited
+    harmonic and rotated by e^{-i n theta}; at arbitrary sun, carrier and ring angles it equals the
+    subdomain model's direct solve (SubdomainModel.solve) in the model's blocks."""
+    d = box_design((8, 9, 6, 5, 5), 62.5)
+    sm = SaturatingModel(d)
+    for th in ((0.0, 0.0, 0.1), (0.3, -0.2, 1.1)):
+        f0, _ = sm._magnets(*th)
+        ref = sm.base.solve(*th)
+        for k in ("alpha3", "beta3", "alpha4", "beta4"):
+            assert np.abs(f0[k] - ref[k][sm._blocks, :, 0]).max() < 1e-9 * np.abs(ref[k]).max(), k
+
+
 def test_ideal_iron_limit_and_the_linear_peak():
     """mu_r 1e9 everywhere: every drop vanishes and the model is the ideal-iron subdomain model
     (torques and peak angle); the peak search's start pi/(2 n_r) is the ideal model's own peak."""

@@ -234,7 +234,7 @@ def _slot_pattern(q: int, N: int, M: int, w: float) -> dict:
     Ew = lambda x: _sinc_int(x, w) + 1j * _cosc_int(x, w)    # noqa: E731  int_0^w e^{i x phi} dphi
     W = np.where(valid[:, :, None], np.exp(1j * nn * theta0) * (Ew(nn + lam) + Ew(nn - lam)) / (2 * Nm), 0.0)
     Wb = np.conj(W) * Nm / (2 * math.pi)
-    return _frozen(w=w, lam=lam, n=n, valid=valid, absn=absn, W=W, Wt=np.ascontiguousarray(W.transpose(0, 2, 1)),
+    return _frozen(w=w, lam=lam, n=n, valid=valid, absn=absn, Wt=np.ascontiguousarray(W.transpose(0, 2, 1)),
                    Wb=Wb, WWb=q * W[:, :, :, None] * Wb[:, :, None, :],
                    wall_c=0.5 * (_sinc_int(1 + lam, w) + _sinc_int(1 - lam, w)) / Nm,
                    wall_s=0.5 * (_cosc_int(1 + lam, w) + _cosc_int(1 - lam, w)) / Nm,
@@ -320,7 +320,7 @@ class SubdomainModel:
         pat = _slot_pattern(q, N, M, 2 * math.pi / q * (1 - d.pole_arc_ratio))
         self.w, self.lam = pat["w"], pat["lam"]
         self._n, self._valid, self._absn = pat["n"], pat["valid"], pat["absn"]
-        self._W, self._Wt, self._Wb, self._WWb = pat["W"], pat["Wt"], pat["Wb"], pat["WWb"]
+        self._Wt, self._Wb, self._WWb = pat["Wt"], pat["Wb"], pat["WWb"]
         self._wall_c, self._wall_s, self._kdiv = pat["wall_c"], pat["wall_s"], pat["kdiv"]
         lam = self.lam
         # ---- slot two-port per mode: dA/dr at R3 = T11 u + T12 v, at R4 = T21 u + T22 v
@@ -795,7 +795,7 @@ class SaturatingModel:
         self._Yviews = self._pole_views(self.Y)
         self._Yyoke = np.ascontiguousarray(self.Y[:4 * self.Ng].reshape(self.Ng, 2, 2, self.nz).transpose(1, 2, 0, 3)
                                            ).reshape(2, 2 * self.Ng, self.nz)      # per yoke: [B_t; B_n] rows
-        self._z, self._diag = np.zeros(self.nz), np.arange(self.nz)
+        self._z, self._J = np.zeros(self.nz), np.empty((self.nz, self.nz))
 
     # ------------------------------------------------------------ field -> what the iron carries
     def _observe(self, f: dict) -> np.ndarray:
@@ -875,7 +875,7 @@ class SaturatingModel:
         each pole's secant nu)."""
         yk, nu_all, dnu_all, nu, dnu, nuk, d34, Bt, Bn = state
         Ng, npl, nf, npt, nh, nz, P = self.Ng, self._npl, self.n_face, self._npt, self._nh, self.nz, self._pat["P"]
-        S = np.empty((nz, nz))
+        S = self._J          # one buffer per model: the factorisation overwrites it, the next Jacobian refills it
         # the yokes: P nu(B^2) B_t, on [B_t; B_n] of each yoke's samples
         nuy, dnuy = nu_all[:2 * Ng].reshape(2, 1, Ng), dnu_all[:2 * Ng].reshape(2, 1, Ng)
         Bty, Bny = yk[:, None, 0], yk[:, None, 1]
@@ -996,10 +996,16 @@ def peak_torques(design: PMGDesign, steel_mu_r: float | None = None, *, scan_poi
     (:class:`SaturatingModel`), the peak found by :meth:`SaturatingModel.peak` from the ideal-iron
     fundamental's peak, pi/(2 n_r) (the torque's fundamental vanishes at theta_r = 0 by the mirror
     symmetry of the magnet patterns and poles there), or the next half period if the torque there
-    is negative; adds ``residual`` (relative, of the last Newton solve) and ``iterations``."""
+    is negative; adds ``residual`` (relative, of the last Newton solve) and ``iterations``. Runs
+    on one BLAS thread (its products and factorisations are small) and, once per process, lets
+    malloc keep freed memory (:func:`~drivetrain.parallel.keep_freed_memory`)."""
     d = design
     if saturation is not None:
-        return SaturatingModel(d, saturation).peak(np.pi / (2 * d.n_r))
+        from ..parallel import keep_freed_memory, one_blas_thread
+
+        keep_freed_memory()
+        with one_blas_thread():
+            return SaturatingModel(d, saturation).peak(np.pi / (2 * d.n_r))
     m = model or SubdomainModel(design, steel_mu_r)
     th = np.arange(scan_points) * (2 * np.pi / d.n_r) / scan_points
     Ts = m.torques(0.0, 0.0, th, carrier=False)["sun"]
