@@ -718,7 +718,12 @@ class SaturatingModel:
     their balance, -(T_sun + T_ring) (in 2D the two stress circles enclose it). Each solve is
     Newton's method with the exact Jacobian and a backtracking line search, to a relative step of
     ``tol``: the converged result is a smooth function of the design and the angles (up to the
-    kinks of the piecewise-linear nu(B^2) the FEM uses too)."""
+    kinks of the piecewise-linear nu(B^2) the FEM uses too).
+
+    Speed: what the angles alone fix is shared by every design of the same pole counts and series
+    (:func:`_saturation_pattern`, :func:`_slot_pattern`); the magnets' field is one column per
+    harmonic they excite, rotated by e^{-i n theta} at any angle (:meth:`_magnets`), so a solve
+    needs no field solve (docs/magnetics-saturation.md, "Speed")."""
 
     design: PMGDesign
     steel: object = None
