@@ -1,9 +1,11 @@
 """Speed of the MISO housing response (thesis Eq. 3.10-3.11): 24 bearing-force inputs to 3
-accelerations over 30 s at 25.6 kHz on the synthetic housing, beside one FFT of the same length.
+accelerations over 30 s at 25.6 kHz on the synthetic housing, the first record (the impulse
+responses' spectra computed) and a further one (spectra kept), each also as a multiple of one real
+FFT of the whole record timed in the same run.
 
     python bench/bench_nvh.py [--seconds 30] [--repeat 3]
 
-Target: the MISO under 2 s on this machine.
+Targets: the MISO under 2 s on this machine; a further record at most 40 FFT-equivalents.
 """
 from __future__ import annotations
 
@@ -33,22 +35,35 @@ def main() -> None:
     t_ir = time.perf_counter() - t0
     N = int(args.seconds * fs)
     F = np.random.default_rng(0).normal(0, 100.0, (24, N))
-    n_fft = sfft.next_fast_len(N + 2 * ir.h.shape[-1] + ir.lead - 1, real=True)
-    times, fft1 = [], []
+    from drivetrain.nvh.miso import block_length
+
+    L = ir.h.shape[-1]
+    n_fft = sfft.next_fast_len(N + 2 * L + ir.lead - 1, real=True)      # one transform of the whole record
+    nb = block_length(L, N + L)
+    cold, warm, fft1 = [], [], []
     for _ in range(args.repeat):
+        spectra: dict = {}
         t0 = time.perf_counter()
-        miso(ir, F)
-        times.append(time.perf_counter() - t0)
+        miso(ir, F, spectra=spectra)              # the impulse responses' spectra computed
+        cold.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        miso(ir, F, spectra=spectra)              # kept: a second window or variant of a study
+        warm.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         sfft.rfft(F[0], n=n_fft)
         fft1.append(time.perf_counter() - t0)
+    f1 = min(fft1)
+    blocks = -(-(N + L) // (nb - L + 1))
     tab = Table(title=f"nvh MISO: 24 inputs -> 3 outputs, {args.seconds:g} s at 25.6 kHz ({N} samples)")
-    for c in ("step", "s"):
+    for c in ("step", "s", "FFT-equivalents"):
         tab.add_column(c, justify="right")
-    tab.add_row("synthetic housing FRF set (306 modes, 72 pairs, 25 601 lines)", f"{t_frf:.2f}")
-    tab.add_row(f"impulse responses (72 x {ir.h.shape[-1]} samples)", f"{t_ir:.2f}")
-    tab.add_row(f"MISO (best of {args.repeat}; FFT length {n_fft}: 24 + 72 + 3 FFTs)", f"{min(times):.2f}")
-    tab.add_row("one real FFT of the same length", f"{min(fft1):.4f}")
+    tab.add_row("synthetic housing FRF set (306 modes, 72 pairs, 25 601 lines)", f"{t_frf:.2f}", "")
+    tab.add_row(f"impulse responses (72 x {L} samples)", f"{t_ir:.2f}", "")
+    tab.add_row(f"MISO, first record (best of {args.repeat}; {blocks} blocks of {nb}: 72 spectra + "
+                f"{blocks} x (24 + 3) FFTs)", f"{min(cold):.2f}", f"{min(cold) / f1:.0f}")
+    tab.add_row("MISO, a further record (spectra kept), target <= 40 FFT-equivalents", f"{min(warm):.2f}",
+                f"{min(warm) / f1:.0f}")
+    tab.add_row(f"one real FFT of the whole record ({n_fft})", f"{f1:.4f}", "1")
     Console(width=150).print(tab)
 
 

@@ -141,6 +141,12 @@ def _loc_to_field(loc: tuple[Any, ...]) -> str:
     return ".".join(parts) or "config"
 
 
+# fields that were replaced, by their old name: what a config that still has one is told instead
+RENAMED = {
+    "ratio_cutoff_Hz": "ratio_max_order (ring orders, default 72): the rig ratio's low-pass now follows the speed",
+}
+
+
 def format_validation_error(exc: ValidationError) -> InputError:
     """First error of a pydantic ValidationError as an InputError(field, message)."""
     errors = exc.errors(include_url=False)
@@ -167,7 +173,8 @@ def format_validation_error(exc: ValidationError) -> InputError:
         if msg.startswith(prefix):
             msg = msg[len(prefix):]
     if err.get("type") == "extra_forbidden":
-        msg = "unknown field (check the spelling)"
+        name = loc[-1] if loc else ""
+        msg = f"was replaced by {RENAMED[name]}" if name in RENAMED else "unknown field (check the spelling)"
     if err.get("type") == "missing":
         msg = "required field is missing"
     return InputError(_loc_to_field(loc), msg)

@@ -74,6 +74,27 @@ def test_miso_equals_the_sum_of_the_24_siso(ir):
         np.testing.assert_allclose(a[j], s, rtol=1e-10, atol=1e-10 * np.max(np.abs(a[j])))
 
 
+def test_overlap_add_blocks_equal_one_linear_convolution(ir):
+    """A record of five impulse-response lengths goes through several overlap-add blocks (and the
+    held first value through the first): the same accelerations as one direct linear convolution of
+    the held input with each impulse response (scipy.signal.fftconvolve, summed over the inputs),
+    and a kept spectra dict gives the same result on the next record."""
+    from drivetrain.nvh.miso import block_length
+
+    L, lead = ir.h.shape[-1], ir.lead
+    N = 5 * L
+    assert block_length(L, N + L) < N + 2 * L            # more than one block
+    rng = np.random.default_rng(4)
+    f = band_limited(rng, N, 1500.0, n_ch=24) + 50.0     # a static load as well: the hold matters
+    X = np.concatenate([np.repeat(f[:, :1], L, axis=1), f], axis=1)
+    ref = np.array([sum(signal.fftconvolve(X[k], ir.h[j, k])[L + lead:L + lead + N] for k in range(24)) for j in range(3)])
+    spectra: dict = {}
+    for _ in range(2):
+        a = miso(ir, f, spectra=spectra)
+        np.testing.assert_allclose(a, ref, rtol=0, atol=1e-9 * np.max(np.abs(ref)))
+    assert len(spectra) == 1
+
+
 def test_frf_route_equals_the_modal_time_integration(housing, ir):
     """Done-when: the FRF route (inverse FFT of the inertances, FFT convolution) equals a direct time
     integration of the modal model - each mode q'' + 2 zeta w q' + w^2 q = phi^T F discretised exactly

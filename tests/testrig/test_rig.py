@@ -142,6 +142,61 @@ def test_index_resynchronises_after_missed_edges():
 
 
 # --------------------------------------------------------------------------- ratio, orders
+@pytest.mark.parametrize("rpm", [60.0, 240.0, 660.0])
+def test_order_18_ratio_modulation_keeps_its_amplitude_at_every_speed(rpm):
+    """The ratio in the order domain: a planted modulation at ring order 18 (the carrier-pole passing
+    order), tau = -tau0 (1 + m cos(18 theta_r)), Eq. 8.2 ripple m/(1 + m) = 1.96 % (closed form),
+    recovered within 5 % at 60, 240 and 660 rpm (the thesis' campaign range) by the counts' low-pass at
+    72 ring orders and the ring-synchronous average (analysis.synchronous_ratio), which keeps order 18
+    and no other. The fixed 40 Hz low-pass it replaces loses the modulation above 133 rpm (18 x the
+    ring frequency beyond 40 Hz): checked here too, so the test would catch a return to it."""
+    cfg = config([rpm], ratio_modulation=dict(ripple_percent=1.96, order=18.0), duration_s=3.0)
+    g, truth = one(cfg)
+    dt, enc = g["Encoders"]
+    cs, cr = unwrap_counter(enc["in_count"][0]), unwrap_counter(enc["out_count"][0])
+    t = np.arange(cs.size) * dt
+    w_ring = rpm * TWO_PI / 60
+    cut = an.order_cutoff_Hz(72.0, w_ring)
+    tt, _, _, tau = an.transmission_ratio(t, cs, cr, 2048, 2048, cut)
+    theta_r, _ = an.smooth_angle(t, cr, 2048, cut)
+    profile, kept, amp = an.synchronous_ratio(tau, np.interp(tt, t, theta_r), 72.0, 4.0)
+    assert truth["ratio_ripple_percent"] == pytest.approx(1.96)
+    assert an.ratio_ripple(profile) == pytest.approx(1.96, rel=0.05)
+    assert 18 in kept and amp[18] / abs(amp[0]) == pytest.approx(0.02, rel=0.05)     # m = 2 %
+    if rpm > 133:
+        _, _, _, tau40 = an.transmission_ratio(t, cs, cr, 2048, 2048, 40.0)
+        assert an.ratio_ripple(tau40) < 0.5 * 1.96
+
+
+def test_synchronous_ratio_keeps_the_ring_orders_and_drops_what_does_not_repeat():
+    """Synthetic ratio over 20 ring revolutions: tau = -2.6 (1 + 0.02 cos(18 theta) + 0.01 sin(5
+    theta)) plus a beat at the non-integer order 40.37 (amplitude 0.5 %) and white noise: orders 5
+    and 18 come back with their amplitudes (1 % and 2 % of tau0 within 1e-3), the beat averaged down
+    by more than 10 (over N revolutions by |sin(pi N d)/(N sin(pi d))| = 0.05, d = 0.37), and the
+    ripple is the synchronous part's (Eq. 8.2 of it on a fine grid) within 2 %; under one
+    revolution the ratio itself comes back, warned."""
+    th = np.linspace(0, 20 * TWO_PI, 200_001)
+    rng = np.random.default_rng(3)
+    tau = -2.6 * (1 + 0.02 * np.cos(18 * th) + 0.01 * np.sin(5 * th) + 0.005 * np.sin(40.37 * th)
+                  + 1e-4 * rng.standard_normal(th.size))
+    profile, kept, amp = an.synchronous_ratio(tau, th, 72.0, 4.0)
+    assert {5, 18} <= set(kept)
+    assert amp[18] / 2.6 == pytest.approx(0.02, abs=1e-3) and amp[5] / 2.6 == pytest.approx(0.01, abs=1e-3)
+    assert amp[39:42].max() < 0.1 * 0.005 * 2.6
+    x = np.linspace(0, TWO_PI, 100_000)
+    assert an.ratio_ripple(profile) == pytest.approx(an.ratio_ripple(1 + 0.02 * np.cos(18 * x) + 0.01 * np.sin(5 * x)), rel=0.02)
+    with pytest.warns(UserWarning, match="less than one"):
+        p2, k2, _ = an.synchronous_ratio(tau[:5000], th[:5000], 72.0, 4.0)
+    assert k2.size == 0 and np.array_equal(p2, tau[:5000])
+
+
+def test_renamed_ratio_cutoff_is_refused_with_the_new_name():
+    """A config of the fixed-Hz filter gets one line naming its replacement."""
+    with pytest.raises(InputError, match="ratio_max_order"):
+        validate(RigStudy, dict(study="rig", acquisitions=[dict(file="a.tdms", test="test1", powered="ring",
+                                                                speed_rpm=60.0)], analysis=dict(ratio_cutoff_Hz=40.0)))
+
+
 @pytest.mark.parametrize("rpm", [300.0, 600.0])
 def test_ratio_ripple_of_planted_modulation_within_5_percent(rpm):
     """Done-when: the planted ratio modulation tau = -tau0 (1 + m cos(k theta_r)) has the Eq. 8.2 ripple

@@ -25,9 +25,10 @@ passes through every line. Three things make it a good one:
   (an FRF too coarse for its damping) it wraps onto the start: the energy of the last tenth is
   reported and a warning given above 1e-3 of the total.
 
-MISO. a_j[n] = sum_k sum_m h_jk[m] F_k[n - m] for the 3 accelerations and the 24 forces, computed
-with one FFT per force, one per impulse response and one inverse per output, zero-padded to a fast
-length >= N + 2L - 1 (linear, not circular convolution). Before the record, each force is taken as
+MISO. a_j[n] = sum_k sum_m h_jk[m] F_k[n - m] for the 3 accelerations and the 24 forces, by
+overlap-add FFT convolution (linear, not circular) over blocks of about 4 L samples: per block one FFT
+per force and one inverse per output; the 72 impulse responses' spectra at the block length are
+computed once and kept for every record of the study. Before the record, each force is taken as
 held at its first value for L samples: the housing has then settled under the static load (no
 start-up transient from a step that never happened); the response to a held load is zero since the
 inertance is zero at 0 Hz.
@@ -101,11 +102,24 @@ def impulse_responses(frf: FRFSet, dt: float, field: str = "frf", taper: float =
     return ImpulseResponses(h.reshape(3, -1, 2 * M), dt, lead, tail)
 
 
+def block_length(L: int, P: int) -> int:
+    """The FFT length of the overlap-add convolution of a record of P samples with impulse responses
+    of L samples: one block (the whole record) when that is no longer than a block of about 4 L,
+    else the fast length >= 4 L. With 4 L the impulse responses' spectra are small enough to keep for
+    every record (3 x 24 of them: 118 MB at 0.5 Hz lines and 25.6 kHz), and the forward and inverse
+    transforms over the blocks cost about as much as over the whole record."""
+    full = sfft.next_fast_len(P + L - 1, real=True)
+    nb = sfft.next_fast_len(4 * L, real=True)
+    return full if full <= nb else nb
+
+
 def miso(ir: ImpulseResponses, forces: np.ndarray, hold: bool = True, workers: int | None = None,
          spectra: dict | None = None) -> np.ndarray:
-    """Accelerations (3, N) of the forces (n_in, N) through the impulse responses.
-    ``spectra``: a dict that keeps the impulse responses' FFTs per FFT length, for several records of
-    the same length (kept only while they take less than 256 MB)."""
+    """Accelerations (3, N) of the forces (n_in, N) through the impulse responses, by overlap-add
+    over blocks of :func:`block_length` (exact: a linear convolution, block by block).
+    ``spectra``: a dict that keeps the impulse responses' FFTs per block length, for several records
+    (windows, variants): a record then costs its forces' and outputs' transforms only (kept while
+    they take less than 256 MB)."""
     h, lead = ir.h, ir.lead
     F = np.asarray(forces, float)
     n_in, N = F.shape
@@ -113,30 +127,32 @@ def miso(ir: ImpulseResponses, forces: np.ndarray, hold: bool = True, workers: i
         raise InputError("forces", f"{n_in} force channels for impulse responses of {h.shape[1]} inputs")
     L = h.shape[-1]
     pre = L if hold else 0
-    n_fft = sfft.next_fast_len(N + pre + L - 1 + lead, real=True)
-    X = np.zeros((n_in, n_fft))
-    X[:, pre:pre + N] = F
-    if hold:
-        X[:, :pre] = F[:, :1]
-    Fk = sfft.rfft(X, axis=-1, workers=workers)
-    del X
-    out = np.empty((3, N))
-    H = spectra.get(n_fft) if spectra is not None else None
-    if H is None and spectra is not None and 3 * n_in * (n_fft // 2 + 1) * 16 < 256 << 20:
-        H = sfft.rfft(h, n=n_fft, axis=-1, workers=workers)
-        spectra[n_fft] = H
-    buf = np.zeros(n_fft)
-    for j in range(3):
-        acc = np.zeros(n_fft // 2 + 1, complex)
-        for k in range(n_in):
-            if H is not None:
-                acc += H[j, k] * Fk[k]
-                continue
-            buf[:L] = h[j, k]
-            buf[L:] = 0.0
-            acc += sfft.rfft(buf, workers=workers) * Fk[k]
-        out[j] = sfft.irfft(acc, n=n_fft, workers=workers)[pre + lead:pre + lead + N]
-    return out
+    P = pre + N                                   # the input: the held first value, then the record
+    nb = block_length(L, P)
+    B = nb - L + 1                                # input samples per block
+    H = spectra.get(nb) if spectra is not None else None
+    if H is None:
+        H = sfft.rfft(h, n=nb, axis=-1, workers=workers)
+        if spectra is not None and H.nbytes < 256 << 20:
+            spectra[nb] = H
+    y = np.zeros((3, P + L - 1))
+    X = np.zeros((n_in, nb))
+    for s0 in range(0, P, B):
+        s1 = min(s0 + B, P)
+        X[:] = 0.0
+        held = max(0, min(s1, pre) - s0)          # samples of this block before the record
+        if held:
+            X[:, :held] = F[:, :1]
+        if s1 > pre:
+            X[:, held:s1 - s0] = F[:, max(s0, pre) - pre:s1 - pre]
+        Fk = sfft.rfft(X, axis=-1, workers=workers)
+        acc = np.zeros((3, nb // 2 + 1), complex)
+        for j in range(3):
+            for k in range(n_in):
+                acc[j] += H[j, k] * Fk[k]
+        n_out = min(nb, y.shape[1] - s0)
+        y[:, s0:s0 + n_out] += sfft.irfft(acc, n=nb, axis=-1, workers=workers)[:, :n_out]
+    return y[:, pre + lead:pre + lead + N]
 
 
 def siso(ir: ImpulseResponses, j: int, k: int, force: np.ndarray, hold: bool = True) -> np.ndarray:

@@ -168,7 +168,8 @@ def smooth_angle(t: np.ndarray, counts: np.ndarray, n_div: int, cutoff_Hz: float
     theta = np.asarray(counts, float) * (TWO_PI / (4 * n_div))
     fs = 1.0 / float(t[1] - t[0])
     if cutoff_Hz >= 0.5 * fs:
-        raise InputError("ratio_cutoff_Hz", f"must be below half the encoder sample rate ({0.5 * fs:g} Hz)")
+        raise InputError("ratio_max_order", f"the low-pass at {cutoff_Hz:g} Hz must be below half the encoder "
+                         f"sample rate ({0.5 * fs:g} Hz): lower ratio_max_order")
     trend = np.polyfit(t - t[0], theta, 1)
     sos = butter(4, cutoff_Hz, fs=fs, output="sos")
     return sosfiltfilt(sos, theta - np.polyval(trend, t - t[0])) + np.polyval(trend, t - t[0]), float(trend[0])
@@ -192,6 +193,42 @@ def transmission_ratio(t: np.ndarray, counts_sun: np.ndarray, counts_ring: np.nd
     if np.any(np.abs(wr[sl]) < 1e-9):
         raise InputError("ratio", "the ring stands still during the acquisition: no transmission ratio")
     return t[sl], ws[sl], wr[sl], ws[sl] / wr[sl]
+
+
+def order_cutoff_Hz(max_order: float, omega_ring: float) -> float:
+    """The counts' low-pass (Hz) that keeps ring orders up to ``max_order`` at the ring's mean speed
+    ``omega_ring`` (rad/s): a cut-off in orders, not in Hz, so a modulation of the ratio at a ring
+    order keeps its amplitude at every speed (a fixed 40 Hz removed order 18 above 133 rpm)."""
+    return float(max_order * abs(omega_ring) / TWO_PI)
+
+
+def synchronous_ratio(tau: np.ndarray, theta_ring: np.ndarray, max_order: float,
+                      noise_factor: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ratio as a function of the ring angle over one revolution: tau(t) resampled on the ring
+    angle (8 max_order points per revolution), averaged over the whole revolutions of the record
+    (time-synchronous averaging: what repeats with the ring, such as a modulation at a ring order,
+    stays; the encoders' quantisation beats, at no fixed order, average out), its ring orders above
+    ``max_order`` dropped, and of those below only the orders whose amplitude exceeds
+    ``noise_factor`` times the band's median (the quantisation floor left after averaging) kept
+    (less than one revolution: tau itself, warned).
+    Returns (profile, kept orders, amplitude per order 0..max_order in units of tau). The Eq. 8.2
+    ripple of the profile is the ripple of the ratio's ring-synchronous orders up to max_order."""
+    th = np.abs(np.asarray(theta_ring, float) - theta_ring[0])
+    n_rev = int(th[-1] // TWO_PI)
+    K = int(max_order)
+    if n_rev < 1:
+        warnings.warn(f"ratio: the record covers {th[-1] / TWO_PI:.2f} ring revolutions, less than one: the ripple "
+                      "is of the filtered ratio over time, not of its ring-synchronous orders")
+        return np.asarray(tau, float), np.zeros(0, int), np.full(K + 1, np.nan)
+    nb = 8 * max(K, 1)
+    grid = np.arange(n_rev * nb) * (TWO_PI / nb)
+    X = np.fft.rfft(np.interp(grid, th, tau).reshape(n_rev, nb).mean(axis=0))
+    amp = 2 * np.abs(X[:K + 1]) / nb
+    amp[0] /= 2
+    keep = np.zeros(X.size, bool)
+    keep[0] = True
+    keep[1:K + 1] = amp[1:] > noise_factor * np.median(amp[1:])
+    return np.fft.irfft(np.where(keep, X, 0.0), nb), np.flatnonzero(keep[1:K + 1]) + 1, amp
 
 
 # ----------------------------------------------------------------------------- electromagnetics

@@ -119,7 +119,12 @@ class AnalysisConfig(StrictModel):
     max_order: float = Field(60.0, gt=0, le=10_000, description="order-tracked spectrum up to this order")
     samples_per_rev: int = Field(256, ge=16, le=65536, description="angle-domain resampling of the order tracking")
     speed_window_s: float = Field(0.01, gt=0, le=10, description="window of the count-difference speeds")
-    ratio_cutoff_Hz: float = Field(40.0, gt=0, le=1e5, description="zero-phase low-pass of the ratio (Eq. 8.2)")
+    ratio_max_order: float = Field(72.0, gt=0, le=10_000, description="ring orders kept in the ratio and in "
+                                   "every angle: the counts' zero-phase low-pass sits at this order of the ring's "
+                                   "mean speed (default 4 q), and the Eq. 8.2 ripple covers ring orders up to it")
+    ratio_noise_factor: float = Field(4.0, ge=1, le=1000, description="a ring order of the ratio counts when its "
+                                      "amplitude exceeds this many times the band's median (the encoders' "
+                                      "quantisation floor)")
     flux_bins_per_magnet: int = Field(24, ge=4, le=1000, description="ring-angle resampling of the flux")
     magnet_threshold: float = Field(6.0, gt=0, le=1e3, description="robust z-score that flags a ring magnet")
 

@@ -4,7 +4,8 @@ run_rig(config, runner) -> xarray.Dataset, per acquisition (dimension ``step``):
 decoding errors (§8.2.2), the mean torque loss of the powered side and its low-speed-side equivalent
 (§8.4, Fig. 8.22-8.24), the torque waveform over one sun revolution (Fig. 8.25), its spectrum in the
 band and highest lines (Fig. 8.26-8.27), the order-tracked spectrum (an rpm-order map over the steps),
-the transmission ratio and its Eq. 8.2 ripple (Fig. 8.29-8.30), the coil voltages, fluxes (Eq. 7.24)
+the transmission ratio and its Eq. 8.2 ripple (Fig. 8.29-8.30; of the ring-synchronous orders up to
+``ratio_max_order``, :func:`~drivetrain.testrig.analysis.synchronous_ratio`), the coil voltages, fluxes (Eq. 7.24)
 and inductions over the sun revolution (Fig. 8.15-8.20) with the analytical model's at the same rotor
 angles, the flux over the ring angle; across steps, the line families (orders vs constant-frequency
 lines), the ring-magnet check (§8.3.1) and, with ``[fem]``, the FEM probe fluxes (§7.6).
@@ -113,15 +114,19 @@ def _analyse_one(task) -> dict:
     loss = float(np.mean(tq.values))
     tau_abs = abs(gear.ratio)
     loss_low = loss if acq.powered == "ring" else loss * tau_abs     # ring (low-speed) side equivalent
-    # staircase-free angles (zero-phase low-pass of the counts) for everything resampled in angle
-    sm_s, _ = an.smooth_angle(ts, cs, nds, A.ratio_cutoff_Hz)
-    sm_r, _ = an.smooth_angle(tr, cr, ndr, A.ratio_cutoff_Hz)
+    # staircase-free angles (zero-phase low-pass of the counts at ratio_max_order ring orders) for
+    # everything resampled in angle
+    cut = an.order_cutoff_Hz(A.ratio_max_order, w_r_mean)
+    sm_s, _ = an.smooth_angle(ts, cs, nds, cut)
+    sm_r, _ = an.smooth_angle(tr, cr, ndr, cut)
     th_at_tq = {"sun": np.interp(tq.t, ts, sm_s), "ring": np.interp(tq.t, tr, sm_r)}
     f, amp = an.amplitude_spectrum(tq.t, tq.values, A.band_Hz)
     lf, la = an.highest_lines(f, amp, A.n_lines, A.min_line_Hz)
     orders, oamp = an.order_spectrum(tq.t, th_at_tq[acq.powered], tq.t, tq.values, A.samples_per_rev, A.max_order)
     # ---- ratio (Eq. 8.2)
-    tt, ws, wr, tau = an.transmission_ratio(ts, cs, cr, nds, ndr, A.ratio_cutoff_Hz)
+    tt, ws, wr, tau = an.transmission_ratio(ts, cs, cr, nds, ndr, cut)
+    profile, kept, ratio_orders = an.synchronous_ratio(tau, np.interp(tt, tr, sm_r), A.ratio_max_order,
+                                                       A.ratio_noise_factor)
     # ---- coils
     coils = {}
     for name in _coil_names(cfg):
@@ -160,7 +165,8 @@ def _analyse_one(task) -> dict:
         f=f, amp=amp, lines_f=lf, lines_a=la, orders=orders, order_amp=oamp,
         ratio_t=_decimate(tt, tt, TRACE_POINTS), ratio=_decimate(tt, tau, TRACE_POINTS),
         w_sun_trace=_decimate(tt, ws, TRACE_POINTS), w_ring_trace=_decimate(tt, wr, TRACE_POINTS),
-        ratio_mean=float(np.mean(tau)), ripple=an.ratio_ripple(tau), coils=coils)
+        ratio_mean=float(np.mean(tau)), ripple=an.ratio_ripple(profile), ratio_band_Hz=cut,
+        ratio_orders=ratio_orders, ratio_orders_kept=kept, coils=coils)
 
 
 def _fem_overlay(cfg: RigStudy, res: dict, runner: Runner) -> dict | None:
@@ -240,6 +246,7 @@ def _dataset(cfg: RigStudy, res: list[dict], fem: dict | None, truth: dict | Non
         sun_angle=("sun_angle", (np.arange(SUN_BINS) + 0.5) * 360 / SUN_BINS, {"units": "deg"}),
         trace=("trace", np.arange(TRACE_POINTS), {"units": "1"}),
         line=("line", np.arange(A.n_lines), {"units": "1"}),
+        ratio_order=("ratio_order", np.arange(int(A.ratio_max_order) + 1), {"units": "1", "long_name": "ring order"}),
     )
     # common frequency grid: the finest resolution; spectra on it by linear interpolation
     f_grid = max((r["f"] for r in res), key=len)
@@ -292,7 +299,16 @@ def _dataset(cfg: RigStudy, res: list[dict], fem: dict | None, truth: dict | Non
                              "long_name": "count differences per speed window (within one count)"}),
         "speed_ring_window": (("step", "window"), lines_of("speed_window_ring", n_win) * rpm, {"units": "rpm"}),
         "ratio_mean": (("step",), np.array([r["ratio_mean"] for r in res]), {"units": "1"}),
-        "ratio_ripple": (("step",), np.array([r["ripple"] for r in res]), {"units": "%", "long_name": "Eq. 8.2"}),
+        "ratio_ripple": (("step",), np.array([r["ripple"] for r in res]), {"units": "%", "long_name": "Eq. 8.2, "
+                         "of the ring-synchronous orders up to ratio_max_order (see ratio_band_Hz)"}),
+        "ratio_band_Hz": (("step",), np.array([r["ratio_band_Hz"] for r in res]), {"units": "Hz", "long_name":
+                          "the counts' low-pass: ratio_max_order ring orders at this step's ring speed"}),
+        "ratio_order_amplitude": (("step", "ratio_order"), np.array([r["ratio_orders"] for r in res]),
+                                  {"units": "1", "long_name": "ring-synchronous amplitude of tau per ring order"}),
+        "ratio_order_in_ripple": (("step", "ratio_order"), np.array([np.isin(np.arange(int(A.ratio_max_order) + 1),
+                                                                             r["ratio_orders_kept"]) for r in res]),
+                                  {"units": "1", "long_name": "the order stands above the quantisation floor "
+                                   "(ratio_noise_factor) and is in the Eq. 8.2 ripple"}),
     }
     coil_names = [c for c in _coil_names(cfg) if any(c in r["coils"] for r in res)]
     if coil_names:
@@ -399,6 +415,8 @@ def summary_rig(ds: xr.Dataset) -> dict:
         torque_loss_low_side_Nm=_per_step(ds, "torque_loss_low_side"),
         ratio_mean=_per_step(ds, "ratio_mean"),
         ratio_ripple_percent=_per_step(ds, "ratio_ripple"),
+        ratio_ripple_band=dict(ring_orders=[1, int(ds.ratio_order.values[-1])], Hz=_per_step(ds, "ratio_band_Hz"),
+                               orders_in_ripple=[int(o) for o in ds.ratio_order.values[ds.ratio_order_in_ripple.any("step").values]]),
         orders=fam["order"],
         constant_frequency_lines_Hz=fam["constant"],
         decoding_errors={"sun": int(ds.decoding_errors_sun.sum()), "ring": int(ds.decoding_errors_ring.sum())},
