@@ -117,14 +117,15 @@ def test_cli_mgbox_writes_files_and_warns(tmp_path):
     assert {"speeds_shift.png", "torque_tvo.png", "modulation.png"} <= {f.name for f in out.glob("*.png")}
 
 
-@pytest.mark.parametrize("quick", [pytest.param(True, id="quick"), pytest.param(False, id="full", marks=pytest.mark.slow)])
-def test_demo_builds_report(tmp_path, quick):
+@pytest.mark.parametrize("flag", [pytest.param("--all", id="all"), pytest.param("--full", id="full", marks=pytest.mark.slow)])
+def test_demo_builds_report(tmp_path, flag):
     """Every shipped example in the report with its dataset, summary and figures. The default run takes
-    the --quick demo (every example through the same code paths on coarse meshes and short runs);
-    the full demo (17 min of one core here, 8 of them the FEM optimisation) is the slow variant."""
+    ``demo --all`` (every example through the same code paths on coarse meshes and short runs; the
+    plain ``demo`` runs a subset of these, tested below); the full demo (17 min of one core here, 8
+    of them the FEM optimisation) is the slow variant."""
     out = tmp_path / "demo"
     with pytest.raises(SystemExit) as exc:
-        main(["demo", "--out", str(out)] + (["--quick"] if quick else []))
+        main(["demo", "--out", str(out), flag])
     assert exc.value.code in (0, None)
     index = (out / "index.html").read_text()
     for cfg in EXAMPLES.glob("*.toml"):
@@ -135,3 +136,13 @@ def test_demo_builds_report(tmp_path, quick):
         assert figs
         for f in figs:
             assert f"{cfg.stem}/{f.name}" in index
+
+
+def test_default_demo_is_one_example_per_capability():
+    """The Quick start's ``drivetrain demo`` runs report.QUICK_SET: shipped examples (a renamed
+    example would drop out silently) that between them cover every study the examples use."""
+    from drivetrain.report import QUICK_SET
+
+    stems = {c.stem: tomllib.loads(c.read_text())["study"] for c in EXAMPLES.glob("*.toml")}
+    assert set(QUICK_SET) <= set(stems)
+    assert {stems[n] for n in QUICK_SET} == set(stems.values())

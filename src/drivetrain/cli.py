@@ -80,12 +80,16 @@ def demo(out: Path = typer.Option(Path("demo"), "--out", help="Output folder for
          examples: Optional[Path] = typer.Option(None, "--examples", help="Folder of example configs "
                                                  "(default: the shipped examples)."),
          scheduler: Optional[str] = SchedulerOpt,
-         quick: bool = typer.Option(False, "--quick", help="Coarse meshes and short manoeuvres: every code path "
-                                    "in about a minute.")) -> None:
-    """Run every shipped example study and write their figures and an index.html report."""
+         every: bool = typer.Option(False, "--all", help="Every shipped example (default: one per capability), "
+                                    "on the quick settings."),
+         full: bool = typer.Option(False, "--full", help="Every shipped example on its full settings (fine meshes, "
+                                   "long manoeuvres, the FEM-driven optimisation).")) -> None:
+    """Run shipped example studies and write their figures and an index.html report. By default one
+    example per capability on coarse meshes and short manoeuvres (the same code paths, about a
+    minute and a half on two cores); --all runs every example so, --full every example in full."""
     from .report import build_demo
 
-    index = build_demo(out, examples, scheduler=scheduler, quick=quick)
+    index = build_demo(out, examples, scheduler=scheduler, quick=not full, every=every or full)
     out_console.print(f"report: {index}")
 
 

@@ -32,7 +32,8 @@ def _fmt(v) -> str:
     return str(v)
 
 
-# --quick: coarse meshes, short manoeuvres, few samples: the same code paths in well under 90 s
+# the quick settings (the demo's default, and --all): coarse meshes, short manoeuvres, few samples: the
+# same code paths in well under 90 s per study
 QUICK: dict[str, dict] = {
     "pmg": {"analysis": {"mesh_level": 1, "peak_points": 4, "ripple_points": 3, "probe_positions": 4,
                          "map_points_s": 0, "map_points_r": 0}},
@@ -61,7 +62,7 @@ def _merge(data: dict, over: dict) -> dict:
 
 
 def quick_config(cfg: Path, dest: Path) -> Path:
-    """Write the --quick variant of an example config into ``dest`` (paths in it still read from the
+    """Write the quick variant of an example config into ``dest`` (paths in it still read from the
     example's folder) and return its path."""
     from ..config import dumps_toml, read_toml
 
@@ -86,7 +87,12 @@ def quick_config(cfg: Path, dest: Path) -> Path:
     return path
 
 
-_PRIORITY = {"optimize": 0, "rig": 1, "nvh": 2, "uncertainty": 3, "dct": 4, "mgbox": 5, "pmg": 6}
+# the default demo (the Quick start's first command): one shipped example per capability, quick settings
+QUICK_SET = ("dct_sedan", "nvh_sedan", "mgbox_test1", "pmg_prototype", "pmg_optimisation", "rig", "uncertain_2dof")
+# studies that run the DCT network's compiled kernels: one after another in one worker, so a cold
+# machine compiles them once (measured: 40 s) while the other studies run beside them
+_COMPILED = ("dct", "nvh")
+_PRIORITY = {"dct": 0, "nvh": 1, "optimize": 2, "rig": 3, "uncertainty": 4, "mgbox": 5, "pmg": 6}
 
 
 def _study_name(cfg: Path) -> str:
@@ -95,8 +101,13 @@ def _study_name(cfg: Path) -> str:
     return str(read_toml(cfg).get("study", ""))
 
 
+def _demo_chain(jobs: list) -> list[dict]:
+    """Example studies one after another (a demo pool task): their report sections."""
+    return [_demo_one(j) for j in jobs]
+
+
 def _demo_one(job) -> dict:
-    """One example study to its folder (a demo pool task): its report section, or its one-line error."""
+    """One example study to its folder: its report section, or its one-line error."""
     import shutil
 
     from ..studies import run_to_files
@@ -114,10 +125,13 @@ def _demo_one(job) -> dict:
 
 
 def build_demo(out: str | Path, examples: str | Path | None = None, scheduler: str | None = None,
-               quick: bool = False) -> Path:
-    """Run each ``*.toml`` of ``examples`` into ``out/<name>/`` (all cores: each study on all of them, or
-    with ``quick`` the studies side by side; one overall progress bar) and write ``out/index.html``: per study its headline numbers, figures, config, wall
-    time and data. ``quick``: the :data:`QUICK` variants (coarse meshes, short manoeuvres)."""
+               quick: bool = True, every: bool = False) -> Path:
+    """Run the ``*.toml`` of ``examples`` into ``out/<name>/`` and write ``out/index.html``: per study
+    its headline numbers, figures, config, wall time and data; one overall progress bar. Of the
+    shipped examples (``examples`` None) the :data:`QUICK_SET` unless ``every``; a folder given: all of
+    it. ``quick``: the :data:`QUICK` variants (coarse meshes, short manoeuvres), the studies side by
+    side on one core each (those of :data:`_COMPILED` one after another); else one after the other,
+    each on all cores."""
     import multiprocessing as mp
     import tempfile
     import time
@@ -128,6 +142,8 @@ def build_demo(out: str | Path, examples: str | Path | None = None, scheduler: s
 
     src = Path(examples) if examples is not None else examples_dir()
     configs = sorted(src.glob("*.toml"))
+    if examples is None and not every:
+        configs = [c for c in configs if c.stem in QUICK_SET]
     if not configs:
         raise InputError("examples", f"no *.toml configs in '{src}'")
     out = check_out_dir(out)
@@ -136,27 +152,29 @@ def build_demo(out: str | Path, examples: str | Path | None = None, scheduler: s
     failures = []
     # quick: the small studies run side by side, one per core, each on one worker; full: one after the
     # other, each on all cores (a long study alone on one core would make the critical path)
-    order = sorted(configs, key=lambda c: (_PRIORITY.get(_study_name(c), 9), c.name))
+    studies = {c: _study_name(c) for c in configs}
+    order = sorted(configs, key=lambda c: (_PRIORITY.get(studies[c], 9), c.name))
     n = default_workers() if quick and not scheduler else 1
     with tempfile.TemporaryDirectory(prefix="drivetrain-quick-") as tmp, progress_bar() as bar:
         task = bar.add_task("demo studies", total=len(configs))
-        jobs = [(cfg, quick_config(cfg, Path(tmp)) if quick else cfg, out / cfg.stem, scheduler, 1 if n > 1 else None)
-                for cfg in order]
+        jobs = {cfg: (cfg, quick_config(cfg, Path(tmp)) if quick else cfg, out / cfg.stem, scheduler, 1 if n > 1 else None)
+                for cfg in order}
+        outcomes = []
         if n == 1:
-            outcomes = []
-            for j in jobs:
-                outcomes.append(_demo_one(j))
+            for cfg in order:
+                outcomes.append(_demo_one(jobs[cfg]))
                 bar.advance(task)
         else:
+            chains = [[jobs[c] for c in order if studies[c] in _COMPILED]] + [[jobs[c]] for c in order
+                                                                               if studies[c] not in _COMPILED]
             ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
             from ..parallel import die_with_parent
 
-            with ProcessPoolExecutor(max_workers=min(n, len(jobs)), mp_context=ctx, initializer=die_with_parent) as pool:
-                futs = [pool.submit(_demo_one, j) for j in jobs]
-                outcomes = []
+            with ProcessPoolExecutor(max_workers=min(n, len(chains)), mp_context=ctx, initializer=die_with_parent) as pool:
+                futs = [pool.submit(_demo_chain, ch) for ch in chains if ch]
                 for f in as_completed(futs):
-                    outcomes.append(f.result())
-                    bar.advance(task)
+                    outcomes.extend(f.result())
+                    bar.advance(task, len(f.result()))
     for cfg in configs:
         sec = next(o for o in outcomes if o["name"] == cfg.stem)
         if sec["error"]:
@@ -168,6 +186,7 @@ def build_demo(out: str | Path, examples: str | Path | None = None, scheduler: s
     sections = [sections[c.stem] for c in configs]
     env = Environment(loader=FileSystemLoader(Path(__file__).parent), autoescape=True)   # every value is text
     page = env.get_template("index.html.j2").render(sections=sections, version=__version__, quick=quick,
+                                                    subset=examples is None and not every,
                                                     wall=time.perf_counter() - t_start)
     index = atomic_write(out / "index.html", lambda tmp: tmp.write_text(page))
     if failures:
