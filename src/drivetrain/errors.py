@@ -1,4 +1,4 @@
-"""One exception type per failure class, shared by every study (ARCHITECTURE.md, Conventions)."""
+"""One exception type per failure class, shared by every study (docs/architecture.md, Conventions)."""
 
 
 def _short(text: str, limit: int) -> str:

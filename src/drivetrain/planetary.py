@@ -1,7 +1,7 @@
 """Planetary kinematics, mechanical and magnetic, the Prius power-split device and magnetic gearbox
 layouts (thesis §4.2-4.3, §5.1, §7.1).
 
-Sign convention (ARCHITECTURE.md): the Willis ratio G = (w_in - w_c)/(w_out - w_c) (Eq. 4.1, 4.6),
+Sign convention (docs/architecture.md): the Willis ratio G = (w_in - w_c)/(w_out - w_c) (Eq. 4.1, 4.6),
 speeds signed, positive in one common direction; a negative ratio means opposite rotation.
 """
 from __future__ import annotations

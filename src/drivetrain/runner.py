@@ -4,8 +4,7 @@ A runner carries what is not physics: where independent tasks run (the local pro
 dask.distributed scheduler), how many local workers, where the content-addressed cache lives,
 whether progress bars are shown, and where a long study keeps the checkpoints it resumes from.
 The CLI, the report and the tests build one and pass it on, so a study never reads these from
-anywhere else (ARCHITECTURE.md: "the runner carries scheduler, workers,
-cache and progress, the same for every study").
+anywhere else (docs/architecture.md, the study protocol).
 """
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Parametric geometry of a coaxial planetary magnetic gear (thesis Tables 5.1, 6.1, 6.5, 7.7).
 
-Radial stack from the bore outwards (ARCHITECTURE.md): sun yoke, sun PMs, inner air gap, steel poles,
+Radial stack from the bore outwards (docs/architecture.md): sun yoke, sun PMs, inner air gap, steel poles,
 outer air gap, ring PMs, ring yoke; the bore radius is R_ext minus the sum. PMs are radially
 magnetised and alternate; the first sun magnet (north out) starts at theta_s, the first ring magnet
 at theta_r; steel pole 0 is centred on theta_c. Lengths in metres inside the code; the config gives

@@ -1,5 +1,5 @@
 """Magnetic materials: sintered NdFeB, electrical steel with a nonlinear B-H curve, air (thesis §5.1.1,
-§7.6.4; ARCHITECTURE.md). Reluctivities in m/H; the steel curve is handled as nu(b^2) so that Newton
+§7.6.4; docs/architecture.md). Reluctivities in m/H; the steel curve is handled as nu(b^2) so that Newton
 iterations get d nu / d(b^2) directly.
 """
 from __future__ import annotations

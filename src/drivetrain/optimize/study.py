@@ -40,7 +40,7 @@ ALGORITHMS = ("slsqp", "pattern")
 
 
 class FixedConfig(StrictModel):
-    """Dimensions kept fixed (Table 5.1; R_ext as agreed in ARCHITECTURE.md: 62.5 mm)."""
+    """Dimensions kept fixed (Table 5.1; R_ext: docs/architecture.md, the interpretations taken)."""
 
     R_ext_mm: float = Field(62.5, gt=0, le=5000)
     L_mm: float = Field(200.0, gt=0, le=10000)
