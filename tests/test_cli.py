@@ -9,38 +9,13 @@ import pytest
 
 from drivetrain import results
 from drivetrain.cli import main
+from drivetrain.config import dumps_toml
 
 from conftest import EXAMPLES, small_study
 
 
 def _write_toml(path, data):
-    def val(v):
-        if isinstance(v, str):
-            return json.dumps(v)
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, list):
-            return "[" + ", ".join(val(x) for x in v) + "]"
-        return repr(v)
-
-    lines = []
-
-    def table(prefix, d):
-        scalars = {k: v for k, v in d.items() if not isinstance(v, dict) and not (isinstance(v, list) and v and isinstance(v[0], dict))}
-        if prefix:
-            lines.append(f"[{prefix}]")
-        lines.extend(f"{k} = {val(v)}" for k, v in scalars.items())
-        for k, v in d.items():
-            name = f"{prefix}.{k}" if prefix else k
-            if isinstance(v, dict):
-                table(name, v)
-            elif isinstance(v, list) and v and isinstance(v[0], dict):
-                for item in v:
-                    lines.append(f"[[{name}]]")
-                    lines.extend(f"{kk} = {val(vv)}" for kk, vv in item.items())
-
-    table("", data)
-    path.write_text("\n".join(lines) + "\n")
+    path.write_text(dumps_toml(data))
     assert tomllib.loads(path.read_text()) == data
     return path
 

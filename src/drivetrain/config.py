@@ -239,47 +239,15 @@ def load_config(path: str | Path, model: type[M]) -> M:
 
 
 def dumps_toml(data: dict[str, Any]) -> str:
-    """A mapping of TOML-representable values (str, bool, int, float, lists, nested mappings, lists of
-    mappings) as TOML text: the inverse of :func:`read_toml` for configs the code writes (no
-    maintained writer is among our dependencies; tomllib only reads). None values are left out."""
-    import json
-    import math
+    """A mapping of TOML-representable values as TOML text (tomli-w): the inverse of
+    :func:`read_toml` for configs the code writes. None values (unset optional fields) are left out."""
+    import tomli_w
 
-    import re
-
-    def key(k: str) -> str:
-        return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k)
-
-    def value(v) -> str:
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, int):
-            return str(v)
-        if isinstance(v, float):
-            return ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")) if not math.isfinite(v) else repr(v)
-        if isinstance(v, str):
-            return json.dumps(v, ensure_ascii=False)
-        if isinstance(v, (list, tuple)):
-            return "[" + ", ".join(value(x) for x in v) + "]"
+    def drop_none(v):
         if isinstance(v, dict):
-            return "{ " + ", ".join(f"{key(k)} = {value(x)}" for k, x in v.items() if x is not None) + " }"
-        raise TypeError(f"cannot write {type(v).__name__} to TOML")
+            return {k: drop_none(x) for k, x in v.items() if x is not None}
+        if isinstance(v, (list, tuple)):
+            return [drop_none(x) for x in v]
+        return v
 
-    def table(d: dict, prefix: str, out: list[str]) -> None:
-        scalars = {k: v for k, v in d.items() if v is not None and not isinstance(v, dict)
-                   and not (isinstance(v, list) and v and all(isinstance(x, dict) for x in v))}
-        for k, v in scalars.items():
-            out.append(f"{key(k)} = {value(v)}")
-        for k, v in d.items():
-            name = f"{prefix}{key(k)}"
-            if isinstance(v, dict):
-                out.append(f"\n[{name}]")
-                table(v, f"{name}.", out)
-            elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
-                for x in v:
-                    out.append(f"\n[[{name}]]")
-                    table(x, f"{name}.", out)
-
-    lines: list[str] = []
-    table(data, "", lines)
-    return "\n".join(lines) + "\n"
+    return tomli_w.dumps(drop_none(data))

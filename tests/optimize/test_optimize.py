@@ -90,6 +90,9 @@ def _small(tmp_path=None, **over):
     runs it through the study)."""
     d = example_data("pmg_optimisation.toml")
     d["evaluator"]["saturation"] = "none"
+    # at R_ext 62.5 mm the linear model has one optimum per alpha (every start finds it, as Fig. 5.11
+    # says); at the example's 125 mm two starts can end in different optima (measured: the test failed)
+    d["fixed"]["R_ext_mm"] = 62.5
     d["scans"]["points"] = 5
     d["weighted_sum"].update(alphas=[0.0, 0.25, 0.5, 0.75, 1.0], starts=2)
     d["nsga2"].update(population=40, generations=40)
