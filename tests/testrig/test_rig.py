@@ -398,7 +398,8 @@ def _malformed(tmp_path):
     x = np.ones(64)
     x[10] = np.nan
     cases["NaN"] = (_tdms(tmp_path / "d.tdms", Torque__out_torque=(x, "N m")), "not finite")
-    cases["unit"] = (_tdms(tmp_path / "e.tdms", Torque__out_torque=(np.ones(64), "kN m")), "unit_string")
+    cases["unit"] = (_tdms(tmp_path / "e.tdms", Torque__out_torque=(np.ones(64), "N")), "not a unit of torque")
+    cases["unknown unit"] = (_tdms(tmp_path / "e2.tdms", Torque__out_torque=(np.ones(64), "furlongs")), "unit_string")
     cases["non-integer counts"] = (_tdms(tmp_path / "f.tdms", Encoders__in_count=(np.arange(64) + 0.5, "counts")),
                                    "non-integer")
     p = tmp_path / "g.tdms"
@@ -426,6 +427,15 @@ def _malformed(tmp_path):
     cases["suffix"] = (p, "expected a .csv or .tdms")
     cases["short"] = (_tdms(tmp_path / "m.tdms", n=8), "at least 16 samples")
     return cases
+
+
+def test_declared_units_are_converted_to_si(tmp_path):
+    """Units are read by pint (drivetrain.units): a torque channel in kN m, mN m or the engineering
+    'Nm' comes back in N m (x1000, x0.001, x1), its values otherwise untouched."""
+    for unit, f in (("kN m", 1e3), ("mNm", 1e-3), ("Nm", 1.0), ("N·m", 1.0)):
+        p = _tdms(tmp_path / f"u{f:g}.tdms", Torque__out_torque=(np.full(64, 2.5), unit))
+        ch = read_acquisition(p, CH, "acquisitions[0]")
+        np.testing.assert_allclose(ch["out_torque"].values, 2.5 * f, rtol=1e-12)
 
 
 def test_every_malformed_file_gives_a_one_line_error(tmp_path):

@@ -24,12 +24,11 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..units import si_factor
 from ..results import atomic_write
 
 DIRS = ("x", "y", "z")
 BEARINGS = tuple("ABCDEFGH")
-ACCEL_UNITS = {"m/s^2", "m/s2", "m s^-2", "m/s**2", "m s-2", "m/s/s"}
-FORCE_UNITS = {"n", "newton"}
 FUNC_FRF = 4
 SPEC_ACCELERATION, SPEC_FORCE, SPEC_FREQUENCY = 12, 13, 18
 
@@ -148,7 +147,7 @@ def read_uff(path: str | Path, nodes: dict[str, int], response_node: int, field:
         rdir, fdir = int(rec.get("rsp_dir", 0)), int(rec.get("ref_dir", 0))
         if abs(rdir) not in (1, 2, 3) or abs(fdir) not in (1, 2, 3):
             raise InputError(field, f"{name}: directions must be 1, 2, 3 (+X, +Y, +Z) or their negatives")
-        _check_units(rec, name, field)
+        scale = _to_si(rec, name, field)
         x = np.asarray(rec["x"], float)
         data = np.asarray(rec["data"])
         if not np.iscomplexobj(data):
@@ -164,7 +163,7 @@ def read_uff(path: str | Path, nodes: dict[str, int], response_node: int, field:
             raise InputError(field, f"{name}: the pair is given twice (also record {seen[key] + 1})")
         seen[key] = k
         b = list(nodes).index(by_node[ref])
-        A[abs(rdir) - 1, b, abs(fdir) - 1] = data * math.copysign(1.0, rdir) * math.copysign(1.0, fdir)
+        A[abs(rdir) - 1, b, abs(fdir) - 1] = data * (scale * math.copysign(1.0, rdir) * math.copysign(1.0, fdir))
     if A is None:
         raise InputError(field, f"{path.name}: no record for response node {response_node} and bearing nodes "
                          f"{sorted(nodes.values())}")
@@ -175,15 +174,19 @@ def read_uff(path: str | Path, nodes: dict[str, int], response_node: int, field:
     return FRFSet(freq, A, tuple(nodes), response_node, dict(nodes), source=str(path))
 
 
-def _check_units(rec: dict, name: str, field: str) -> None:
+def _to_si(rec: dict, name: str, field: str) -> float:
+    """The record must be an inertance (data types 12/13: acceleration over force); its declared axis
+    units (pint, :mod:`drivetrain.units`; none or 'NONE': SI) give the factor to (m/s^2)/N."""
     o, d = int(rec.get("ordinate_spec_data_type", 0)), int(rec.get("orddenom_spec_data_type", 0))
     if (o, d) != (SPEC_ACCELERATION, SPEC_FORCE):
         raise InputError(field, f"{name}: ordinate/denominator data types {o}/{d}, expected 12/13 "
                          "(acceleration over excitation force: an inertance)")
-    for key, allowed in (("ordinate_axis_units_lab", ACCEL_UNITS), ("orddenom_axis_units_lab", FORCE_UNITS)):
+    scale = 1.0
+    for key, kind, power in (("ordinate_axis_units_lab", "acceleration", 1), ("orddenom_axis_units_lab", "force", -1)):
         lab = str(rec.get(key, "NONE")).strip()
-        if lab and lab.upper() != "NONE" and lab.lower() not in {a.lower() for a in allowed}:
-            raise InputError(field, f"{name}: {key} is '{lab[:20]}', expected SI ({sorted(allowed)[0]})")
+        if lab and lab.upper() != "NONE":
+            scale *= si_factor(lab, kind, field, f"{name}: {key} is") ** power
+    return scale
 
 
 # --------------------------------------------------------------------------- CSV

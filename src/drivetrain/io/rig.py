@@ -19,14 +19,12 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..units import si_factor
 
-# accepted unit strings per kind of channel, with the factor to SI
-UNITS = {
-    "counts": {"counts": 1.0, "count": 1.0, "": 1.0, "-": 1.0},
-    "logic": {"": 1.0, "-": 1.0, "V": 1.0, "logic": 1.0, "bool": 1.0},
-    "torque": {"N m": 1.0, "Nm": 1.0, "N.m": 1.0, "N*m": 1.0, "N·m": 1.0, "mN m": 1e-3, "mNm": 1e-3},
-    "voltage": {"V": 1.0, "mV": 1e-3},
-}
+# logic lines carry levels, not a physical quantity: the unit strings their files use
+LOGIC_UNITS = ("", "-", "V", "logic", "bool")
+# the quantity of the other channels (their units read by drivetrain.units, converted to SI)
+QUANTITY = {"counts": "count", "torque": "torque", "voltage": "voltage"}
 
 
 @dataclass
@@ -149,12 +147,13 @@ def read_acquisition(path: str | Path, channels: dict[str, str], field: str,
         if unit is None:        # CSV: the contract's units
             scale = 1.0
             unit = {"counts": "counts", "logic": "", "torque": "N m", "voltage": "V"}[kind]
+        elif kind == "logic":
+            if unit not in LOGIC_UNITS:
+                raise InputError(fname, f"{path.name}: logic channel '{key}' has unit_string '{unit[:20]}', expected "
+                                 f"one of {', '.join(repr(u) for u in LOGIC_UNITS if u)} or none")
+            scale = 1.0
         else:
-            table = UNITS[kind]
-            if unit not in table:
-                raise InputError(fname, f"{path.name}: channel '{key}' has unit_string '{unit[:20]}', expected one of "
-                                 f"{', '.join(repr(u) for u in table if u)}")
-            scale = table[unit]
+            scale = si_factor(unit, QUANTITY[kind], fname, f"{path.name}: channel '{key}' has unit_string")
         if kind == "logic" and not np.all((v == 0) | (v == 1)):
             lo, hi = float(v.min()), float(v.max())
             if lo < -0.5 or hi > 30:

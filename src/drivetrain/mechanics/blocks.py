@@ -15,6 +15,7 @@ import numpy as np
 from scipy.interpolate import RegularGridInterpolator
 
 from ..errors import InputError
+from ..units import si_factor
 from . import laws
 
 RPM = 2.0 * np.pi / 60.0
@@ -140,25 +141,30 @@ class TorqueMap:
             ds = xr.load_dataset(path, engine="h5netcdf")
         except Exception as exc:     # h5py/xarray raise many types for a file that is not NetCDF4
             raise InputError(field_name, f"cannot read torque map '{name}': {str(exc)[:120]}") from None
+        torques = []
         for v in ("torque_sun", "torque_ring"):
             if v not in ds or ds[v].dims != ("theta_s", "theta_r"):
                 raise InputError(field_name, f"'{name}' needs {v}(theta_s, theta_r) in N m")
-            if ds[v].attrs.get("units") not in ("N m", "N*m", "Nm"):
-                raise InputError(field_name, f"'{name}': {v} must declare units 'N m', has {ds[v].attrs.get('units')!r}")
-            if not np.all(np.isfinite(ds[v].values)):
+            if "units" not in ds[v].attrs:
+                raise InputError(field_name, f"'{name}': {v} must declare its units (e.g. 'N m')")
+            T = np.asarray(ds[v].values, float) * si_factor(ds[v].attrs["units"], "torque", field_name, f"'{name}': {v} has units")
+            if not np.all(np.isfinite(T)):
                 raise InputError(field_name, f"'{name}': {v} has NaN or infinite values")
-        periods = []
+            torques.append(T)
+        periods, axes = [], []
         for ax, key in (("theta_s", "period_s"), ("theta_r", "period_r")):
-            a = np.asarray(ds[ax].values, float)
-            per = float(ds.attrs.get(key, 2 * np.pi))
+            if "units" not in ds[ax].attrs:
+                raise InputError(field_name, f"'{name}': {ax} must declare its units (e.g. 'rad')")
+            f = si_factor(ds[ax].attrs["units"], "angle", field_name, f"'{name}': {ax} has units")
+            a = np.asarray(ds[ax].values, float) * f
+            per = float(ds.attrs.get(key, 2 * np.pi / f)) * f        # the period in the axis' units
             if a.size < 2 or not np.all(np.isfinite(a)) or np.any(np.diff(a) <= 0):
                 raise InputError(field_name, f"'{name}': {ax} must be finite and strictly increasing ({a.size} points)")
-            if ds[ax].attrs.get("units") != "rad":
-                raise InputError(field_name, f"'{name}': {ax} must declare units 'rad'")
             if not (np.isfinite(per) and 0 < per <= 2 * np.pi + 1e-9 and a[-1] - a[0] < per):
                 raise InputError(field_name, f"'{name}': {ax} must lie within one period {key} (0 < period <= 2 pi)")
             periods.append(per)
-        return cls(ds.theta_s.values, ds.theta_r.values, ds.torque_sun.values, ds.torque_ring.values, *periods)
+            axes.append(a)
+        return cls(axes[0], axes[1], torques[0], torques[1], *periods)
 
     def __post_init__(self):
         # append the first row/column one period on, so that interpolation wraps around
