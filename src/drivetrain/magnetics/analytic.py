@@ -805,7 +805,8 @@ class SaturatingModel:
     # ------------------------------------------------------------ field -> what the iron carries
     def _observe(self, f: dict) -> np.ndarray:
         """What the iron carries, from a field in the blocks of the model (arrays (n_blocks, J,
-        n_cols), the columns independent sources), per block: complex (n_blocks, n_rows, n_cols),
+        n_cols), the columns independent sources: the field's a2, a5, alpha3, alpha4, c0_outer and
+        its sources K_s, K_r (magnets), g_sun, g_ring (yoke faces), H_sun, H_ring), per block: complex (n_blocks, n_rows, n_cols),
         the real field the sum over the blocks' real parts (or their combination by
         :meth:`_combine`). Rows: per sample of the yoke grid, B_t, B_n (T) of the sun yoke, B_t,
         B_n of the ring yoke; then per point of the independent poles (pole by pole): A at R3
@@ -816,10 +817,8 @@ class SaturatingModel:
         for (h, p, w), key, K, g, H, far, th, sign, rm in (
                 (self._face[0], "a2", "K_s", "g_sun", "H_sun", self._far[0], d.th_yoke_s, 1.0, 0.5 * (R[0] + R[1])),
                 (self._face[1], "a5", "K_r", "g_ring", "H_ring", self._far[1], d.th_yoke_r, -1.0, 0.5 * (R[6] + R[7]))):
-            a_face = f[key] * h[:, :, None] + f[K] * p[:, :, None]
-            if g in f:
-                a_face = a_face + f[g] * w[:, :, None]
-            a_far = far[:, :, None] * f[H] if H in f else 0.0
+            a_face = f[key] * h[:, :, None] + f[K] * p[:, :, None] + f[g] * w[:, :, None]
+            a_far = far[:, :, None] * f[H]
             parts += [sign * (a_far - a_face) / th, 1j * nB * 0.5 * (a_far + a_face) / rm]
         nb, _, nc = parts[0].shape
         yoke = np.matmul(pat["Eb"], np.concatenate(parts, axis=2))                # (nb, Ng, 4 nc)
