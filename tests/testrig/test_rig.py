@@ -438,6 +438,21 @@ def test_declared_units_are_converted_to_si(tmp_path):
         np.testing.assert_allclose(ch["out_torque"].values, 2.5 * f, rtol=1e-12)
 
 
+def test_a_stuck_ring_encoder_is_one_line(tmp_path):
+    """A ring encoder that reads no motion (a stuck counter) while the sun turns: the order-domain
+    low-pass has no ring speed to follow; one line, not a filter error."""
+    cfg = config([120.0], powered="sun", duration_s=1.0)
+    g, _ = one(cfg)
+    dt, enc = g["Encoders"]
+    cs = unwrap_counter(enc["in_count"][0])
+    stuck = np.full(cs.size, 12345)                       # the ring counter as a stuck encoder gives it
+    th_r = counts_to_angle(stuck, 2048)
+    w_ring = (th_r[-1] - th_r[0]) / (cs.size * dt)         # the mean speed the study computes
+    assert np.ptp(counts_to_angle(cs, 2048)) > 1.0         # while the sun turns
+    with pytest.raises(InputError, match="ring stands still"):
+        an.order_cutoff_Hz(72.0, w_ring)
+
+
 def test_every_malformed_file_gives_a_one_line_error(tmp_path):
     """Done-when: each malformed acquisition is refused with an InputError naming the acquisition and
     the channel, one line."""

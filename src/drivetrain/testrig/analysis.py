@@ -199,6 +199,9 @@ def order_cutoff_Hz(max_order: float, omega_ring: float) -> float:
     """The counts' low-pass (Hz) that keeps ring orders up to ``max_order`` at the ring's mean speed
     ``omega_ring`` (rad/s): a cut-off in orders, not in Hz, so a modulation of the ratio at a ring
     order keeps its amplitude at every speed (a fixed 40 Hz removed order 18 above 133 rpm)."""
+    if not abs(omega_ring) > 1e-6:
+        raise InputError("ratio", "the ring stands still during the acquisition (its encoder reads no motion): "
+                         "no ring orders, no transmission ratio")
     return float(max_order * abs(omega_ring) / TWO_PI)
 
 
