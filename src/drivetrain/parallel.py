@@ -92,10 +92,11 @@ def _blas_controller():
 
 
 def one_blas_thread():
-    """A context in which BLAS/LAPACK run on one thread: many small dense products and
-    factorisations (the saturating magnetic-gear model's, 145 unknowns) are faster without the
-    thread pool (measured: a 145 x 145 solve 0.17 ms on one thread, 0.39 ms on two). Entering it
-    costs about 20 us (the library scan is done once per process)."""
+    """BLAS/LAPACK on one thread from here (kept), or within a ``with`` block: small dense products
+    and factorisations (the saturating magnetic-gear model's, 145 unknowns) and sparse Cholesky
+    solves are faster without the thread pool (measured: a 145 x 145 solve 0.17 ms on one thread,
+    0.39 ms on two), and worker processes or threads must not each start one. About 20 us (the
+    library scan is done once per process)."""
     return _blas_controller().limit(limits=1, user_api="blas")
 
 
@@ -123,10 +124,8 @@ def _one_blas_thread() -> None:
     worker process. The pool already has a process per core, and OpenBLAS thread pools inherited
     through fork oversubscribe the cores (measured: the 2-worker pmg torque map took 54 s with
     inherited BLAS threads, 26 s with one per worker)."""
-    from threadpoolctl import threadpool_limits
-
     die_with_parent()
-    _LIMITS.append(threadpool_limits(limits=1, user_api="blas"))
+    _LIMITS.append(one_blas_thread())       # a limiter applies when made; kept for the worker's life
     # Ctrl-C is the main process's to handle (it stops the pool): workers must not print tracebacks
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 

@@ -189,12 +189,16 @@ class _MagnetRegion:
         return self.ch[0] * I1 + self.ch[1] * I2, If + self.cp[0] * I1 + self.cp[1] * I2
 
 
-def _frozen(**arrays) -> dict:
-    """The arrays of a cached pattern, made read-only (they are shared by every model that uses them)."""
-    for a in arrays.values():
-        if isinstance(a, np.ndarray):
-            a.setflags(write=False)
-    return arrays
+def _readonly(*arrays: np.ndarray) -> None:
+    """Make cached arrays read-only: every model that uses them shares them."""
+    for a in arrays:
+        a.setflags(write=False)
+
+
+def _frozen(**values) -> dict:
+    """A cached pattern's values, its arrays read-only."""
+    _readonly(*(v for v in values.values() if isinstance(v, np.ndarray)))
+    return values
 
 
 @functools.lru_cache(maxsize=32)
@@ -212,8 +216,7 @@ def _grouping(q: int, N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         idx[k, :len(members)] = members
         valid[k, :len(members)] = True
     out = (idx.astype(float), valid, np.abs(idx))
-    for a in out:
-        a.setflags(write=False)
+    _readonly(*out)
     return out
 
 
@@ -252,7 +255,7 @@ def _face_integrals(q: int, N: int, M: int, w: float, n_face: int) -> np.ndarray
     P = np.polynomial.legendre.legvander(x, n_face - 1)                        # (48, n_face)
     ph = np.exp(-1j * pat["n"][:, :, None] * (0.5 * beta * x)[None, None, :])  # (q, J, 48)
     out = np.where(pat["valid"][:, :, None], 0.5 * beta * np.matmul(ph, wx[:, None] * P), 0.0)
-    out.setflags(write=False)
+    _readonly(out)
     return out
 
 
@@ -282,7 +285,7 @@ def _grouped_magnet_fourier(q: int, N: int, pattern: tuple) -> np.ndarray:
     nn = np.where(valid, n, 1.0).ravel()
     mu = sign[:, 0] @ ((np.exp(-1j * nn * a0) - np.exp(-1j * nn * a1)) / (2j * np.pi * nn))
     out = np.where(valid, mu.reshape(n.shape), 0.0)
-    out.setflags(write=False)
+    _readonly(out)
     return out
 
 
@@ -377,7 +380,6 @@ class SubdomainModel:
         A[0, 2 * M1, 2 * M1] = 0.0
         A[0, M1, 2 * M1] = -q                          # kappa = 0: q c0 in v_hat_00
         A[0, 2 * M1, 0], A[0, 2 * M1, M1] = -1.0, 1.0  # F_hat_00 = 0
-        self._A = A
         self._Ainv = np.linalg.inv(A)       # blocks of 2 (M + 1) + 1: one product per solve, any columns
         return self
 

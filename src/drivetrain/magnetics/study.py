@@ -121,7 +121,7 @@ def _solve_task(task: dict) -> list[dict]:
     design+position is reused). Every position has the same nodes (the bodies turn rigidly), so each
     solve starts from the previous positions' potential (extrapolated along a line of positions) and
     is preconditioned by the Cholesky factor carried along (:class:`fem.Sweep`)."""
-    from threadpoolctl import threadpool_limits
+    from ..parallel import one_blas_thread
 
     store = cache_mod.Cache(task["cache_path"]) if task["cache_path"] else None
     probes = task.get("probes")
@@ -131,7 +131,7 @@ def _solve_task(task: dict) -> list[dict]:
     sweep = Sweep(system_for(task["design"], task["level"], order=task["order"]), task["steel"])
     probe_names = [f"flux_{c}" for c in ("radial", "tangential")] if probes else []
     out = []
-    with threadpool_limits(limits=1, user_api="blas"):   # sparse Cholesky: one BLAS thread is faster here
+    with one_blas_thread():   # sparse Cholesky: one BLAS thread is faster here
         for angles in task["angles"]:
             key_payload = dict(design=task["design_key"], level=task["level"], order=task["order"],
                                steel=task["steel_key"], angles=[float(a) for a in angles])

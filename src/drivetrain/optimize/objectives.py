@@ -189,10 +189,9 @@ def fem_torques(d: PMGDesign, level: int, theta_r: float, nonlinear: bool = True
     solved there; warm starts between the solves (the mesh turns rigidly). ``sweep``: the
     :class:`~drivetrain.magnetics.fem.Sweep` of the design before (kept when the topology is the
     same); ``with_sweep=True`` returns (torques, sweep) to pass on. ``order``: element order."""
-    from threadpoolctl import threadpool_limits
-
     from ..magnetics.fem import Sweep, system_for
     from ..magnetics.materials import Steel
+    from ..parallel import one_blas_thread
 
     if not 1 <= level <= 6:
         raise InputError("fem_level", f"must be 1..6, got {level}")
@@ -206,7 +205,7 @@ def fem_torques(d: PMGDesign, level: int, theta_r: float, nonlinear: bool = True
     def at(th):
         return sweep.solve((0.0, 0.0, th)).torques
 
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_blas_thread():
         if not fit:
             out = dict(at(theta_r), theta_r_peak=theta_r)
         else:

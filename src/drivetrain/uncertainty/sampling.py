@@ -16,10 +16,10 @@ from typing import Literal
 
 import numpy as np
 from scipy.stats import norm, qmc
-from threadpoolctl import threadpool_limits
 
 from ..errors import InputError
 from ..mechanics.lumped import LumpedModel
+from ..parallel import one_blas_thread
 from .frf import FrfKind, convert, receptance_direct, sample_evaluator
 
 Method = Literal["montecarlo", "lhs", "factorial"]
@@ -106,7 +106,7 @@ def sampled_envelope(model: LumpedModel, omega: np.ndarray, j: int, k: int, valu
     n_threads = min(len(slices), threads or _default_threads())
     if n_threads > 1:
         # one BLAS thread per worker thread: nested BLAS threads would oversubscribe the cores
-        with threadpool_limits(1, user_api="blas"), ThreadPoolExecutor(n_threads) as pool:
+        with one_blas_thread(), ThreadPoolExecutor(n_threads) as pool:
             parts = list(pool.map(one, slices))
     else:
         parts = [one(sl) for sl in slices]
