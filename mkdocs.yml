@@ -20,6 +20,9 @@ plugins:
 nav:
   - Home: index.md
   - Architecture: architecture.md
+  - Variants: variants.md
+  - Data formats: data-formats.md
+  - Extending: extending.md
   - Magnetic-gear FEM: magnetics-fem.md
   - Saturating analytical model: magnetics-saturation.md
   - API:

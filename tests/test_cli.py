@@ -75,20 +75,20 @@ def test_cli_mgbox_writes_files_and_warns(tmp_path):
     d = tomllib.loads((EXAMPLES / "mgbox_test2.toml").read_text())
     d["shift"]["start"] = 2.0
     d["simulation"]["t_end"] = 4.5
-    d["controller"]["variants"] = {"P": [1.0, 0.0, 0.0], "unstable": [-1.0, 0.0, 0.0]}
+    d["variants"] = {"P": {}, "unstable": {"set": {"controller.gains": [-1.0, 0.0, 0.0]}}}
     cfg = _write_toml(tmp_path / "m.toml", d)
     out = tmp_path / "out"
     p = subprocess.run([sys.executable, "-m", "drivetrain", "mgbox", str(cfg), "--out", str(out)],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
-    assert "warning: controller.variants.unstable: the closed loop is unstable, poles" in p.stderr
+    assert "warning: variants.unstable: controller.gains: the closed loop is unstable, poles" in p.stderr
     s = json.loads((out / "summary.json").read_text())
     for key in ("shift_duration_s", "speed_error_at_engagement_rad_s", "speed_oscillation_pp_rad_s", "peak_jerk",
                 "pole_slip", "steady_speed_gear1_rad_s", "steady_speed_gear2_rad_s"):
         assert key in s
     assert s["shift_duration_s"] == pytest.approx(0.5 + 0.0 + 0.8 + 0.5)      # Table 7.4 timing
     ds = results.load(out / "mgbox.nc")
-    assert float(ds.speed_error_at_engagement_rad_s.sel(controller="P")) == pytest.approx(s["speed_error_at_engagement_rad_s"])
+    assert float(ds.speed_error_at_engagement_rad_s.sel(variant="P")) == pytest.approx(s["speed_error_at_engagement_rad_s"])
     assert {"speeds_shift.png", "torque_tvo.png", "modulation.png"} <= {f.name for f in out.glob("*.png")}
 
 
@@ -105,7 +105,9 @@ def test_demo_builds_report(tmp_path, flag):
     index = (out / "index.html").read_text()
     for cfg in EXAMPLES.glob("*.toml"):
         study = tomllib.loads(cfg.read_text())["study"]
-        assert (out / cfg.stem / "summary.json").is_file()
+        summary = json.loads((out / cfg.stem / "summary.json").read_text())
+        # every headline number has its declared unit (the report's unit column, summary.json's units)
+        assert set(summary) - {"units", "variant", "variants"} == set(summary["units"]), cfg.name
         assert (out / cfg.stem / f"{study}.nc").is_file()
         figs = list((out / cfg.stem).glob("*.png"))
         assert figs

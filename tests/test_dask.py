@@ -52,17 +52,18 @@ def test_dask_pmg_positions_equal_local_pool(cluster):
 
 
 def test_dask_dct_batch_equals_local_pool(cluster):
-    """Done-when: a DCT batch over Dask equals the local pool (every variant, every variable)."""
+    """Done-when: DCT variants over Dask equal the local pool (every variant, every variable)."""
     import tomllib
 
     from conftest import EXAMPLES
-    from drivetrain.dct.study import DCTStudy, run_dct
+    from drivetrain.dct.study import DCTStudy, run_dct_variants
+    from drivetrain.variants import expand
     d = tomllib.loads((EXAMPLES / "dct_sedan.toml").read_text())
     d["manoeuvre"]["t_end"] = 1.5
-    d["batch"] = {"parameter": "inertia.gear_2", "scale_percent": [-7.0, 7.0]}
-    cfg = validate(DCTStudy, d)
-    local = run_dct(cfg, Runner(workers=2, progress=False))
-    remote = run_dct(cfg, Runner(scheduler=cluster.scheduler_address, progress=False))
+    d["variants"] = {"light": {"scale": {"inertia.gear_2": 0.93}}, "heavy": {"scale": {"inertia.gear_2": 1.07}}}
+    named = expand(DCTStudy, d)
+    local = run_dct_variants(named, Runner(workers=2, progress=False))
+    remote = run_dct_variants(named, Runner(scheduler=cluster.scheduler_address, progress=False))
     assert list(local.variant.values) == list(remote.variant.values)
     for name in local.data_vars:
         if name in ("wall_time", "real_time_factor"):

@@ -217,7 +217,8 @@ def test_shift_metrics_do_not_depend_on_the_output_step():
 
     def peak(dt_out):
         d = example("mgbox_test1.toml", **{"shift.start": 2.0, "simulation.t_end": 5.0, "simulation.dt_out": dt_out})
-        d["controller"]["variants"] = {"PI": [5.0, 2.0, 0.0]}
+        d["controller"]["gains"] = [5.0, 2.0, 0.0]
+        d.pop("variants", None)
         ds = run_mgbox(validate(MgboxStudy, d), Runner(workers=1, progress=False))
         return summary_mgbox(ds), ds
 
@@ -242,7 +243,7 @@ def test_forces_too_coarse_for_the_housing_are_refused(tmp_path):
     np.savetxt(path, rows, delimiter=",", header=",".join(cols), comments="")
     d = example("nvh_sedan.toml")
     d["forces"] = {"file": str(path)}
-    d.pop("sensitivity", None)
+    d.pop("variants", None)
     cfg = validate(NVHStudy, d, base_dir=EXAMPLES)
     with pytest.raises(InputError, match="Nyquist"):
         run_nvh(cfg, Runner(workers=1, progress=False))

@@ -55,3 +55,19 @@ def test_torque_map_in_kN_m_and_degrees_equals_the_si_map(tmp_path):
     np.testing.assert_allclose(eng(*q), si(*q), rtol=1e-12)
     with pytest.raises(InputError, match="torque_sun has units 'V'"):
         write(tmp_path / "bad.nc", 1.0, 1.0, "V", "rad")
+
+
+def test_declared_summary_units_are_units():
+    """Every study's SUMMARY_UNITS (the report's unit column) is a unit pint reads, '1' or '' (text or
+    a record whose keys name their units); a typo like 'N m/s^' would fail here."""
+    import pint
+
+    from drivetrain.studies import STUDIES
+
+    ureg = pint.UnitRegistry()
+    for name, study in STUDIES.items():
+        units = study.summary_units()
+        assert units, name
+        for key, u in units.items():
+            if u not in ("", "1"):
+                ureg.Unit(u)           # raises on a unit pint does not know

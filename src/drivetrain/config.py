@@ -141,9 +141,15 @@ def _loc_to_field(loc: tuple[Any, ...]) -> str:
     return ".".join(parts) or "config"
 
 
-# fields that were replaced, by their old name: what a config that still has one is told instead
+# fields that were replaced, by their old name or dotted path: what a config that still has one is told
+_VARIANTS = ("[variants]: named overrides of dotted config paths, e.g. [variants.heavy] scale = "
+             "{ \"inertia.gear_2\" = 1.07 } (docs/variants.md)")
 RENAMED = {
     "ratio_cutoff_Hz": "ratio_max_order (ring orders, default 72): the rig ratio's low-pass now follows the speed",
+    "batch": _VARIANTS,
+    "sensitivity": _VARIANTS.replace("inertia.gear_2", "forces.dct.inertia.gear_2"),
+    "controller.variants": "controller.gains (one controller) and " + _VARIANTS.replace(
+        "scale = { \"inertia.gear_2\" = 1.07 }", "set = { \"controller.gains\" = [5.0, 2.0, 0.0] }"),
 }
 
 
@@ -173,7 +179,8 @@ def format_validation_error(exc: ValidationError) -> InputError:
         if msg.startswith(prefix):
             msg = msg[len(prefix):]
     if err.get("type") == "extra_forbidden":
-        name = loc[-1] if loc else ""
+        name = ".".join(str(x) for x in loc[-2:]) if len(loc) > 1 and ".".join(str(x) for x in loc[-2:]) in RENAMED \
+            else (loc[-1] if loc else "")
         msg = f"was replaced by {RENAMED[name]}" if name in RENAMED else "unknown field (check the spelling)"
     if err.get("type") == "missing":
         msg = "required field is missing"
@@ -220,11 +227,21 @@ OutputName = Annotated[str, AfterValidator(_output_name)]
 
 def validate(model: type[M], data: dict[str, Any], base_dir: str | Path | None = None) -> M:
     """Validate a mapping against a model; raise InputError with the dotted field path on failure.
-    ``base_dir``: the folder relative paths in the config are read from (the config file's)."""
+    ``base_dir``: the folder relative paths in the config are read from (the config file's). A study
+    config's ``[variants]`` are all validated too; the config as written is returned
+    (:func:`drivetrain.variants.load` returns every variant)."""
     import json
 
     if not isinstance(data, dict):
         raise InputError("config", f"expected a table of settings, got {type(data).__name__}")
+    if "variants" in data and "study" in model.model_fields:
+        # a study config with [variants]: every variant is checked now; the config as written is
+        # returned (drivetrain.variants.expand gives them all)
+        from .variants import expand
+
+        data = dict(data)
+        expand(model, data, base_dir)
+        data.pop("variants")
     _screen(data)
     try:
         return model.model_validate_json(json.dumps(data),
@@ -234,7 +251,9 @@ def validate(model: type[M], data: dict[str, Any], base_dir: str | Path | None =
 
 
 def load_config(path: str | Path, model: type[M]) -> M:
-    """Read and validate a TOML config file (relative paths in it are taken from its folder)."""
+    """Read and validate a TOML config file (relative paths in it are taken from its folder); of a
+    config with ``[variants]`` the config as written, every variant checked
+    (:func:`drivetrain.variants.load` returns them all)."""
     return validate(model, read_toml(path), base_dir=Path(path).resolve().parent)
 
 

@@ -6,13 +6,14 @@ imported lazily so ``drivetrain --help`` stays fast and a study's heavy imports 
 from __future__ import annotations
 
 import importlib
+import json
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from . import results
-from .config import read_toml, validate
+from . import results, variants
+from .config import read_toml
 from .errors import InputError
 from .runner import Runner, default_runner
 
@@ -28,6 +29,10 @@ class Study:
         mod = importlib.import_module(self.module)
         return (getattr(mod, self.config), getattr(mod, f"run_{self.name}"), getattr(mod, f"summary_{self.name}"),
                 getattr(importlib.import_module(self.plots), f"plot_{self.name}"))
+
+    def summary_units(self) -> dict[str, str]:
+        """The declared unit of each headline number (``SUMMARY_UNITS`` beside ``summary_<study>``)."""
+        return dict(getattr(importlib.import_module(self.module), "SUMMARY_UNITS", {}))
 
 
 STUDIES: dict[str, Study] = {
@@ -63,7 +68,8 @@ class StudyRun:
 
 def run_to_files(config_path: str | Path, out: str | Path, *, expect: str | None = None,
                  runner: Runner | None = None) -> StudyRun:
-    """Validate a config, run its study, and write ``<study>.nc``, the figures and ``summary.json``.
+    """Validate a config (and every one of its ``[variants]``, drivetrain.variants), run its study, and
+    write ``<study>.nc``, the figures and ``summary.json``.
 
     Everything is validated before any output is written, and every file is written atomically, so a
     failed or interrupted run never damages results already in ``out``."""
@@ -74,7 +80,8 @@ def run_to_files(config_path: str | Path, out: str | Path, *, expect: str | None
     data.setdefault("study", expect)
     study = study_of(data)
     Model, run, summarise, plot = study.load()
-    cfg = validate(Model, data, base_dir=Path(config_path).resolve().parent)
+    named = variants.expand(Model, data, base_dir=Path(config_path).resolve().parent)   # every variant checked
+    cfg = named[0][1]
     out = results.check_out_dir(out)
     results.recover_out_dir(out)
     runner = default_runner(runner)
@@ -85,13 +92,16 @@ def run_to_files(config_path: str | Path, out: str | Path, *, expect: str | None
     # a study writes itself (runner.out_dir) go there too, so nothing lands outside --out
     with results.staged(out) as stage:
         try:
-            ds = run(cfg, replace(runner, out_dir=str(stage)))
+            ds = variants.run(study.name, run, named, replace(runner, out_dir=str(stage)))
         except OSError as exc:       # a file the study reads or writes failed: one line
             where = f" ({exc.filename})" if exc.filename else ""
             raise InputError("run", f"{exc.strerror or exc}{where}; the previous results are intact") from None
+        if "variants" in data:        # the table that made the variant dimension, beside the inputs
+            ds.attrs["variants"] = json.dumps(data["variants"], sort_keys=True)
         results.save(ds, stage / f"{study.name}.nc")
-        figures = plot(ds, stage)
-        summary = summarise(ds)
+        figures, summary = variants.outputs(plot, summarise, ds, stage)
+        declared = study.summary_units()           # the unit of each headline number, for other tools
+        summary["units"] = {k: declared[k] for k in summary if k in declared}
         results.write_summary(summary, stage / "summary.json")
     figures = [out / Path(f).relative_to(stage) for f in figures]
     return StudyRun(study.name, Path(config_path), out, out / f"{study.name}.nc", figures, summary,

@@ -3,6 +3,7 @@ compiled against the NumPy reference kernels in every synchroniser phase combina
 component's Jacobian against central differences, the default manoeuvre by both paths, the energy
 balance at 25.6 kHz output, output windows, batches."""
 import copy
+import json
 import itertools
 import tomllib
 
@@ -242,31 +243,33 @@ def test_output_windows_sample_the_same_trajectory():
     np.testing.assert_allclose(win["bearing_force"][..., ib], base["bearing_force"][..., ia], rtol=1e-9, atol=1e-6)
 
 
-def test_batch_of_inertia_variants():
-    """A [batch] of the 2nd idle gear's inertia: one Dataset with a variant dimension; a heavier gear
+def test_variants_of_inertia():
+    """[variants] of the 2nd idle gear's inertia: one Dataset with a variant dimension; a heavier gear
     takes longer to synchronise (the cone torque is the same, Eq. 3.4: t = J_eff dw / T_s)."""
-    c = cfg(manoeuvre={"t_end": 3.5}, batch={"parameter": "inertia.gear_2", "scale_percent": [-7.0, 0.0, 7.0]})
-    ds = S.run_dct(c, Runner(workers=2, progress=False))
-    assert list(ds.variant.values) == ["inertia.gear_2 -7 %", "nominal", "inertia.gear_2 +7 %"]
+    from drivetrain.variants import expand
+
+    d = copy.deepcopy(BASE)
+    d["manoeuvre"] = {**d.get("manoeuvre", {}), "t_end": 3.5}
+    d["variants"] = {"light": {"scale": {"inertia.gear_2": 0.93}}, "nominal": {},
+                     "heavy": {"scale": {"inertia.gear_2": 1.07}}}
+    named = expand(S.DCTStudy, d)
+    ds = S.run_dct_variants(named, Runner(workers=2, progress=False))
+    assert list(ds.variant.values) == ["light", "nominal", "heavy"]
     durations = []
     for v in ds.variant.values:
-        d = ds.sel(variant=v)
-        names, times = d.event_name.values, d.event_time.values
+        dv = ds.sel(variant=v)
+        names, times = dv.event_name.values, dv.event_time.values
         t_contact = next(t for n, t in zip(names, times) if n == "ring_contact")
         t_sync = next(t for n, t in zip(names, times) if n == "synchronised")
         durations.append(t_sync - t_contact)
     assert durations[0] < durations[1] < durations[2]
-    # the gear inertia reached the model: the first variant is 7 % lighter
-    assert ds.attrs["inputs"].count("gear_2") >= 1
+    # each variant's own config is kept: the inertia that reached its model
+    g2 = [json.loads(str(x))["inertia"]["gear_2"] for x in ds.variant_inputs.values]
+    assert g2[0] == pytest.approx(0.93 * g2[1]) and g2[2] == pytest.approx(1.07 * g2[1])
     s = S.summary_dct(ds)
     assert set(s["variants"]) == set(ds.variant.values)
-
-
-def test_batch_validation_names_the_variant():
-    with pytest.raises(InputError, match="inertia.gear_9. is not a numeric config value") as exc:
-        cfg(batch={"parameter": "inertia.gear_9", "scale_percent": [5.0]})
-    assert "batch.variants[0]" in exc.value.field
-    with pytest.raises(InputError, match="inertia.gear_2") as exc:
-        cfg(batch={"variants": [{"name": "negative", "set": {"inertia.gear_2": -1.0}}]})
-    with pytest.raises(InputError, match="together"):
-        cfg(batch={"parameter": "inertia.gear_2"})
+    # a variant that changes the time grid is refused before anything runs
+    d["variants"]["long"] = {"set": {"manoeuvre.t_end": 4.0}}
+    with pytest.raises(InputError, match="time grid") as exc:
+        S.run_dct_variants(expand(S.DCTStudy, d), Runner(workers=1, progress=False))
+    assert exc.value.field == "variants.long"

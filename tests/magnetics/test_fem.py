@@ -65,7 +65,7 @@ def test_torques_match_getdp_reference(design, nonlinear):
         assert sol.iterations > 2          # the 1010 curve saturates: Newton really iterates
 
 
-# tests/reference/getdp_pmg.py on the four Table 6.1 standard designs (examples/pmg_table61_*.toml,
+# tests/reference/getdp_pmg.py on the four Table 6.1 standard designs (variants of examples/pmg_table61.toml,
 # L = 100 mm), nonlinear 1010 steel, run on 2026-12-14 (T_sun, T_ring on the ring)
 RECORDED_6_1 = {"a05": (32.07041589820196, 83.43176819754109), "a05_thick": (33.35679879368231, 86.83286297085532),
                 "a09": (42.45652413811678, 110.6003004392961), "a09_thick": (37.87474017732358, 98.74102786496044)}
@@ -75,13 +75,12 @@ RECORDED_6_1 = {"a05": (32.07041589820196, 83.43176819754109), "a05_thick": (33.
 def test_table_6_1_designs_match_getdp(name):
     """The four optimised designs of Table 6.1 (thin saturated yokes in alpha = 0.5/0.9) at their
     examples' mesh level: sun and ring torques within 0.5 % of GetDP."""
-    import tomllib
-
     from conftest import EXAMPLES
-    from drivetrain.config import validate
+    from drivetrain.config import read_toml
     from drivetrain.magnetics.study import PMGStudy
+    from drivetrain.variants import expand
 
-    cfg = validate(PMGStudy, tomllib.loads((EXAMPLES / f"pmg_table61_{name}.toml").read_text()))
+    cfg = dict(expand(PMGStudy, read_toml(EXAMPLES / "pmg_table61.toml")))[name]
     d = cfg.design
     mm = dict(R_ext=d.R_ext_mm, yoke_s=d.th_yoke_s_mm, pm_s=d.th_pm_s_mm, gap=d.gap_inner_mm, poles=d.th_poles_mm,
               pm_r=d.th_pm_r_mm, yoke_r=d.th_yoke_r_mm, L=d.L_mm, ns=d.n_s, nr=d.n_r, q=d.q, Br=d.Br)

@@ -14,13 +14,13 @@ from drivetrain.mechanics.blocks import EngineMap, PMGCoupling, TorqueMap
 from drivetrain.mgbox import analytic
 from drivetrain.mgbox.control import PID, ShiftSchedule, pid_poles_eq_7_22, pid_transfer_eq_7_22, ramp
 from drivetrain.mgbox.simulate import E_IN, W_IN, energy_balance_error, simulate
-from drivetrain.mgbox.study import MgboxStudy, build, run_mgbox, summary_mgbox
+from drivetrain.mgbox.study import MgboxStudy, build, run_mgbox, run_mgbox_variants, summary_mgbox
 from drivetrain.runner import Runner
 
 from conftest import EXAMPLES
 
 
-def cfg_of(name, **edits):
+def data_of(name, **edits):
     d = copy.deepcopy(read_toml(EXAMPLES / name))
     for path, value in edits.items():
         node = d
@@ -28,7 +28,23 @@ def cfg_of(name, **edits):
         for h in head:
             node = node[int(h)] if h.isdigit() else node.setdefault(h, {})
         node[last] = value
+    return d
+
+
+def cfg_of(name, **edits):
+    """One config of an example (its [variants] left out)."""
+    d = data_of(name, **edits)
+    d.pop("variants", None)
     return validate(MgboxStudy, d)
+
+
+def run_controllers(name, gains: dict, workers=1, **edits):
+    """The example with one variant per controller {name: (Kp, Ki, Kd) multipliers}, run as the CLI does."""
+    from drivetrain.variants import expand
+
+    d = data_of(name, **edits)
+    d["variants"] = {k: {"set": {"controller.gains": list(g)}} for k, g in gains.items()}
+    return run_mgbox_variants(expand(MgboxStudy, d), Runner(workers=workers, progress=False))
 
 
 def test_analytic_steady_speeds_equal_fig_7_8_intersections():
@@ -50,23 +66,24 @@ def test_analytic_steady_speeds_equal_fig_7_8_intersections():
 
 def test_p_leaves_error_pi_removes_it():
     """Test #1 with a long control phase: P settles at e = T_BM / Kp, PI drives e to zero."""
-    cfg = cfg_of("mgbox_test1.toml", **{"shift.start": 3.0, "shift.control": 6.0, "simulation.t_end": 11.0,
-                                       "controller.variants": {"P": [1.0, 0.0, 0.0], "PI": [5.0, 2.0, 0.0]}})
-    ds = run_mgbox(cfg, Runner(workers=1, progress=False))
+    edits = {"shift.start": 3.0, "shift.control": 6.0, "simulation.t_end": 11.0}
+    cfg = cfg_of("mgbox_test1.toml", **edits)
+    ds = run_controllers("mgbox_test1.toml", {"P": (1.0, 0.0, 0.0), "PI": (5.0, 2.0, 0.0)}, **edits)
     T = cfg.shift.schedule().times
-    at = lambda c: ds.sel(controller=c).sel(time=T["control_end"] - 0.01, method="nearest")  # noqa: E731
+    at = lambda c: ds.sel(variant=c).sel(time=T["control_end"] - 0.01, method="nearest")  # noqa: E731
     e = {c: float(at(c).omega_sync2 - at(c).omega_in) for c in ("P", "PI")}
-    kp = float(ds.kp.sel(controller="P"))
+    kp = float(ds.kp.sel(variant="P"))
     assert e["P"] == pytest.approx(cfg.motor.bearing_torque / kp, rel=0.1)   # P: the bearing torque needs e != 0
     assert abs(e["PI"]) < 0.02 * abs(e["P"])
 
 
 def test_default_test1_keeps_synchronism_with_every_controller():
-    ds = run_mgbox(cfg_of("mgbox_test1.toml"), Runner(workers=2, progress=False))
+    ds = run_controllers("mgbox_test1.toml", {"P": (1.0, 0.0, 0.0), "PI": (5.0, 2.0, 0.0), "PID": (5.0, 2.0, 0.1)},
+                         workers=2)
     assert not ds.pole_slip.any()
     # the P controller leaves the error T_BM / Kp at the engagement; PI and PID reduce it
-    e = {str(c): abs(float(ds.speed_error_at_engagement_rad_s.sel(controller=c))) for c in ds.controller.values}
-    assert e["P"] == pytest.approx(15.0 / float(ds.kp.sel(controller="P")), rel=0.1)
+    e = {str(c): abs(float(ds.speed_error_at_engagement_rad_s.sel(variant=c))) for c in ds.variant.values}
+    assert e["P"] == pytest.approx(15.0 / float(ds.kp.sel(variant="P")), rel=0.1)
     assert e["PI"] < 0.25 * e["P"] and e["PID"] < 0.25 * e["P"]
 
 
@@ -75,7 +92,7 @@ def test_overload_slips_and_torque_stays_bounded():
     # speed limit of 5000 rad/s within 1.4 s, allowed here up to 2e4 rad/s
     cfg = cfg_of("pmg_driveline_full_throttle.toml", **{"gears.0.T_max": 40.0, "gears.0.damping_ratio": 0.0,
                                                         "simulation.t_end": 3.0, "simulation.max_speed_rad_s": 2e4})
-    ds = run_mgbox(cfg, Runner(workers=1, progress=False)).isel(controller=0)
+    ds = run_mgbox(cfg, Runner(workers=1, progress=False)).isel(variant=0)
     psi = ds.load_angle.sel(gear=1).values
     assert np.ptp(psi) > 10 * 2 * np.pi                       # many poles slipped: torque limiter
     assert np.max(np.abs(ds.T_mag_ring)) <= 13 / 5 * 40.0 * (1 + 1e-9)
@@ -84,7 +101,7 @@ def test_overload_slips_and_torque_stays_bounded():
     assert float(ds.omega_sync1[-1]) < 0.5 * float(ds.omega_in[-1])
     # within bounds and without slip at the nominal pull-out torque
     ok = run_mgbox(cfg_of("pmg_driveline_full_throttle.toml", **{"simulation.t_end": 3.0}), Runner(workers=1,
-                   progress=False)).isel(controller=0)
+                   progress=False)).isel(variant=0)
     assert np.ptp(ok.load_angle.sel(gear=1).values) < np.pi
 
 
@@ -109,7 +126,7 @@ def test_loss_free_run_conserves_energy():
 
 def test_gearshift_energy_balance_with_losses_and_moving_carrier():
     cfg = cfg_of("mgbox_test3.toml", **{"shift.start": 2.0, "simulation.t_end": 4.0,
-                                       "controller.variants": {"PID": [5.0, 2.0, 0.1]}})
+                                       "controller.gains": [5.0, 2.0, 0.1]})
     ds = run_mgbox(cfg, Runner(workers=1, progress=False))
     assert float(ds.energy_balance_error.max()) < 0.1
     assert float(np.abs(ds.work_carrier).max()) > 0          # the moving carrier does work on the field
@@ -139,8 +156,8 @@ def test_pid_closed_loop_matches_eq_7_22():
 
 def test_unstable_gains_are_warned_with_poles():
     cfg = cfg_of("mgbox_test2.toml", **{"shift.start": 2.0, "simulation.t_end": 4.5,
-                                       "controller.variants": {"bad": [-1.0, 0.0, 0.0]}})
-    with pytest.warns(UserWarning, match="unstable, poles"):
+                                       "controller.gains": [-1.0, 0.0, 0.0]})
+    with pytest.warns(UserWarning, match="controller.gains: the closed loop is unstable, poles"):
         run_mgbox(cfg, Runner(workers=1, progress=False))
 
 
@@ -204,12 +221,12 @@ def test_engine_map_table_4_3():
 
 def test_summary_keys_and_three_tests():
     for name in ("mgbox_test1.toml", "mgbox_test2.toml", "mgbox_test3.toml"):
-        cfg = cfg_of(name, **{"shift.start": 2.0, "simulation.t_end": 4.5})
-        s = summary_mgbox(run_mgbox(cfg, Runner(workers=1, progress=False)))
+        s = summary_mgbox(run_controllers(name, {"P": (1.0, 0.0, 0.0), "PI": (5.0, 2.0, 0.0), "PID": (5.0, 2.0, 0.1)},
+                                          **{"shift.start": 2.0, "simulation.t_end": 4.5}))
         for key in ("shift_duration_s", "speed_error_at_engagement_rad_s", "speed_oscillation_pp_rad_s",
                     "peak_jerk", "pole_slip", "steady_speed_gear1_rad_s", "steady_speed_gear2_rad_s"):
             assert key in s
-        assert set(s["by_controller"]) == {"P", "PI", "PID"}
+        assert set(s["variants"]) == {"P", "PI", "PID"} and s["variant"] == "P"
         assert s["steady_speed_gear2_rad_s"] < s["steady_speed_gear1_rad_s"]       # upshift
 
 

@@ -18,7 +18,8 @@ from drivetrain.io.tables import write_time_table
 from drivetrain.nvh import events as ev
 from drivetrain.nvh.housing import Housing
 from drivetrain.nvh.miso import impulse_responses, miso, siso
-from drivetrain.nvh.study import FORCE_COLUMNS, NVHStudy, run_nvh, summary_nvh
+from drivetrain.nvh.study import FORCE_COLUMNS, NVHStudy, run_nvh, run_nvh_variants, summary_nvh
+from drivetrain.variants import expand
 from drivetrain.runner import Runner
 
 FS = 8192.0                                     # Hz: a sampling rate that keeps the tests small
@@ -277,17 +278,16 @@ def test_clunk_metrics_by_hand():
     assert np.all(np.isnan(ptp[1]))                      # its window runs past the record
 
 
-def test_nvh_study_with_a_sensitivity_batch_and_measured_data(tmp_path):
-    """A short nvh run of the default DCT with a two-variant sensitivity: the files of the CLI, the
+def test_nvh_study_with_variants_and_measured_data(tmp_path):
+    """A short nvh run of the default DCT with two [variants] of the 2nd idle gear inertia: the files of the CLI, the
     summary keys with consistent values, and measured accelerations (the simulation plus noise) that
     give the simulated clunk metrics back within 5 %."""
     d = tomllib.loads((EXAMPLES / "nvh_sedan.toml").read_text())
     d["forces"].update(dct=str(EXAMPLES / "dct_sedan.toml"), t_end=4.8, windows=[[2.95, 3.3], [3.95, 4.7]])
-    d["sensitivity"]["scale_percent"] = [0.0, -7.0]
+    d["variants"] = {"nominal": {}, "inertia.gear_2 -7 %": {"scale": {"forces.dct.inertia.gear_2": 0.93}}}
     d["events"]["phases"] = {"upshift": [2.9, 4.8]}
     text = json.dumps(d)
-    cfg = validate(NVHStudy, json.loads(text))
-    ds = run_nvh(cfg, Runner(progress=False))
+    ds = run_nvh_variants(expand(NVHStudy, json.loads(text)), Runner(progress=False))
     s = summary_nvh(ds)
     for k in ("miso_wall_s", "samples", "inputs", "acceleration_rms_m_s2", "acceleration_peak_m_s2", "events",
               "sensitivity"):
@@ -307,8 +307,7 @@ def test_nvh_study_with_a_sensitivity_batch_and_measured_data(tmp_path):
                                                   for i, c in enumerate("xyz")})
     d2 = json.loads(text)
     d2["measured"] = [{"file": str(tmp_path / "meas.csv"), "variant": "nominal"}]
-    cfg2 = validate(NVHStudy, d2)
-    ds2 = run_nvh(cfg2, Runner(progress=False))
+    ds2 = run_nvh_variants(expand(NVHStudy, d2), Runner(progress=False))
     sim = ds2.peak_to_peak.sel(variant="nominal").values
     mea = ds2.measured_peak_to_peak.sel(measured="nominal").values
     both = np.isfinite(sim) & np.isfinite(mea)

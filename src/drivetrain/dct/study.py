@@ -1,7 +1,7 @@
 """The ``dct`` study: a sequence of gearshifts of a 7-speed dry DCT in a mid-size sedan (thesis §3.5).
 
 run_dct(config, runner) -> xarray.Dataset with a ``variant`` dimension (one per entry of the
-``[batch]`` table, "nominal" without one): shaft speeds, gear engaged, clutch slips, torques and
+config's ``[variants]`` table, drivetrain.variants; "nominal" without one): shaft speeds, gear engaged, clutch slips, torques and
 capacities, sleeve positions and synchroniser phases, backlash indices, mesh torques, synchroniser
 axial forces, cone and dog torques, bearing forces, vehicle speed, the energy account, events; the
 layout as variables indexed by ``gear``. summary_dct(ds) -> the headline numbers. Every default
@@ -9,7 +9,7 @@ below is the value of examples/dct_sedan.toml, where each one carries its source
 """
 from __future__ import annotations
 
-import copy
+import json
 import math
 import time
 from pathlib import Path
@@ -20,7 +20,7 @@ import xarray as xr
 from pydantic import Field, field_validator, model_validator
 
 from .. import results
-from ..config import InputPath, StrictModel, dataclass_model, validate
+from ..config import InputPath, StrictModel, dataclass_model
 from ..errors import InputError
 from ..runner import Runner, default_runner
 from . import bearings as brg
@@ -256,38 +256,6 @@ class OutputConfig(StrictModel):
         return sorted(w)
 
 
-class VariantConfig(StrictModel):
-    name: str = Field(min_length=1, max_length=80)
-    scale: dict[str, float] = Field(default_factory=dict, description="dotted config path -> factor")
-    set: dict[str, float] = Field(default_factory=dict, description="dotted config path -> value")
-
-
-class BatchConfig(StrictModel):
-    """Named parameter variants run as one batch: ``parameter`` scaled by each of ``scale_percent``
-    (e.g. inertia.gear_2 by -7, -3.5, 0, 3.5, 7 %), and/or explicit ``variants``."""
-
-    parameter: str | None = None
-    scale_percent: list[float] = Field(default_factory=list, max_length=200)
-    variants: list[VariantConfig] = Field(default_factory=list, max_length=200)
-
-    @model_validator(mode="after")
-    def _check(self):
-        if (self.parameter is None) != (not self.scale_percent):
-            raise InputError("parameter", "give parameter and scale_percent together")
-        for p in self.scale_percent:
-            if not (math.isfinite(p) and -95 <= p <= 1000):
-                raise InputError("scale_percent", f"each scale must lie in [-95, 1000] %, got {p}")
-        return self
-
-    def expand(self) -> list[VariantConfig]:
-        out = []
-        if self.parameter is not None:
-            for pc in self.scale_percent:
-                name = "nominal" if pc == 0 else f"{self.parameter} {pc:+g} %"
-                out.append(VariantConfig(name=name, scale={self.parameter: 1.0 + pc / 100.0}))
-        return out + list(self.variants)
-
-
 class DCTStudy(StrictModel):
     study: Literal["dct"] = "dct"
     title: str = Field("", max_length=300)
@@ -304,7 +272,6 @@ class DCTStudy(StrictModel):
     manoeuvre: ManoeuvreConfig = ManoeuvreConfig()
     solver: SolverConfig = SolverConfig()
     output: OutputConfig = OutputConfig()
-    batch: BatchConfig | None = None
 
     @model_validator(mode="after")
     def _variants(self):
@@ -318,47 +285,7 @@ class DCTStudy(StrictModel):
             if w[0] >= self.manoeuvre.t_end:
                 raise InputError("output.windows", f"window [{w[0]}, {w[1]}] starts after the end of the run "
                                  f"({self.manoeuvre.t_end} s)")
-        if self.batch is not None:
-            self.variants()            # every variant must validate now, not half-way through a batch
         return self
-
-    def variants(self) -> list[tuple[str, "DCTStudy"]]:
-        """(name, config) of every batch variant; [("nominal", self)] without a batch."""
-        if self.batch is None:
-            return [("nominal", self)]
-        base = self.model_dump(mode="json", exclude={"batch"})
-        out, names = [], set()
-        for i, v in enumerate(self.batch.expand()):
-            if v.name in names:
-                raise InputError(f"batch.variants[{i}].name", f"'{v.name}' is used twice")
-            names.add(v.name)
-            d = copy.deepcopy(base)
-            for path, factor in v.scale.items():
-                _apply(d, path, lambda x, f=factor: x * f, f"batch.variants[{i}].scale")
-            for path, value in v.set.items():
-                _apply(d, path, lambda x, val=value: val, f"batch.variants[{i}].set")
-            try:
-                cfg = validate(DCTStudy, d)
-            except InputError as err:   # name the variant
-                raise InputError(f"batch.variants[{i}] ({v.name}): {err.field}", err.message) from None
-            out.append((v.name, cfg))
-        if not out:
-            raise InputError("batch", "defines no variant")
-        return out
-
-
-def _apply(d: dict, path: str, fn, field: str) -> None:
-    """Change the number at a dotted path of a config dict (inertia.gear_2, layout.gears.2.x_mm)."""
-    keys = path.split(".")
-    node = d
-    for k in keys[:-1]:
-        if not isinstance(node, dict) or k not in node:
-            raise InputError(field, f"'{path}' is not a config value (no '{k}')")
-        node = node[k]
-    k = keys[-1]
-    if not isinstance(node, dict) or k not in node or isinstance(node[k], bool) or not isinstance(node[k], (int, float)):
-        raise InputError(field, f"'{path}' is not a numeric config value")
-    node[k] = fn(node[k])
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -586,25 +513,39 @@ def engaged_gear(lay: Layout, mode, side, capacity) -> np.ndarray:
 
 
 def run_dct(cfg: DCTStudy, runner: Runner | None = None) -> xr.Dataset:
+    """One manoeuvre of one configuration (a Dataset with one ``variant``, "nominal")."""
+    return run_dct_variants([("nominal", cfg)], runner)
+
+
+def run_dct_variants(named: list[tuple[str, DCTStudy]], runner: Runner | None = None) -> xr.Dataset:
+    """The ``[variants]`` of a dct config (drivetrain.variants): one task per variant on the runner's
+    pool or Dask, the kernels compiled once before, every variant on the first one's time grid."""
     runner = default_runner(runner)
-    variants = cfg.variants()
-    jit_s = warm_up() if cfg.solver.kernel == "compiled" else 0.0
-    if len(variants) == 1:
+    cfg0 = named[0][1]
+    grid = lambda c: (c.manoeuvre.t_end, c.solver.sample_ms, c.output.windows, c.output.outside_sample_ms)  # noqa: E731
+    for name, c in named[1:]:
+        if grid(c) != grid(cfg0):
+            raise InputError(f"variants.{name}", "changes the output time grid (manoeuvre.t_end, solver.sample_ms, "
+                             "output.windows or outside_sample_ms): dct variants share one")
+    jit_s = warm_up() if any(c.solver.kernel == "compiled" for _, c in named) else 0.0
+    if len(named) == 1:
         from ..parallel import progress_bar
 
         bar = progress_bar(disable=not runner.progress)
         with bar:
-            task_id = bar.add_task("dct manoeuvre (simulated s)", total=variants[0][1].manoeuvre.t_end)
-            outs = [run_variant(dict(cfg=variants[0][1], bar=lambda t: bar.update(task_id, completed=t)))]
+            task_id = bar.add_task("dct manoeuvre (simulated s)", total=cfg0.manoeuvre.t_end)
+            outs = [run_variant(dict(cfg=cfg0, bar=lambda t: bar.update(task_id, completed=t)))]
     else:
-        outs = runner.map(_task, [dict(cfg=c) for _, c in variants], "dct batch variants")
-    return to_dataset(cfg, [n for n, _ in variants], outs, jit_s)
+        outs = runner.map(_task, [dict(cfg=c) for _, c in named], "dct variants")
+    return to_dataset([c for _, c in named], [n for n, _ in named], outs, jit_s)
 
 
-def to_dataset(cfg: DCTStudy, names: list[str], outs: list[dict], jit_s: float) -> xr.Dataset:
+def to_dataset(cfgs: list[DCTStudy], names: list[str], outs: list[dict], jit_s: float) -> xr.Dataset:
+    """The runs of the variants ``names`` (configs ``cfgs``) as one Dataset; the layout and the
+    provenance are the first variant's, each variant's config in ``variant_inputs``."""
+    cfg = cfgs[0]
     o0 = outs[0]
     t = o0["t"]
-    L = cfg.layout
     st = lambda key: np.stack([o[key] for o in outs])  # noqa: E731
     coords = {"variant": ("variant", names), "time": ("time", t, {"units": "s"}), "body": ("body", list(BODY_NAMES)),
               "sync": ("sync", [1, 2, 3, 4], {"units": "1"}), "gear": ("gear", list(GEARS)),
@@ -670,24 +611,34 @@ def to_dataset(cfg: DCTStudy, names: list[str], outs: list[dict], jit_s: float) 
     ds["event_name"] = (("variant", "event"), ev_name.astype(str))
     ds["event_gear"] = (("variant", "event"), ev_gear.astype(str))
     ds["event_offset"] = (("variant", "event"), ev_off, {"units": "rad", "long_name": "dog offset at contact (second bump)"})
-    # layout, indexed by gear
-    lay = build_layout(L)
-    ds["gear_ratio"] = (("gear",), np.array([L.gears[g].ratio for g in GEARS]), {"units": "1"})
-    ds["overall_ratio"] = (("gear",), lay.ratios, {"units": "1", "long_name": "engine / wheel speed"})
-    ds["gear_shaft"] = (("gear",), np.array([L.gears[g].shaft for g in GEARS]))
-    ds["gear_sync"] = (("gear",), np.array([L.gears[g].sync for g in GEARS], np.int8), {"units": "1"})
-    ds["gear_side"] = (("gear",), np.array([L.gears[g].side for g in GEARS], np.int8), {"units": "1"})
-    ds["gear_clutch"] = (("gear",), np.array(["K1" if clutch_of(g) == 0 else "K2" for g in GEARS]))
+    # layout, indexed by variant and gear (a variant may change a ratio or where a gear sits)
+    Ls = [c.layout for c in cfgs]
+    VG = ("variant", "gear")
+    ds["gear_ratio"] = (VG, np.array([[L.gears[g].ratio for g in GEARS] for L in Ls]), {"units": "1"})
+    ds["overall_ratio"] = (VG, np.array([build_layout(L).ratios for L in Ls]), {"units": "1", "long_name": "engine / wheel speed"})
+    ds["gear_shaft"] = (VG, np.array([[L.gears[g].shaft for g in GEARS] for L in Ls]))
+    ds["gear_sync"] = (VG, np.array([[L.gears[g].sync for g in GEARS] for L in Ls], np.int8), {"units": "1"})
+    ds["gear_side"] = (VG, np.array([[L.gears[g].side for g in GEARS] for L in Ls], np.int8), {"units": "1"})
+    ds["gear_clutch"] = (VG, np.array([["K1" if clutch_of(g) == 0 else "K2" for g in GEARS] for _ in Ls]))
     n_shift = max([len(o["sequence"]) for o in outs] + [len(o0["commanded"]), 1])
     ds["gear_sequence"] = (("variant", "shift"), _pad([o["sequence"] for o in outs], n_shift),
                            {"long_name": "gears in the order they carried the drive ('' pads)"})
     ds["commanded_sequence"] = (("shift",), _pad([o0["commanded"]], n_shift)[0])
+    ds["variant_inputs"] = (("variant",), np.array([json.dumps(c.model_dump(mode="json"), sort_keys=True) for c in cfgs]),
+                            {"long_name": "each variant's configuration (JSON)"})
     ds.attrs.update(title=cfg.title, jit_compile_s=float(jit_s), samples=int(t.size), kernel=cfg.solver.kernel)
     return results.stamp(ds, study="dct", inputs=cfg.model_dump(mode="json"))
 
 
 def _pad(seqs: list[list[str]], n: int) -> np.ndarray:
     return np.array([list(s) + [""] * (n - len(s)) for s in seqs], dtype=str)
+
+
+#: the unit of each headline number of summary_dct ("" text, "1" a pure number; nested entries: the
+#: unit of their values); the report's unit column and summary.json's "units"
+SUMMARY_UNITS = {"simulated_time_s": "s", "wall_time_s": "s", "real_time_factor": "1", "gear_sequence": "",
+                 "energy_balance_error_percent": "%", "max_vehicle_speed_kmh": "km/h", "engine_speed_max_rpm": "rpm",
+                 "jit_compile_s": "s", "samples": "1"}
 
 
 def summary_dct(ds: xr.Dataset) -> dict:

@@ -203,7 +203,6 @@ class GearSystem:
                 setattr(self, k, getattr(like, k))
         else:
             self._numbering(gm, bodies, off, material)
-        nb = 3 if order == 1 else 6
         lam, wq = QUADRATURE[order]
         G, area = p1_gradients(self.p_body, self.t_body)
         Gq = shape_gradients(order, G, lam)                                # (nb, 2, Ne, nq)

@@ -303,7 +303,6 @@ def body_mesh(d: PMGDesign, body: str, level: MeshLevel, rotation: float = 0.0) 
     """The layered mesh of one body, its sectors turned by ``rotation`` (rad) inside the body frame."""
     plan = _plan(d, body, level, rotation)
     radii, angular, bps, center = plan.radii, plan.topology.angular, plan.breakpoints, plan.topology.center
-    bands = plan.bands
     pts, circles, circle_angles = [], [], []
     offset = 0
     if center:
@@ -324,7 +323,7 @@ def body_mesh(d: PMGDesign, body: str, level: MeshLevel, rotation: float = 0.0) 
         return _body_mesh(body, p, t, mat, mag, circles, circle_angles, plan)
     tris = []
     if center:
-        c0, a0 = circles[0], circle_angles[0]
+        c0 = circles[0]
         tris.append(np.stack([np.zeros(len(c0), np.int64), c0, np.roll(c0, -1)]))
     for k in range(len(circles) - 1):
         tris.append(strip(circles[k], circle_angles[k], circles[k + 1], circle_angles[k + 1]))

@@ -394,6 +394,15 @@ def _finite(v) -> float | None:
     return None if math.isnan(v) else v
 
 
+#: the unit of each headline number of summary_pmg ("" text, "1" a pure number)
+SUMMARY_UNITS = {"T_sun_max_Nm": "N m", "T_carrier_max_Nm": "N m", "T_ring_max_Nm": "N m", "mass_kg": "kg",
+                 "J_sun_kgm2": "kg m^2", "J_ring_kgm2": "kg m^2", "J_carrier_kgm2": "kg m^2", "J_eq_kgm2": "kg m^2",
+                 "torque_density_Nm_per_kg": "N m/kg", "ratio_ring_over_sun": "1", "torque_ripple_percent": "%",
+                 "cogging_factor": "1", "elements": "1", "seconds_per_position": "s",
+                 "seconds_per_warm_position": "s", "seconds_first_position": "s", "map_wall_s": "s",
+                 "cached_positions": "1"}
+
+
 def summary_pmg(ds: xr.Dataset) -> dict:
     T_sun = float(ds.T_sun_max)
     mass = float(ds.mass_kg)

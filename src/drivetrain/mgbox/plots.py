@@ -21,16 +21,18 @@ def plot_mgbox(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
     if case == "analytic_upshift":
         return _plot_analytic(ds, out)
     paths = []
-    ctrls = [str(c) for c in ds.controller.values]
-    times = ({str(k): float(v) for k, v in zip(ds.shift_event.values, ds.shift_time.values)}
-             if "shift_time" in ds else {})
+    ctrls = [str(c) for c in ds.variant.values]
+    # the shift phases of the first variant (a variant may shift at other times: its own lines)
+    times_of = lambda s: ({str(k): float(v) for k, v in zip(s.shift_event.values, s.shift_time.values)}  # noqa: E731
+                          if "shift_time" in s else {})
+    times = times_of(ds.isel(variant=0))
     windows = [("full", None)]
     if times:
         windows.append(("shift", (times["disengage"] - 0.5, times["done"] + 1.0)))
     for tag, win in windows:
         fig, axes = figure(len(ctrls), 1, figsize=(9, 3.2 * len(ctrls)), squeeze=False, sharex=True)
         for ax, c in zip(axes[:, 0], ctrls):
-            s = ds.sel(controller=c)
+            s = ds.sel(variant=c)
             if win:
                 s = s.sel(time=slice(*win))
             t = s.time.values
@@ -38,16 +40,16 @@ def plot_mgbox(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
             ax.plot(t, s.omega_sync1, color="tab:blue", ls="-.", label="ring reported to the sun, gear 1")
             if "omega_sync2" in s:
                 ax.plot(t, s.omega_sync2, color="k", ls=":", label="ring reported to the sun, gear 2")
-            _phase_lines(ax, times)
+            _phase_lines(ax, times_of(s))
             ax.set_ylabel("speed [rad/s]")
-            ax.set_title(f"{ds.attrs.get('title', '')}: {c}" if c != "open_loop" else ds.attrs.get("title", ""))
+            ax.set_title(f"{ds.attrs.get('title', '')}: {c}" if len(ctrls) > 1 else ds.attrs.get("title", ""))
         axes[-1, 0].set_xlabel("time [s]")
         axes[0, 0].legend(loc="best")
         paths.append(save(fig, out / f"speeds_{tag}.png"))
     # torque and throttle (Fig. 7.20, 7.28)
     fig, axes = figure(len(ctrls), 1, figsize=(9, 3.2 * len(ctrls)), squeeze=False, sharex=True)
     for ax, c in zip(axes[:, 0], ctrls):
-        s = ds.sel(controller=c)
+        s = ds.sel(variant=c)
         if times:
             s = s.sel(time=slice(times["disengage"] - 0.5, times["done"] + 1.0))
         t = s.time.values
@@ -58,7 +60,7 @@ def plot_mgbox(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
         ax2.plot(t, s.tvo_driver, color="tab:gray", ls=":", label="driver TVO")
         ax2.plot(t, s.tvo, color="tab:green", label="TVO command")
         ax2.set_ylim(-0.05, 1.05), ax2.set_ylabel("TVO [-]")
-        _phase_lines(ax, times)
+        _phase_lines(ax, times_of(s))
         ax.set_title(c)
         if c == ctrls[0]:
             h1, l1 = ax.get_legend_handles_labels()
@@ -68,7 +70,7 @@ def plot_mgbox(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
     paths.append(save(fig, out / "torque_tvo.png"))
     # modulation coefficients and carrier position (Fig. 7.22, 7.30)
     if times:
-        s = ds.isel(controller=0).sel(time=slice(times["disengage"] - 0.3, times["done"] + 0.3))
+        s = ds.isel(variant=0).sel(time=slice(times["disengage"] - 0.3, times["done"] + 0.3))
         fig, ax = figure(figsize=(8, 3.5))
         ax.plot(s.time, s.c1, label="c1: PMG 1 (gear 1)")
         ax.plot(s.time, s.c2, label="c2: PMG 2 (gear 2)")
@@ -79,7 +81,7 @@ def plot_mgbox(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
     # load angles and energy account
     fig, axes = figure(1, 2, figsize=(11, 3.8))
     for c in ctrls:
-        s = ds.sel(controller=c)
+        s = ds.sel(variant=c)
         for gi in s.gear.values:
             axes[0].plot(s.time, np.degrees(s.load_angle.sel(gear=gi)), label=f"{c} psi{gi}")
         bal = s.kinetic_energy + s.coupling_energy - (s.kinetic_energy[0] + s.coupling_energy[0])

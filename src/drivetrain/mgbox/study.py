@@ -1,11 +1,13 @@
 """The ``mgbox`` study: PMG driveline simulations (§5.3), the analytic upshift (§7.2) and the
 magnetic gearbox gearshift tests #1-#3 (§7.4) with P, PI and PID control.
 
-run_mgbox(config) -> xarray.Dataset; summary_mgbox(ds) -> headline scalars. Controller variants
-of a gearshift test run as independent tasks through :func:`drivetrain.parallel.map`.
+run_mgbox(config) -> xarray.Dataset; summary_mgbox(ds) -> headline scalars. The ``[variants]`` of a
+config (drivetrain.variants; for the tests of §7.4 the P, PI and PID controllers, ``controller.gains``)
+run as independent tasks on the runner into one Dataset with a ``variant`` dimension.
 """
 from __future__ import annotations
 
+import json
 import math
 import time
 from typing import Annotated, Literal
@@ -103,17 +105,16 @@ class ShiftConfig(StrictModel):
 
 class ControllerConfig(StrictModel):
     base_gain: Annotated[float, Field(gt=0, le=1e6)] | Literal["eq_7_23"] = "eq_7_23"
-    variants: dict[str, tuple[float, float, float]] = Field(
-        default_factory=lambda: {"P": (1.0, 0.0, 0.0), "PI": (5.0, 2.0, 0.0)},
-        description="name -> multipliers of the base gain for (Kp, Ki, Kd) as in §7.4")
+    gains: tuple[float, float, float] = Field((1.0, 0.0, 0.0), description="multipliers of the base gain for "
+                                              "(Kp, Ki, Kd) as in §7.4 (P: 1, 0, 0; PI: 5, 2, 0; PID: 5, 2, 0.1)")
     derivative_filter: float = Field(0.01, ge=1e-5, le=10, description="s")
 
-    @model_validator(mode="after")
-    def _gains(self):
-        for name, g in self.variants.items():
-            if any(abs(x) > 1e4 for x in g):   # negative gains are allowed: the run warns with the poles
-                raise InputError(f"variants.{name}", f"gain multipliers must be within +-1e4, got {list(g)}")
-        return self
+    @field_validator("gains")
+    @classmethod
+    def _gains(cls, g):
+        if any(abs(x) > 1e4 for x in g):   # negative gains are allowed: the run warns with the poles
+            raise ValueError(f"gain multipliers must be within +-1e4, got {list(g)}")
+        return g
 
 
 class SimulationConfig(StrictModel):
@@ -121,8 +122,8 @@ class SimulationConfig(StrictModel):
     initial_motor_speed: float = Field(350.0, ge=0, le=2000, description="rad/s at the sun")
     dt_out: float = Field(2e-3, ge=1e-5, le=1, description="s")
     rtol: float = Field(1e-6, ge=1e-10, le=1e-2)
-    max_wall_s: float = Field(120.0, gt=0, le=86400, description="s, wall-clock budget of the study's "
-                              "integrations (all controller variants); past it a SolverError")
+    max_wall_s: float = Field(120.0, gt=0, le=86400, description="s, wall-clock budget of one run's "
+                              "integration; past it a SolverError")
     max_speed_rad_s: float = Field(5000.0, gt=0, le=1e5, description="rad/s, a shaft faster than this "
                                    "stops the run (a pole-slipping coupling lets its shaft run away)")
 
@@ -240,22 +241,23 @@ _SIGNALS = {  # name -> (units, long name)
 
 
 def _run_variant(task: dict) -> dict:
-    """One controller variant: metrics from the run at its internal sample step (<= METRIC_DT), the
-    stored output every ``run.stride``-th sample (dt_out); the wall budget ends at the study's
-    deadline (``task["deadline"]``, time.time() seconds) however the variants share the workers."""
+    """One variant: metrics from the run at its internal sample step (<= METRIC_DT), the stored output
+    every ``run.stride``-th sample (dt_out), within the run's wall budget."""
     cfg: MgboxStudy = task["cfg"]
     pid = task["pid"]
     model = build(cfg, pid)
     sim = cfg.simulation
+    t0 = time.perf_counter()
     run = simulate(model, sim.t_end, sim.initial_motor_speed, dt_out=sim.dt_out, rtol=sim.rtol,
-                   max_wall_s=max(task["deadline"] - time.time(), 0.0), max_speed=sim.max_speed_rad_s)
+                   max_wall_s=sim.max_wall_s, max_speed=sim.max_speed_rad_s)
+    wall = time.perf_counter() - t0
     k = slice(None, None, run.stride)
     out = dict(t=run.t[k], omega_in=run.y[W_IN, k], omega_out=run.y[W_OUT, k],
                energy=np.stack([run.y[E_IN, k], run.y[E_LOSS, k], run.y[E_MOD, k], run.signals["kinetic_energy"][k],
                                 run.signals["coupling_energy"][k]]),
                signals={name: run.signals[name][k] for name in _SIGNALS},
                psi=np.stack([run.signals[f"psi{i + 1}"][k] for i in range(len(model.gears))]),
-               energy_error=energy_balance_error(run), nfev=run.nfev)
+               energy_error=energy_balance_error(run), nfev=run.nfev, wall_s=wall)
     if model.schedule is not None:
         out["metrics"] = shift_metrics(run)
         out["sync2"] = model.sync_speed(run.y[W_OUT, k], 1)
@@ -264,62 +266,90 @@ def _run_variant(task: dict) -> dict:
     return out
 
 
+def controller(cfg: MgboxStudy, field: str = "controller.gains") -> tuple[PID, float]:
+    """The PID of a gearshift test, (Kp, Ki, Kd) = controller.gains x the base gain (Eq. 7.23), and
+    that base gain; a closed loop that is unstable is warned about with its poles."""
+    K0 = base_gain(cfg)
+    a, b, c = cfg.controller.gains
+    pid = PID(a * K0, b * K0, c * K0, tf=cfg.controller.derivative_filter)
+    warn_if_unstable(speed_loop_poles(cfg.motor.inertia, 0.0, pid), field)
+    return pid, K0
+
+
 def run_mgbox(cfg: MgboxStudy, runner: Runner | None = None) -> xr.Dataset:
-    if cfg.case == "analytic_upshift":      # one task, on the runner like every study (--scheduler honoured)
-        return default_runner(runner).map(_run_analytic, [cfg], "analytic upshift")[0]
-    variants: dict[str, PID | None] = {"open_loop": None}
-    K0 = None
-    if cfg.case == "gearshift":
-        K0 = base_gain(cfg)
-        variants = {}
-        for name, (a, b, c) in cfg.controller.variants.items():
-            pid = PID(a * K0, b * K0, c * K0, tf=cfg.controller.derivative_filter)
-            poles = speed_loop_poles(cfg.motor.inertia, 0.0, pid)
-            warn_if_unstable(poles, f"controller.variants.{name}")
-            variants[name] = pid
-    deadline = time.time() + cfg.simulation.max_wall_s
-    tasks = [dict(cfg=cfg, pid=p, deadline=deadline) for p in variants.values()]
-    outs = default_runner(runner).map(_run_variant, tasks, "mgbox runs")
-    return _assemble(cfg, list(variants), list(variants.values()), outs, K0)
+    """One simulation (a Dataset with one ``variant``, "nominal", except the analytic upshift)."""
+    return run_mgbox_variants([("nominal", cfg)], runner)
 
 
-def _assemble(cfg, names, pids, outs, K0) -> xr.Dataset:
+def run_mgbox_variants(named: list[tuple[str, MgboxStudy]], runner: Runner | None = None) -> xr.Dataset:
+    """The ``[variants]`` of an mgbox config: one task each on the runner, on one time grid."""
+    from .. import variants
+
+    runner = default_runner(runner)
+    cfg = named[0][1]
+    if cfg.case == "analytic_upshift":      # tasks on the runner like every study (--scheduler honoured)
+        dss = runner.map(_run_analytic, [c for _, c in named], "analytic upshift")
+        return dss[0] if len(named) == 1 and named[0][0] == "nominal" else variants.stack([n for n, _ in named], dss)
+    same = lambda c: (c.case, len(c.gears), c.simulation.t_end, c.simulation.dt_out)  # noqa: E731
+    for name, c in named[1:]:
+        if same(c) != same(cfg):
+            raise InputError(f"variants.{name}", "changes the case, the number of gears, simulation.t_end or dt_out: "
+                             "mgbox variants share one time grid")
+    pids, K0 = [], []
+    for name, c in named:
+        pid, k0 = controller(c, f"variants.{name}: controller.gains" if len(named) > 1 else "controller.gains") \
+            if c.case == "gearshift" else (None, None)
+        pids.append(pid)
+        K0.append(k0)
+    outs = runner.map(_run_variant, [dict(cfg=c, pid=p) for (_, c), p in zip(named, pids)], "mgbox runs")
+    return _assemble([c for _, c in named], [n for n, _ in named], pids, outs, K0)
+
+
+def _assemble(cfgs, names, pids, outs, K0) -> xr.Dataset:
+    cfg = cfgs[0]
     t = outs[0]["t"]
-    dims = ("controller", "time")
+    dims = ("variant", "time")
     st = lambda key: np.stack([o[key] for o in outs])  # noqa: E731
+    R = np.array([c.load.wheel_radius for c in cfgs])[:, None]
     data = {
         "omega_in": (dims, st("omega_in"), {"units": "rad/s", "long_name": "sun-shaft (motor) speed"}),
         "omega_out": (dims, st("omega_out"), {"units": "rad/s", "long_name": "ring-shaft (vehicle) speed"}),
         "omega_sync1": (dims, st("sync1"), {"units": "rad/s", "long_name": "ring speed reported to the sun, gear 1"}),
-        "vehicle_speed": (dims, np.abs(st("omega_out")) * cfg.load.wheel_radius * 3.6, {"units": "km/h"}),
-        "load_angle": (("controller", "gear", "time"), st("psi"), {"units": "rad", "long_name": "PMG load angle psi"}),
-        "energy_balance_error": (("controller",), np.array([o["energy_error"] for o in outs]), {"units": "%"}),
+        "vehicle_speed": (dims, np.abs(st("omega_out")) * R * 3.6, {"units": "km/h"}),
+        "load_angle": (("variant", "gear", "time"), st("psi"), {"units": "rad", "long_name": "PMG load angle psi"}),
+        "energy_balance_error": (("variant",), np.array([o["energy_error"] for o in outs]), {"units": "%"}),
+        "wall_time": (("variant",), np.array([o["wall_s"] for o in outs]), {"units": "s", "long_name": "integration wall time"}),
+        "real_time_factor": (("variant",), np.array([o["wall_s"] for o in outs]) / cfg.simulation.t_end,
+                             {"units": "1", "long_name": "integration wall time / simulated time"}),
+        "variant_inputs": (("variant",), np.array([json.dumps(c.model_dump(mode="json"), sort_keys=True) for c in cfgs]),
+                           {"long_name": "each variant's configuration (JSON)"}),
     }
     for k, (u, ln) in _SIGNALS.items():
         data[k] = (dims, np.stack([o["signals"][k] for o in outs]), {"units": u, "long_name": ln})
     en = st("energy")
     for i, k in enumerate(("work_in", "work_lost", "work_carrier", "kinetic_energy", "coupling_energy")):
         data[k] = (dims, en[:, i], {"units": "J"})
-    coords = {"controller": ("controller", np.array(names)), "time": ("time", t, {"units": "s"}),
+    coords = {"variant": ("variant", np.array(names)), "time": ("time", t, {"units": "s"}),
               "gear": ("gear", np.arange(1, len(cfg.gears) + 1), {"units": "1"})}
     if cfg.case == "gearshift":
         data["omega_sync2"] = (dims, st("sync2"), {"units": "rad/s", "long_name": "ring speed reported to the sun, gear 2"})
-        data["carrier_position"] = (("time",), outs[0]["carrier_position"], {"units": "1", "long_name": "+1 gear 1, 0 neutral, -1 gear 2"})
+        data["carrier_position"] = (dims, st("carrier_position"), {"units": "1", "long_name": "+1 gear 1, 0 neutral, -1 gear 2"})
         for key in outs[0]["metrics"]:
             vals = np.array([o["metrics"][key] for o in outs])
-            data[key] = (("controller",), vals.astype(float) if vals.dtype == bool else vals,
+            data[key] = (("variant",), vals.astype(float) if vals.dtype == bool else vals,
                          {"units": SHIFT_METRIC_UNITS[key]})
-        data["kp"] = (("controller",), np.array([p.kp for p in pids]), {"units": "N m s/rad"})
-        data["ki"] = (("controller",), np.array([p.ki for p in pids]), {"units": "N m/rad"})
-        data["kd"] = (("controller",), np.array([p.kd for p in pids]), {"units": "N m s^2/rad"})
+        data["kp"] = (("variant",), np.array([p.kp for p in pids]), {"units": "N m s/rad"})
+        data["ki"] = (("variant",), np.array([p.ki for p in pids]), {"units": "N m/rad"})
+        data["kd"] = (("variant",), np.array([p.kd for p in pids]), {"units": "N m s^2/rad"})
+        data["base_gain_eq_7_23"] = (("variant",), np.array(K0, float), {"units": "N m s/rad", "long_name": "Kp of Eq. 7.23"})
     ds = xr.Dataset({k: xr.Variable(*v) for k, v in data.items()},
                     coords={k: xr.Variable(*v) for k, v in coords.items()})
     ds.attrs.update(title=cfg.title, case=cfg.case)
-    if K0 is not None:
-        times = cfg.shift.schedule().times
-        ds = ds.assign_coords(shift_event=("shift_event", np.array(list(times)), {"units": "1"}))
-        ds["shift_time"] = (("shift_event",), np.array([float(v) for v in times.values()]), {"units": "s"})
-        ds["base_gain_eq_7_23"] = ((), float(K0), {"units": "N m s/rad", "long_name": "Kp of Eq. 7.23"})
+    if cfg.case == "gearshift":
+        events = list(cfg.shift.schedule().times)
+        ds = ds.assign_coords(shift_event=("shift_event", np.array(events), {"units": "1"}))
+        ds["shift_time"] = (("variant", "shift_event"), np.array([[float(c.shift.schedule().times[e]) for e in events]
+                                                                   for c in cfgs]), {"units": "s"})
     return results.stamp(ds, study="mgbox", inputs=cfg.model_dump(mode="json"))
 
 
@@ -349,8 +379,18 @@ def _run_analytic(cfg: MgboxStudy) -> xr.Dataset:
     return results.stamp(ds, study="mgbox", inputs=cfg.model_dump(mode="json"))
 
 
+#: the unit of each headline number of summary_mgbox ("" text, "1" a pure number)
+SUMMARY_UNITS = {"shift_duration_s": "s", "speed_error_at_engagement_rad_s": "rad/s",
+                 "speed_oscillation_pp_rad_s": "rad/s", "peak_jerk": "m/s^3", "pole_slip": "",
+                 "steady_speed_gear1_rad_s": "rad/s", "steady_speed_gear2_rad_s": "rad/s",
+                 "intersection_gear1_rad_s": "rad/s", "intersection_gear2_rad_s": "rad/s",
+                 "energy_balance_error_percent": "%", "real_time_factor": "1", "base_gain_eq_7_23": "N m s/rad",
+                 "final_motor_speed_rad_s": "rad/s", "final_vehicle_speed_kmh": "km/h", "ratio_sun_over_ring": "1",
+                 "max_load_angle_deg": "deg"}
+
+
 def summary_mgbox(ds: xr.Dataset) -> dict:
-    """Headline scalars; for a gearshift test the first controller variant, all variants in ``by_controller``."""
+    """Headline scalars: of the first variant, and of every variant under ``variants`` (gearshift tests)."""
     case = ds.attrs["case"]
     if case == "analytic_upshift":
         T = {str(k): float(v) for k, v in zip(ds.phase_event.values, ds.phase_time.values)}
@@ -370,18 +410,22 @@ def summary_mgbox(ds: xr.Dataset) -> dict:
                     intersection_gear1_rad_s=float(ds.intersection_gear1),
                     intersection_gear2_rad_s=float(ds.intersection_gear2))
     if case == "pmg_driveline":
-        s = ds.isel(controller=0)
+        s = ds.isel(variant=0)
         ratio = float(np.median((s.omega_in / s.omega_out).values[len(s.time) // 2:]))
         return dict(final_motor_speed_rad_s=float(s.omega_in[-1]), final_vehicle_speed_kmh=float(s.vehicle_speed[-1]),
                     ratio_sun_over_ring=ratio, max_load_angle_deg=float(np.degrees(np.abs(s.load_angle).max())),
-                    energy_balance_error_percent=float(s.energy_balance_error))
+                    energy_balance_error_percent=float(s.energy_balance_error),
+                    real_time_factor=float(s.real_time_factor))
     keys = ("shift_duration_s", "speed_error_at_engagement_rad_s", "speed_oscillation_pp_rad_s", "peak_jerk",
             "pole_slip", "steady_speed_gear1_rad_s", "steady_speed_gear2_rad_s")
     by = {}
-    for c in ds.controller.values:
-        s = ds.sel(controller=c)
-        by[str(c)] = {k: (bool(s[k]) if k == "pole_slip" else float(s[k])) for k in keys}
-        by[str(c)]["energy_balance_error_percent"] = float(s.energy_balance_error)
-    first = by[str(ds.controller.values[0])]
-    return {**first, "controller": str(ds.controller.values[0]), "base_gain_eq_7_23": float(ds.base_gain_eq_7_23),
-            "by_controller": by}
+    for v in ds.variant.values:
+        s = ds.sel(variant=v)
+        by[str(v)] = {k: (bool(s[k]) if k == "pole_slip" else float(s[k])) for k in keys}
+        by[str(v)].update(energy_balance_error_percent=float(s.energy_balance_error),
+                          real_time_factor=float(s.real_time_factor), base_gain_eq_7_23=float(s.base_gain_eq_7_23))
+    first = str(ds.variant.values[0])
+    out = {**by[first], "variant": first}
+    if len(by) > 1:
+        out["variants"] = by
+    return out

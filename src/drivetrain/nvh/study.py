@@ -7,23 +7,24 @@ point in x, y, z for every variant and output window, the impulse responses (Eq.
 attributed to, the auto-inertances, and the measured accelerations' metrics when given.
 summary_nvh(ds) -> the headline numbers.
 
-Forces come from a DCT run (``[forces] dct``: the study is run with the windows, output rate and
-sensitivity batch given here), a saved DCT result (``dct_result``) or a force file (``file``: CSV or
+Forces come from a DCT run (``[forces] dct``: the study is run with the windows and output rate
+given here; its ``[variants]`` change that run, e.g. ``forces.dct.inertia.gear_2``), a saved DCT result (``dct_result``) or a force file (``file``: CSV or
 TDMS with ``time_s`` and A_x, A_y, A_z, ..., H_z in N at a uniform step; its events are the impacts
 found in the forces). The housing is the synthetic modal model of :mod:`drivetrain.nvh.housing`
 unless ``[frf] file`` gives a UFF58 or CSV set.
 """
 from __future__ import annotations
 
+import json
 import math
 import time
 import warnings
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import xarray as xr
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from .. import results
 from ..config import InputPath, OutputName, StrictModel, read_toml, validate
@@ -39,13 +40,30 @@ FORCE_COLUMNS = [f"{b}_{d}" for b in BEARINGS for d in DIRS]
 
 
 class ForcesConfig(StrictModel):
-    dct: InputPath | None = Field(None, description="a dct study config: run it for the forces")
+    dct: InputPath | dict[str, Any] | None = Field(None, description="a dct study config (its file, or the "
+                                                   "config as a table): run it for the forces")
     dct_result: InputPath | None = Field(None, description="a saved dct.nc")
     file: InputPath | None = Field(None, description="CSV/TDMS: time_s, A_x ... H_z (N), uniform step")
     windows: list[tuple[float, float]] | None = Field(None, max_length=100, description="override the dct "
                                                       "run's output.windows (s)")
     sample_ms: float | None = Field(None, ge=1 / 25.6 * (1 - 1e-12), le=100, description="override its solver.sample_ms")
     t_end: float | None = Field(None, gt=0, le=3600, description="override its manoeuvre.t_end (s)")
+
+    @field_validator("dct", mode="after")
+    @classmethod
+    def _dct_table(cls, v, info: ValidationInfo):
+        """A dct config given as a table is validated here (its paths read from this config's folder)
+        and kept complete, every default filled in."""
+        if not isinstance(v, dict):
+            return v
+        from ..dct.study import DCTStudy
+
+        if v.get("study", "dct") != "dct":
+            raise InputError("dct.study", f"the table is a '{v.get('study')}' config, not a dct one")
+        try:
+            return validate(DCTStudy, v, base_dir=(info.context or {}).get("base_dir")).model_dump(mode="json")
+        except InputError as exc:
+            raise InputError(f"dct.{exc.field}", exc.message) from None
 
     @model_validator(mode="after")
     def _one(self):
@@ -103,11 +121,6 @@ class FRFConfig(StrictModel):
         return self
 
 
-class SensitivityConfig(StrictModel):
-    parameter: str = "inertia.gear_2"
-    scale_percent: list[float] = Field(default_factory=lambda: [-7.0, -3.5, 0.0, 3.5, 7.0], max_length=50)
-
-
 class EventsConfig(StrictModel):
     window_ms: tuple[float, float] = Field((5.0, 50.0), description="metrics over [t - first, t + second] ms")
     capacity_threshold_Nm: float = Field(0.5, ge=0, le=1000)
@@ -137,43 +150,54 @@ class NVHStudy(StrictModel):
     title: str = Field("", max_length=300)
     forces: ForcesConfig
     frf: FRFConfig = FRFConfig()
-    sensitivity: SensitivityConfig | None = None
     events: EventsConfig = EventsConfig()
     measured: list[MeasuredConfig] = Field(default_factory=list, max_length=20)
 
     @model_validator(mode="after")
     def _check(self):
-        if self.sensitivity is not None and not self.forces.dct:
-            raise InputError("sensitivity", "needs [forces] dct (the variants are dct runs)")
+        if self.forces.dct:
+            dct_config(self)          # the DCT run is checked when the config is loaded
         return self
+
+    def variant_base(self) -> dict:
+        """The config a ``[variants]`` entry changes (drivetrain.variants): the DCT run of ``[forces]
+        dct`` inlined, with this study's windows, rate and end time, so ``forces.dct.inertia.gear_2``
+        names a value of it."""
+        d = self.model_dump(mode="json")
+        if self.forces.dct:
+            d["forces"].update(dct=dct_config(self).model_dump(mode="json"), windows=None, sample_ms=None, t_end=None)
+        return d
 
 
 # ---------------------------------------------------------------------------------------------------
 def dct_config(cfg: NVHStudy):
-    """The dct study config of ``[forces] dct`` with this study's windows, rate and sensitivity batch."""
+    """The dct study config of ``[forces] dct`` (a file or a table) with this study's windows, rate and
+    end time."""
     from ..dct.study import DCTStudy
 
-    path = Path(cfg.forces.dct)
-    d = read_toml(path)
-    if d.get("study", "dct") != "dct":
-        raise InputError("forces.dct", f"'{path.name}' is a '{d.get('study')}' config, not a dct one")
     f = cfg.forces
+    if isinstance(f.dct, dict):
+        d, base, where = dict(f.dct), None, "forces.dct"
+    else:
+        path = Path(f.dct)
+        d, base, where = read_toml(path), path.resolve().parent, f"forces.dct ({path.name})"
+        if d.get("study", "dct") != "dct":
+            raise InputError("forces.dct", f"'{path.name}' is a '{d.get('study')}' config, not a dct one")
     if f.windows is not None:
-        d.setdefault("output", {})["windows"] = [list(w) for w in f.windows]
+        d["output"] = {**d.get("output", {}), "windows": [list(w) for w in f.windows]}
     if f.sample_ms is not None:
-        d.setdefault("solver", {})["sample_ms"] = f.sample_ms
+        d["solver"] = {**d.get("solver", {}), "sample_ms": f.sample_ms}
     if f.t_end is not None:
-        d.setdefault("manoeuvre", {})["t_end"] = f.t_end
-    if cfg.sensitivity is not None:
-        d["batch"] = {"parameter": cfg.sensitivity.parameter, "scale_percent": list(cfg.sensitivity.scale_percent)}
+        d["manoeuvre"] = {**d.get("manoeuvre", {}), "t_end": f.t_end}
     try:
-        return validate(DCTStudy, d, base_dir=path.resolve().parent)
+        return validate(DCTStudy, d, base_dir=base)
     except InputError as exc:
-        raise InputError(f"forces.dct ({path.name}): {exc.field}", exc.message) from None
+        raise InputError(f"{where}: {exc.field}", exc.message) from None
 
 
-def load_forces(cfg: NVHStudy, runner: Runner):
-    """(variant names, t, window index, forces (n_var, 24, n_t), events per variant, dct Dataset | None)."""
+def load_forces(cfg: NVHStudy, runner: Runner, named: list[tuple[str, NVHStudy]] | None = None):
+    """(variant names, t, window index, forces (n_var, 24, n_t), events per variant, dct Dataset | None);
+    ``named``: the study's variants, whose DCT runs give the forces (default: ``cfg`` alone)."""
     f = cfg.forces
     if f.file:
         t, cols = read_time_table(f.file, FORCE_COLUMNS, "forces.file")
@@ -181,9 +205,9 @@ def load_forces(cfg: NVHStudy, runner: Runner):
         evs = [ev.impacts(t, F[0], cfg.events.impact_threshold)]
         return ["measured forces"], t, np.zeros(t.size, np.int16), F, evs, None
     if f.dct:
-        from ..dct.study import run_dct
+        from ..dct.study import run_dct_variants
 
-        ds = run_dct(dct_config(cfg), runner)
+        ds = run_dct_variants([(n, dct_config(c)) for n, c in (named or [("nominal", cfg)])], runner)
     else:
         try:
             ds = results.load(f.dct_result, "forces.dct_result")
@@ -245,10 +269,28 @@ MIN_NYQUIST_HZ = 1000.0
 
 
 def run_nvh(cfg: NVHStudy, runner: Runner | None = None) -> xr.Dataset:
+    """One housing response of one force history (or of the DCT run of ``[forces] dct``)."""
+    return run_nvh_variants([("nominal", cfg)], runner)
+
+
+def run_nvh_variants(named: list[tuple[str, NVHStudy]], runner: Runner | None = None) -> xr.Dataset:
+    """The ``[variants]`` of an nvh config (drivetrain.variants): they change the DCT run
+    (``forces.dct.*``), whose variants run as one batch; the housing, the windows and the metrics are
+    shared, so each variant's clunk is compared on the same structure (§3.6)."""
     runner = default_runner(runner)
+    cfg = named[0][1]
+    if len(named) > 1:
+        shared = lambda c: {k: v for k, v in c.model_dump(mode="json").items() if k != "forces"}  # noqa: E731
+        for name, c in named[1:]:
+            if not c.forces.dct:
+                raise InputError(f"variants.{name}", "nvh variants change the DCT run (forces.dct.*): give "
+                                 "[forces] dct, not a force file or a saved result")
+            if shared(c) != shared(cfg):
+                raise InputError(f"variants.{name}", "nvh variants may change only the DCT run (forces.dct.*): "
+                                 "the housing, the windows and the metrics are shared")
     # a measured FRF file is read (and refused) before any force is computed
     frf = build_frf(cfg, None, runner.out_dir) if cfg.frf.file else None
-    names, t, win, F, evs, ds = load_forces(cfg, runner)
+    names, t, win, F, evs, ds = load_forces(cfg, runner, named)
     if frf is None:
         frf = build_frf(cfg, ds, runner.out_dir)
     keep = win >= 0
@@ -303,7 +345,12 @@ def run_nvh(cfg: NVHStudy, runner: Runner | None = None) -> xr.Dataset:
         gaps = np.concatenate(([0], np.cumsum(dtm > 1.5 * np.median(dtm))))      # records between gaps
         pm, _ = ev.clunk_metrics(tm, am, gaps.astype(np.int16), evs[i], before, after)
         measured.append((m.variant, pm, tm, am))
-    return to_dataset(cfg, names, t, win, a, ir, frf, evs, ptp, rms, pk, measured, miso_wall, ds)
+    out = to_dataset(cfg, names, t, win, a, ir, frf, evs, ptp, rms, pk, measured, miso_wall, ds)
+    if ds is not None and len(named) > 1:
+        out["variant_inputs"] = (("variant",), np.array([json.dumps(c.model_dump(mode="json"), sort_keys=True)
+                                                         for _, c in named]),
+                                 {"long_name": "each variant's configuration (JSON)"})
+    return out
 
 
 def to_dataset(cfg, names, t, win, a, ir, frf, evs, ptp, rms, pk, measured, miso_wall, dct_ds) -> xr.Dataset:
@@ -397,6 +444,12 @@ def sensitivity(ds, kinds=("engagement", "zero_crossing", "on_coming_start", "of
         out[str(v)] = row
     common = set.intersection(*(set(r) for r in out.values())) if out else set()
     return {v: {k: x for k, x in r.items() if k in common} for v, r in out.items()}
+
+
+#: the unit of each headline number of summary_nvh ("" text or a record of mixed entries, whose keys
+#: name their units; "1" a pure number)
+SUMMARY_UNITS = {"miso_wall_s": "s", "samples": "1", "inputs": "1", "acceleration_rms_m_s2": "m/s^2",
+                 "acceleration_peak_m_s2": "m/s^2", "events": "", "sensitivity": "m/s^2", "measured": "m/s^2"}
 
 
 def summary_nvh(ds: xr.Dataset) -> dict:

@@ -575,6 +575,15 @@ def units_of(k: str) -> str:
                 T_rho="N m/kg", bore_mm="mm")[k]
 
 
+#: the unit of each headline number of summary_optimize ("" text or a record of mixed entries, whose
+#: keys name their units; "1" a pure number)
+SUMMARY_UNITS = {"evaluator": "", "saturation": "", "analytic_ms_per_eval": "ms", "sweep_wall_s": "s",
+                 "nsga2_wall_s": "s", "fem_evals_per_s": "1/s", "n_evaluations": "1", "n_solved": "1",
+                 "analytic_vs_fem_linear_percent": "%", "analytic_vs_fem_nonlinear_percent": "%", "optima": "",
+                 "thesis_design_distance_mm": "mm", "comparison": "", "nsga2_front": "",
+                 "weighted_sum_points_dominating_front": "1"}
+
+
 def summary_optimize(ds: xr.Dataset) -> dict:
     out: dict = dict(evaluator=ds.attrs["evaluator"], saturation=ds.attrs["saturation"],
                      analytic_ms_per_eval=float(ds.analytic_ms_per_eval),

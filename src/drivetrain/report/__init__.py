@@ -40,7 +40,8 @@ QUICK: dict[str, dict] = {
     "mgbox": {"analysis": {"mesh_level": 1}},
     "dct": {"manoeuvre": {"t_end": 6.0}},
     "nvh": {"forces": {"t_end": 5.0, "windows": [[2.95, 3.30], [3.95, 4.70]]},
-            "sensitivity": {"scale_percent": [0.0, 7.0]}, "frf": {"df_Hz": 2.0},
+            "variants": {"nominal": {}, "inertia.gear_2 +7 %": {"scale": {"forces.dct.inertia.gear_2": 1.07}}},
+            "frf": {"df_Hz": 2.0},
             "events": {"phases": {"upshift": [2.9, 5.0]}}},
     "optimize": {"scans": {"points": 5}, "weighted_sum": {"alphas": [0.5], "starts": 1, "max_evals": 12},
                  "nsga2": {"population": 8, "generations": 2},
@@ -52,12 +53,12 @@ QUICK: dict[str, dict] = {
 
 def _merge(data: dict, over: dict) -> dict:
     """``data`` with ``over`` merged into the tables it already has (a quick override never adds a table
-    the example does not use)."""
+    the example does not use); a ``variants`` table is replaced whole."""
     out = dict(data)
     for k, v in over.items():
         if k not in out:
             continue
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out[k], dict) else v
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out[k], dict) and k != "variants" else v
     return out
 
 
@@ -121,7 +122,7 @@ def _demo_one(job) -> dict:
     shutil.copyfile(run_cfg, folder / cfg.name)      # the config beside its results
     return dict(name=cfg.stem, title=run.title, error=None, wall=run.wall_time_s, dataset=str(run.dataset),
                 config=f"{cfg.stem}/{cfg.name}", figures=[str(p) for p in run.figures],
-                summary=[(k, _fmt(v)) for k, v in run.summary.items()])
+                summary=[(k, run.summary["units"].get(k, ""), _fmt(v)) for k, v in run.summary.items() if k != "units"])
 
 
 def build_demo(out: str | Path, examples: str | Path | None = None, scheduler: str | None = None,

@@ -400,6 +400,15 @@ def _per_step(ds: xr.Dataset, var: str) -> dict:
     return out
 
 
+#: the unit of each headline number of summary_rig ("" text or a record of mixed entries, whose keys
+#: name their units; "1" a pure number)
+SUMMARY_UNITS = {"speed_steps_rpm": "rpm", "powered": "", "torque_loss_Nm": "N m", "torque_loss_low_side_Nm": "N m",
+                 "ratio_mean": "1", "ratio_ripple_percent": "%", "ratio_ripple_band": "", "orders": "",
+                 "constant_frequency_lines_Hz": "Hz", "decoding_errors": "1", "broken_lines": "",
+                 "flux_max_Wb": "Wb", "induction_max_T": "T", "reversed_magnet": "", "reversed_magnet_angle_deg": "deg",
+                 "reversed_magnet_score": "1", "reversed_magnet_confidence": "1", "fem_flux_max_Wb": "Wb", "truth": ""}
+
+
 def summary_rig(ds: xr.Dataset) -> dict:
     steps: dict = {}
     for j in range(ds.sizes["step"]):

@@ -321,6 +321,11 @@ def _frf_vars(p, dims, rect, mods, phs, smod, valid, nominal, unit):
     }
 
 
+#: the unit of each headline number of summary_uncertainty ("1" a pure number)
+SUMMARY_UNITS = {"natural_frequency_rad_s": "rad/s", "damping_ratio": "1", "pole_variance_real": "rad^2/s^2",
+                 "pole_variance_imag": "rad^2/s^2", "samples": "1", "seed": "1", "certified_fraction": "1"}
+
+
 def summary_uncertainty(ds: xr.Dataset) -> dict:
     """Headline scalars: natural frequencies, damping ratios, pole variances per level, samples, seed."""
     key = lambda u: f"{float(u):.1f}"  # noqa: E731
