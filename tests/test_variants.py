@@ -139,3 +139,28 @@ def test_table_6_1_variants_are_the_thesis_designs():
             d = named[col if mag == "standard" else f"{col}_{mag}"].design
             assert (d.th_pm_s_mm, d.th_pm_r_mm, d.th_poles_mm, d.th_yoke_s_mm, d.th_yoke_r_mm) == th
             assert d.variant == mag and d.gap_inner_mm == d.gap_outer_mm == 1.5 and (d.n_s, d.n_r, d.q) == (5, 13, 18)
+
+
+def test_nvh_variants_reach_its_dct_run_and_only_one_table_is_allowed(tmp_path):
+    """The nvh example's variants scale forces.dct.inertia.gear_2: the DCT config each variant runs has
+    the example's 2nd idle gear inertia x 0.93 .. 1.07 (-7 .. +7 %, Fig. 3.18); a DCT file that has
+    its own [variants] is refused (one variants table per study)."""
+    from drivetrain.dct.study import DCTStudy
+    from drivetrain.nvh.study import NVHStudy, dct_config
+
+    named = variants.load(EXAMPLES / "nvh_sedan.toml", NVHStudy)
+    g2 = {n: dct_config(c).inertia.gear_2 for n, c in named}
+    base = variants.load(EXAMPLES / "dct_sedan.toml", DCTStudy)[0][1].inertia.gear_2
+    assert g2["nominal"] == base
+    assert g2["inertia.gear_2 -7 %"] == pytest.approx(0.93 * base, rel=1e-14)
+    assert g2["inertia.gear_2 +7 %"] == pytest.approx(1.07 * base, rel=1e-14)
+    # the windows and the rate of the nvh config reached the DCT run of every variant
+    assert all(dct_config(c).solver.sample_ms == pytest.approx(1 / 25.6) for _, c in named)
+    d = read_toml(EXAMPLES / "dct_sedan.toml")
+    d["variants"] = {"nominal": {}}
+    (tmp_path / "dct_v.toml").write_text(dumps_toml(d))
+    n = read_toml(EXAMPLES / "nvh_sedan.toml")
+    n["forces"]["dct"] = str(tmp_path / "dct_v.toml")
+    with pytest.raises(InputError, match="has \\[variants\\]") as exc:
+        variants.expand(NVHStudy, n)
+    assert exc.value.field.startswith("forces.dct")

@@ -155,8 +155,15 @@ def run(study_name: str, run_fn, named: list[tuple[str, Any]], runner) -> xr.Dat
         return hook(named, runner)
     if len(named) == 1 and named[0][0] == "nominal":
         return run_fn(named[0][1], runner)
+    from dataclasses import replace
+    from pathlib import Path
+
+    from .plotting import file_stems
+
     inner = runner.serial().quiet()
-    tasks = [dict(run=run_fn, cfg=c, runner=inner) for _, c in named]
+    stems = file_stems([n for n, _ in named])          # files a variant writes itself: its own folder
+    tasks = [dict(run=run_fn, cfg=c, runner=inner if runner.out_dir is None else
+                  replace(inner, out_dir=str(Path(runner.out_dir) / "variants" / stems[n]))) for n, c in named]
     dss = runner.map(_run_one, tasks, f"{study_name} variants")
     return stack([n for n, _ in named], dss)
 

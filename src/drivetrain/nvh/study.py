@@ -60,6 +60,9 @@ class ForcesConfig(StrictModel):
 
         if v.get("study", "dct") != "dct":
             raise InputError("dct.study", f"the table is a '{v.get('study')}' config, not a dct one")
+        if "variants" in v:
+            raise InputError("dct.variants", "give the variants in this nvh config, as overrides of "
+                             "forces.dct.<path> (docs/variants.md)")
         try:
             return validate(DCTStudy, v, base_dir=(info.context or {}).get("base_dir")).model_dump(mode="json")
         except InputError as exc:
@@ -189,6 +192,9 @@ def dct_config(cfg: NVHStudy):
         d["solver"] = {**d.get("solver", {}), "sample_ms": f.sample_ms}
     if f.t_end is not None:
         d["manoeuvre"] = {**d.get("manoeuvre", {}), "t_end": f.t_end}
+    if "variants" in d:      # one variants table per study: the nvh config's, which reach the DCT run
+        raise InputError(where, "has [variants]: give them in this nvh config, as overrides of "
+                         "forces.dct.<path> (docs/variants.md)")
     try:
         return validate(DCTStudy, d, base_dir=base)
     except InputError as exc:
