@@ -20,7 +20,7 @@ def run(name, *argv):
 
 
 def test_every_gallery_script_is_tested():
-    tested = {"magnetic_gear_saturation.py", "planetary_ratios.py", "study_from_python.py"}
+    tested = {"magnetic_gear_saturation.py", "planetary_ratios.py", "study_from_python.py", "variants_from_python.py"}
     assert {p.name for p in GALLERY.glob("*.py")} == tested
 
 
@@ -50,3 +50,23 @@ def test_study_from_python(tmp_path):
     assert np.all(nom.real <= ds.re_upper.values + 1e-12 * np.abs(nom).max())
     assert ds.nominal.attrs["units"] == "m/N" and ds.attrs["seed"] == 2021
     assert len(g["figures"]) >= 5
+
+
+def test_variants_from_python():
+    """The four Table 6.1 designs run as variants of one config: each variant's peak torques within 2 %
+    of the independent GetDP solve of that design (tests/reference/getdp_pmg.py, recorded: nonlinear
+    1010 steel, L = 100 mm, at 90 electrical degrees of the ring, where the fundamental peaks; the
+    script's coarse mesh errs by up to 1 %), and select() gives back the variant's own design."""
+    import json
+    import sys
+
+    sys.path.insert(0, str(GALLERY.parents[1] / "tests" / "reference"))
+    from getdp_pmg import RECORDED_TABLE_6_1
+
+    g = run("variants_from_python.py")
+    ds = g["ds"]
+    assert list(ds.variant.values) == ["a05", "a05_thick", "a09", "a09_thick"]
+    for name, (T_sun, T_ring) in RECORDED_TABLE_6_1.items():
+        assert float(ds.T_sun_max.sel(variant=name)) == pytest.approx(T_sun, rel=0.02), name
+        assert float(ds.T_ring_max.sel(variant=name)) == pytest.approx(T_ring, rel=0.02), name
+    assert json.loads(g["a09"].attrs["inputs"])["design"]["th_pm_s_mm"] == 6.65     # Table 6.1, alpha 0.9

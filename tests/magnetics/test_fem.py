@@ -65,10 +65,7 @@ def test_torques_match_getdp_reference(design, nonlinear):
         assert sol.iterations > 2          # the 1010 curve saturates: Newton really iterates
 
 
-# tests/reference/getdp_pmg.py on the four Table 6.1 standard designs (variants of examples/pmg_table61.toml,
-# L = 100 mm), nonlinear 1010 steel, run on 2026-12-14 (T_sun, T_ring on the ring)
-RECORDED_6_1 = {"a05": (32.07041589820196, 83.43176819754109), "a05_thick": (33.35679879368231, 86.83286297085532),
-                "a09": (42.45652413811678, 110.6003004392961), "a09_thick": (37.87474017732358, 98.74102786496044)}
+RECORDED_6_1 = getdp_pmg.RECORDED_TABLE_6_1
 
 
 @pytest.mark.parametrize("name", list(RECORDED_6_1))

@@ -37,6 +37,14 @@ REGIONS = {"air": 1, "gap_inner": 2, "gap_outer": 3, "steel": 4, "pm_sun_out": 5
            "pm_ring_out": 7, "pm_ring_in": 8}
 BOUNDARY = 100
 
+# this script on the four Table 6.1 standard designs (variants of examples/pmg_table61.toml,
+# L = 100 mm), nonlinear 1010 steel, theta_s = 0, theta_r = 90/13 deg, run on 2026-12-14 (T_sun, T_ring
+# on the ring): what the tests compare with where GetDP is not installed
+RECORDED_TABLE_6_1 = {"a05": (32.07041589820196, 83.43176819754109),
+                      "a05_thick": (33.35679879368231, 86.83286297085532),
+                      "a09": (42.45652413811678, 110.6003004392961),
+                      "a09_thick": (37.87474017732358, 98.74102786496044)}
+
 
 def available() -> bool:
     return shutil.which("getdp") is not None
