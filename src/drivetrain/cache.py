@@ -167,6 +167,10 @@ class Cache:
         def build(tmp: Path) -> None:
             conn = sqlite3.connect(tmp, isolation_level=None)
             try:
+                # born in WAL mode (kept in the file): openers never switch the journal mode, which
+                # needs an exclusive lock that concurrent openers can deadlock on (SQLite then
+                # answers "database is locked" at once, whatever the busy timeout)
+                conn.execute("PRAGMA journal_mode=WAL")
                 for sql in _TABLES:
                     conn.execute(sql)
                 conn.execute("INSERT OR IGNORE INTO meta (name, value) VALUES ('schema', ?)", (SCHEMA,))
@@ -214,6 +218,21 @@ class Cache:
             raise
         return conn
 
+    def _open_retrying(self, attempts: int = 8) -> sqlite3.Connection:
+        """:meth:`_open`, again after a short wait while the file is locked by another opener (SQLite
+        returns a lock conflict it judges a deadlock at once, without its busy timeout)."""
+        import random
+        import time
+
+        for k in range(attempts):
+            try:
+                return self._open()
+            except sqlite3.OperationalError as exc:
+                if k == attempts - 1 or not ("locked" in str(exc) or "busy" in str(exc)):
+                    raise
+                time.sleep(random.uniform(0.02, 0.1) * 2 ** k)
+        raise AssertionError("unreachable")
+
     def _connect(self) -> sqlite3.Connection | None:
         if self._off:
             return None
@@ -221,7 +240,7 @@ class Cache:
             return self._conn
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._conn = self._open()
+            self._conn = self._open_retrying()
         except _NoKey:
             _report(self.path, "key", "caching is off for this run (no usable signing key, see the line above)")
             self._off = True

@@ -8,9 +8,9 @@ attributed to, the auto-inertances, and the measured accelerations' metrics when
 summary_nvh(ds) -> the headline numbers.
 
 Forces come from a DCT run (``[forces] dct``: the study is run with the windows and output rate
-given here; its ``[variants]`` change that run, e.g. ``forces.dct.inertia.gear_2``), a saved DCT result (``dct_result``) or a force file (``file``: CSV or
-TDMS with ``time_s`` and A_x, A_y, A_z, ..., H_z in N at a uniform step; its events are the impacts
-found in the forces). The housing is the synthetic modal model of :mod:`drivetrain.nvh.housing`
+given here; its ``[variants]`` change that run, e.g. ``forces.dct.inertia.gear_2``), a saved DCT
+result (``dct_result``) or a force file (``file``: CSV or TDMS with ``time_s`` and A_x, A_y, A_z, ...,
+H_z in N at a uniform step; its events are the impacts found in the forces). The housing is the synthetic modal model of :mod:`drivetrain.nvh.housing`
 unless ``[frf] file`` gives a UFF58 or CSV set.
 """
 from __future__ import annotations
