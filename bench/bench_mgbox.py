@@ -13,10 +13,9 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from drivetrain.config import load_config
-from drivetrain.mgbox.control import PID
+from drivetrain import variants
 from drivetrain.mgbox.simulate import simulate
-from drivetrain.mgbox.study import MgboxStudy, base_gain, build
+from drivetrain.mgbox.study import MgboxStudy, build, controller
 
 EX = Path(__file__).resolve().parents[1] / "examples"
 
@@ -26,12 +25,9 @@ def main() -> None:
     for col in ("case", "controller", "simulated [s]", "wall [s]", "real-time factor", "RHS calls"):
         t.add_column(col, justify="left" if col in ("case", "controller") else "right")
     for name in ("mgbox_test1", "mgbox_test2", "mgbox_test3", "pmg_driveline_generic"):
-        cfg = load_config(EX / f"{name}.toml", MgboxStudy)
-        pid, label = None, "-"
-        if cfg.case == "gearshift":
-            k0 = base_gain(cfg)
-            label, (a, b, c) = next(iter(cfg.controller.variants.items()))
-            pid = PID(a * k0, b * k0, c * k0, tf=cfg.controller.derivative_filter)
+        name_cfg = variants.load(EX / f"{name}.toml", MgboxStudy)[0]        # the first variant (P)
+        label, cfg = name_cfg if name_cfg[0] != "nominal" else ("-", name_cfg[1])
+        pid = controller(cfg)[0] if cfg.case == "gearshift" else None
         model = build(cfg, pid)
         t0 = time.perf_counter()
         run = simulate(model, cfg.simulation.t_end, cfg.simulation.initial_motor_speed,
