@@ -6,11 +6,12 @@ turned into :class:`drivetrain.errors.InputError` naming the dotted field path, 
 """
 from __future__ import annotations
 
+import json
 import tomllib
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, ValidationError, ValidationInfo
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, ValidationInfo
 
 from .errors import InputError
 
@@ -44,7 +45,7 @@ def dataclass_model(name: str, dc: type, prefix: str, module: str) -> type[Stric
     ``module``: the module that binds the model to ``name`` (so that it pickles to pool workers)."""
     import dataclasses
 
-    from pydantic import Field, create_model, model_validator
+    from pydantic import create_model, model_validator
 
     class Base(StrictModel):
         def build(self):
@@ -229,19 +230,13 @@ def validate(model: type[M], data: dict[str, Any], base_dir: str | Path | None =
     """Validate a mapping against a model; raise InputError with the dotted field path on failure.
     ``base_dir``: the folder relative paths in the config are read from (the config file's). A study
     config's ``[variants]`` are all validated too; the config as written is returned
-    (:func:`drivetrain.variants.load` returns every variant)."""
-    import json
-
+    (:func:`load_variants` returns every variant)."""
     if not isinstance(data, dict):
         raise InputError("config", f"expected a table of settings, got {type(data).__name__}")
     if "variants" in data and "study" in model.model_fields:
         # a study config with [variants]: every variant is checked now; the config as written is
-        # returned (drivetrain.variants.expand gives them all)
-        from .variants import expand
-
-        data = dict(data)
-        expand(model, data, base_dir)
-        data.pop("variants")
+        # returned (expand_variants gives them all)
+        return _expand(model, data, base_dir)[0]
     _screen(data)
     try:
         return model.model_validate_json(json.dumps(data),
@@ -253,7 +248,7 @@ def validate(model: type[M], data: dict[str, Any], base_dir: str | Path | None =
 def load_config(path: str | Path, model: type[M]) -> M:
     """Read and validate a TOML config file (relative paths in it are taken from its folder); of a
     config with ``[variants]`` the config as written, every variant checked
-    (:func:`drivetrain.variants.load` returns them all)."""
+    (:func:`load_variants` returns them all)."""
     return validate(model, read_toml(path), base_dir=Path(path).resolve().parent)
 
 
@@ -270,3 +265,104 @@ def dumps_toml(data: dict[str, Any]) -> str:
         return v
 
     return tomli_w.dumps(drop_none(data))
+
+
+# --------------------------------------------------------------------------- [variants]
+# A study config's [variants] table: named overrides of dotted config paths, each variant the whole
+# config with its overrides applied, validated like any config (docs/variants.md); drivetrain.variants
+# runs them and joins their results.
+Value = float | int | bool | str | list[float] | list[list[float]] | list[str]
+
+
+class VariantOverride(StrictModel):
+    """One variant: ``scale`` multiplies numbers, ``set`` replaces values, each at a dotted config
+    path (``inertia.gear_2``, ``design.th_pm_s_mm``, ``forces.dct.inertia.gear_2``)."""
+
+    scale: dict[str, float] = Field(default_factory=dict, max_length=100)
+    set: dict[str, Value] = Field(default_factory=dict, max_length=100)
+
+
+MAX_VARIANTS = 200
+
+
+def parse_variants(table: Any) -> dict[str, "VariantOverride"]:
+    """The ``[variants]`` table as {name: Override}, refusing what is not one."""
+    if not isinstance(table, dict) or not table:
+        raise InputError("variants", "must be a table of named variants, e.g. [variants.heavy] "
+                         "scale = { \"inertia.gear_2\" = 1.07 }")
+    if len(table) > MAX_VARIANTS:
+        raise InputError("variants", f"{len(table)} variants, at most {MAX_VARIANTS}")
+    out = {}
+    for name, entry in table.items():
+        if not 1 <= len(name) <= 80:
+            raise InputError("variants", f"a variant name has 1-80 characters, got {name[:40]!r}")
+        if not isinstance(entry, dict):
+            raise InputError(f"variants.{name}", "must be a table with scale and/or set, e.g. "
+                             f"[variants.{name}] scale = {{ \"path.to.value\" = 1.1 }}")
+        try:
+            out[name] = validate(VariantOverride, entry)
+        except InputError as exc:
+            raise InputError(f"variants.{name}.{exc.field}", exc.message) from None
+    return out
+
+
+def _apply_override(d: dict, path: str, how: str, value, field: str) -> None:
+    """Scale (``how`` = "scale") or set the value at a dotted path of a config dict, in place; a number
+    in the path indexes an array of tables (``model.elements.2.value``)."""
+    keys = path.split(".")
+    node: Any = d
+    for i, k in enumerate(keys):
+        if isinstance(node, list) and k.isdigit() and int(k) < len(node):
+            key: Any = int(k)
+        elif isinstance(node, dict) and k in node:
+            key = k
+        else:
+            raise InputError(field, f"'{path}' is not a config value (no '{k}')")
+        if i < len(keys) - 1:
+            node = node[key]
+            if node is None:
+                raise InputError(field, f"'{path}' is not a config value ('{k}' is not set in this config)")
+    old = node[key]
+    if how == "scale":
+        if isinstance(old, bool) or not isinstance(old, (int, float)):
+            raise InputError(field, f"'{path}' is not a number (scale multiplies numbers; use set)")
+        new = old * value
+        node[key] = int(round(new)) if isinstance(old, int) and float(new).is_integer() else new
+    else:
+        if isinstance(old, dict):
+            raise InputError(field, f"'{path}' is a table; set its values one by one")
+        node[key] = value
+
+
+def load_variants(path, model) -> list[tuple[str, Any]]:
+    """[(name, validated config)] of a TOML config file, one per variant (("nominal", config) without
+    a ``[variants]`` table); relative paths are read from the file's folder."""
+    return expand_variants(model, read_toml(path), base_dir=Path(path).resolve().parent)
+
+
+def expand_variants(model, data: dict[str, Any], base_dir=None) -> list[tuple[str, Any]]:
+    """[(name, validated config)] of a config dict: one ("nominal", config) without ``[variants]``.
+    Each variant starts from the base config with every default filled in (``variant_base()`` when the
+    model defines one, else its JSON dump), so any field can be overridden, given or not."""
+    return _expand(model, data, base_dir)[1]
+
+
+def _expand(model, data: dict[str, Any], base_dir) -> tuple[Any, list[tuple[str, Any]]]:
+    """(the config as written, its variants) of :func:`expand_variants`."""
+    data = dict(data)
+    table = data.pop("variants", None)
+    base = validate(model, data, base_dir=base_dir)
+    if table is None:
+        return base, [("nominal", base)]
+    full = base.variant_base() if hasattr(base, "variant_base") else base.model_dump(mode="json")
+    out = []
+    for name, ov in parse_variants(table).items():
+        d = json.loads(json.dumps(full))
+        for how in ("scale", "set"):
+            for path, value in getattr(ov, how).items():
+                _apply_override(d, path, how, value, f"variants.{name}.{how}")
+        try:
+            out.append((name, validate(model, d, base_dir=base_dir)))
+        except InputError as exc:
+            raise InputError(f"variants.{name}: {exc.field}", exc.message) from None
+    return base, out

@@ -22,13 +22,24 @@ from . import __version__
 from .errors import InputError, SolverError
 
 
+def inputs_json(inputs: dict[str, Any]) -> str:
+    """A configuration as the ``inputs`` a result carries (JSON, keys sorted)."""
+    return json.dumps(inputs, sort_keys=True, default=str)
+
+
+def variant_inputs(inputs: list[str]) -> tuple:
+    """The ``variant_inputs`` variable of a result with a ``variant`` dimension: each variant's
+    configuration, as :func:`inputs_json` writes it."""
+    return ("variant",), np.array(inputs, dtype=str), {"long_name": "each variant's configuration (JSON)"}
+
+
 def stamp(ds: xr.Dataset, *, study: str, inputs: dict[str, Any], seed: int | None = None) -> xr.Dataset:
     """Attach the provenance attributes every result carries."""
     ds.attrs.update(
         study=study,
         drivetrain_version=__version__,
         created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        inputs=json.dumps(inputs, sort_keys=True, default=str),
+        inputs=inputs_json(inputs),
     )
     if seed is not None:
         ds.attrs["seed"] = int(seed)

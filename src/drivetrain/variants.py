@@ -31,106 +31,16 @@ from typing import Any
 
 import numpy as np
 import xarray as xr
-from pydantic import Field
 
-from .config import StrictModel, validate
-from .errors import InputError
+from . import results
+from .config import expand_variants, load_variants
 
-Value = float | int | bool | str | list[float] | list[list[float]] | list[str]
+# the table's expansion into validated configs is configuration machinery (drivetrain.config, which
+# checks every variant whenever a config is loaded); here under its short names
+expand = expand_variants
+load = load_variants
 
-
-class Override(StrictModel):
-    """One variant: ``scale`` multiplies numbers, ``set`` replaces values, each at a dotted config
-    path (``inertia.gear_2``, ``design.th_pm_s_mm``, ``forces.dct.inertia.gear_2``)."""
-
-    scale: dict[str, float] = Field(default_factory=dict, max_length=100)
-    set: dict[str, Value] = Field(default_factory=dict, max_length=100)
-
-
-MAX_VARIANTS = 200
 STACKED = "stacked"       # ds.attrs["variant_layout"] of a Dataset joined by :func:`stack`
-
-
-def parse(table: Any) -> dict[str, Override]:
-    """The ``[variants]`` table as {name: Override}, refusing what is not one."""
-    if not isinstance(table, dict) or not table:
-        raise InputError("variants", "must be a table of named variants, e.g. [variants.heavy] "
-                         "scale = { \"inertia.gear_2\" = 1.07 }")
-    if len(table) > MAX_VARIANTS:
-        raise InputError("variants", f"{len(table)} variants, at most {MAX_VARIANTS}")
-    out = {}
-    for name, entry in table.items():
-        if not 1 <= len(name) <= 80:
-            raise InputError("variants", f"a variant name has 1-80 characters, got {name[:40]!r}")
-        if not isinstance(entry, dict):
-            raise InputError(f"variants.{name}", "must be a table with scale and/or set, e.g. "
-                             f"[variants.{name}] scale = {{ \"path.to.value\" = 1.1 }}")
-        try:
-            out[name] = validate(Override, entry)
-        except InputError as exc:
-            raise InputError(f"variants.{name}.{exc.field}", exc.message) from None
-    return out
-
-
-def _apply(d: dict, path: str, how: str, value, field: str) -> None:
-    """Scale (``how`` = "scale") or set the value at a dotted path of a config dict, in place; a number
-    in the path indexes an array of tables (``model.elements.2.value``)."""
-    keys = path.split(".")
-    node: Any = d
-    for i, k in enumerate(keys):
-        if isinstance(node, list) and k.isdigit() and int(k) < len(node):
-            key: Any = int(k)
-        elif isinstance(node, dict) and k in node:
-            key = k
-        else:
-            raise InputError(field, f"'{path}' is not a config value (no '{k}')")
-        if i < len(keys) - 1:
-            node = node[key]
-            if node is None:
-                raise InputError(field, f"'{path}' is not a config value ('{k}' is not set in this config)")
-    old = node[key]
-    if how == "scale":
-        if isinstance(old, bool) or not isinstance(old, (int, float)):
-            raise InputError(field, f"'{path}' is not a number (scale multiplies numbers; use set)")
-        new = old * value
-        node[key] = int(round(new)) if isinstance(old, int) and float(new).is_integer() else new
-    else:
-        if isinstance(old, dict):
-            raise InputError(field, f"'{path}' is a table; set its values one by one")
-        node[key] = value
-
-
-def load(path, model) -> list[tuple[str, Any]]:
-    """[(name, validated config)] of a TOML config file, one per variant (("nominal", config) without
-    a ``[variants]`` table); relative paths are read from the file's folder."""
-    from pathlib import Path
-
-    from .config import read_toml
-
-    return expand(model, read_toml(path), base_dir=Path(path).resolve().parent)
-
-
-def expand(model, data: dict[str, Any], base_dir=None) -> list[tuple[str, Any]]:
-    """[(name, validated config)] of a config dict: one ("nominal", config) without ``[variants]``.
-    Each variant starts from the base config with every default filled in (``variant_base()`` when the
-    model defines one, else its JSON dump), so any field can be overridden, given or not."""
-    data = dict(data)
-    table = data.pop("variants", None)
-    base = validate(model, data, base_dir=base_dir)
-    if table is None:
-        return [("nominal", base)]
-    full = base.variant_base() if hasattr(base, "variant_base") else base.model_dump(mode="json")
-    out = []
-    for name, ov in parse(table).items():
-        d = json.loads(json.dumps(full))
-        for how in ("scale", "set"):
-            for path, value in getattr(ov, how).items():
-                _apply(d, path, how, value, f"variants.{name}.{how}")
-        try:
-            out.append((name, validate(model, d, base_dir=base_dir)))
-        except InputError as exc:
-            raise InputError(f"variants.{name}: {exc.field}", exc.message) from None
-    return out
 
 
 def _study_module(cfg):
@@ -192,8 +102,7 @@ def stack(names: list[str], dss: list[xr.Dataset]) -> xr.Dataset:
         out[f"n_{d}"] = (("variant",), np.array([ds.sizes.get(d, 0) for ds in dss]),
                          {"units": "1", "long_name": f"length of {d} in each variant (the rest is padding)"})
     out = out.drop_vars(ragged)
-    out["variant_inputs"] = (("variant",), np.array([ds.attrs.get("inputs", "{}") for ds in dss], dtype=str),
-                             {"long_name": "each variant's configuration (JSON)"})
+    out["variant_inputs"] = results.variant_inputs([ds.attrs.get("inputs", "{}") for ds in dss])
     out["variant_attrs"] = (("variant",), np.array([json.dumps({k: v for k, v in ds.attrs.items() if k != "inputs"},
                                                                default=_plain) for ds in dss], dtype=str),
                             {"long_name": "each variant's other attributes (JSON)"})

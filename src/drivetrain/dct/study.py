@@ -9,7 +9,6 @@ below is the value of examples/dct_sedan.toml, where each one carries its source
 """
 from __future__ import annotations
 
-import json
 import math
 import time
 from pathlib import Path
@@ -624,8 +623,7 @@ def to_dataset(cfgs: list[DCTStudy], names: list[str], outs: list[dict], jit_s: 
     ds["gear_sequence"] = (("variant", "shift"), _pad([o["sequence"] for o in outs], n_shift),
                            {"long_name": "gears in the order they carried the drive ('' pads)"})
     ds["commanded_sequence"] = (("shift",), _pad([o0["commanded"]], n_shift)[0])
-    ds["variant_inputs"] = (("variant",), np.array([json.dumps(c.model_dump(mode="json"), sort_keys=True) for c in cfgs]),
-                            {"long_name": "each variant's configuration (JSON)"})
+    ds["variant_inputs"] = results.variant_inputs([results.inputs_json(c.model_dump(mode="json")) for c in cfgs])
     ds.attrs.update(title=cfg.title, jit_compile_s=float(jit_s), samples=int(t.size), kernel=cfg.solver.kernel)
     return results.stamp(ds, study="dct", inputs=cfg.model_dump(mode="json"))
 

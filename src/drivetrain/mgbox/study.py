@@ -7,7 +7,6 @@ run as independent tasks on the runner into one Dataset with a ``variant`` dimen
 """
 from __future__ import annotations
 
-import json
 import math
 import time
 from typing import Annotated, Literal
@@ -321,8 +320,7 @@ def _assemble(cfgs, names, pids, outs, K0) -> xr.Dataset:
         "wall_time": (("variant",), np.array([o["wall_s"] for o in outs]), {"units": "s", "long_name": "integration wall time"}),
         "real_time_factor": (("variant",), np.array([o["wall_s"] for o in outs]) / cfg.simulation.t_end,
                              {"units": "1", "long_name": "integration wall time / simulated time"}),
-        "variant_inputs": (("variant",), np.array([json.dumps(c.model_dump(mode="json"), sort_keys=True) for c in cfgs]),
-                           {"long_name": "each variant's configuration (JSON)"}),
+        "variant_inputs": results.variant_inputs([results.inputs_json(c.model_dump(mode="json")) for c in cfgs]),
     }
     for k, (u, ln) in _SIGNALS.items():
         data[k] = (dims, np.stack([o["signals"][k] for o in outs]), {"units": u, "long_name": ln})

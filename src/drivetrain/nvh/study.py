@@ -15,7 +15,6 @@ unless ``[frf] file`` gives a UFF58 or CSV set.
 """
 from __future__ import annotations
 
-import json
 import math
 import time
 import warnings
@@ -353,9 +352,8 @@ def run_nvh_variants(named: list[tuple[str, NVHStudy]], runner: Runner | None = 
         measured.append((m.variant, pm, tm, am))
     out = to_dataset(cfg, names, t, win, a, ir, frf, evs, ptp, rms, pk, measured, miso_wall, ds)
     if ds is not None and len(named) > 1:
-        out["variant_inputs"] = (("variant",), np.array([json.dumps(c.model_dump(mode="json"), sort_keys=True)
-                                                         for _, c in named]),
-                                 {"long_name": "each variant's configuration (JSON)"})
+        out["variant_inputs"] = results.variant_inputs([results.inputs_json(c.model_dump(mode="json"))
+                                                        for _, c in named])
     return out
 
 

@@ -91,7 +91,7 @@ def quick_config(cfg: Path, dest: Path) -> Path:
 # the default demo (the Quick start's first command): one shipped example per capability, quick settings
 QUICK_SET = ("dct_sedan", "nvh_sedan", "mgbox_test1", "pmg_prototype", "pmg_optimisation", "rig", "uncertain_2dof")
 # studies that run the DCT network's compiled kernels: one after another in one worker, so a cold
-# machine compiles them once (measured: 40 s) while the other studies run beside them
+# machine compiles them once (measured cold: 75-83 s) while the other studies run beside them
 _COMPILED = ("dct", "nvh")
 _PRIORITY = {"dct": 0, "nvh": 1, "optimize": 2, "rig": 3, "uncertainty": 4, "mgbox": 5, "pmg": 6}
 
