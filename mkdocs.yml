@@ -25,6 +25,7 @@ nav:
   - Extending: extending.md
   - Magnetic-gear FEM: magnetics-fem.md
   - Saturating analytical model: magnetics-saturation.md
+  - Short gears in 3D (end effects): magnetics-fem3d.md
   - API:
       - Config, runner, results: api/config-runner-results.md
       - Uncertainty (ch. 2): api/uncertainty.md

@@ -67,6 +67,18 @@ class Steel:
             slope[big] = dnu_db / (2 * b)
         return nu.reshape(shape), slope.reshape(shape)
 
+    def h_form_table(self, points: int = 4000, b_max: float = 20.0) -> tuple[np.ndarray, np.ndarray]:
+        """The same law in the H form the 3D FEM needs (B = mu0 mu_r(h^2) H): (h^2 in (A/m)^2, mu_r),
+        the exact inverse of H = nu(b^2) b at ``points`` flux densities from 0 to ``b_max`` T (dense
+        where the curve bends: uniform in b up to the table's end, geometric beyond). Interpolated
+        linearly in h^2 it reproduces B(H) of this law to 1e-4 (tests/magnetics/test_fem3d.py)."""
+        b_end = float(self.B[-1])
+        n1 = int(0.8 * points)
+        b = np.concatenate([np.linspace(0.0, b_end, n1)[1:], np.geomspace(b_end, b_max, points - n1 + 1)[1:]])
+        nu, _ = self.nu(b ** 2)
+        h = nu * b
+        return np.concatenate([[0.0], h ** 2]), np.concatenate([[b[0] / h[0]], b / h]) / MU0
+
 
 @dataclass(frozen=True)
 class Magnet:

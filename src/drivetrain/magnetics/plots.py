@@ -95,4 +95,30 @@ def plot_pmg(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
             fig.colorbar(cs, ax=ax, label=f"T_{k} [N m]")
             ax.set_xlabel("θ_r [deg]"), ax.set_ylabel("θ_s [deg]"), ax.set_title(f"torque on the {k} (θ_c = 0)")
         paths.append(save(fig, out / "torque_maps.png"))
+    if "end_effect_factor" in ds:
+        paths.append(_plot_end_effects(ds, out))
     return paths
+
+
+def _plot_end_effects(ds: xr.Dataset, out: Path) -> Path:
+    """The 3D solve: axial decay of the gap field, |B| on the mid-plane and near the end."""
+    fig, axes = figure(1, 3, figsize=(16, 5))
+    z = ds.z3d.values * 1e3
+    ax = axes[0]
+    for i, (g, c) in enumerate((("inner", "tab:red"), ("outer", "tab:blue"))):
+        ax.plot(z, ds.gap_rms_3d.values[i], color=c, label=f"{g} gap")
+    L_half = 0.5 * float(ds.attrs["L_m"]) * 1e3
+    ax.axvline(L_half, color="k", ls=":", label="end of the gear")
+    ax.set_xlabel("z from the mid-plane [mm]"), ax.set_ylabel("RMS of B_r at mid-gap [T]"), ax.legend()
+    ax.set_title(f"axial decay: T_3D / T_2D = {float(ds.end_effect_factor):.3f}")
+    r, th = ds.r3d.values * 1e3, ds.theta3d.values
+    TH, RR = np.meshgrid(np.append(th, 2 * np.pi), r)
+    vmax = min(2.2, float(np.nanpercentile(ds.B_plane_3d.values, 99.5)))
+    for ax, k in zip(axes[1:], range(2)):
+        B = ds.B_plane_3d.values[k]
+        pc = ax.pcolormesh(RR * np.cos(TH), RR * np.sin(TH), np.concatenate([B, B[:, :1]], axis=1), cmap="viridis",
+                           vmin=0, vmax=vmax, shading="gouraud")
+        ax.set_aspect("equal"), ax.set_xlabel("x [mm]"), ax.set_ylabel("y [mm]")
+        ax.set_title(f"|B| at z = {float(ds.plane_z[k]) * 1e3:.1f} mm ({'mid-plane' if k == 0 else 'near the end'})")
+    fig.colorbar(pc, ax=axes[1:].tolist(), label="|B| [T]")
+    return save(fig, out / "end_effects.png")

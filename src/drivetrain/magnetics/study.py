@@ -20,6 +20,7 @@ from pydantic import Field, model_validator
 from .. import cache as cache_mod
 from .. import planetary, results
 from ..errors import InputError
+from ..parallel import progress_bar
 from ..runner import Runner, default_runner
 from ..config import StrictModel
 from .fem import Sweep, system_for
@@ -76,6 +77,10 @@ class AnalysisConfig(StrictModel):
     probe_positions: int = Field(0, ge=0, le=2000, description="field probes along the ratio over one sun pole-pair pitch (0: none)")
     ring_speed_rpm: float = Field(600.0, gt=0, le=1e5, description="low-speed (ring) speed for the EMF (§7.6.3)")
     coil_turns: int = Field(100, ge=1, le=100_000)
+    end_effects: Literal["none", "fem3d"] = Field("none", description="'fem3d': the peak position solved again by the 3D "
+                                                  "FEM over the gear's length L (NGSolve: the 'fem3d' extra), reported "
+                                                  "beside the 2D torques with end_effect_factor = T_3d / T_2d")
+    mesh3d_level: int = Field(1, ge=1, le=4, description="3D mesh: 1, 1.5, 2 or 3 elements across the thinner gap")
     cache: bool = True
 
 
@@ -93,6 +98,11 @@ class PMGStudy(StrictModel):
 
     @model_validator(mode="after")
     def _mesh_size(self):
+        if self.analysis.end_effects == "fem3d":
+            from .fem3d import available
+
+            if not available():
+                raise InputError("analysis.end_effects", "'fem3d' needs NGSolve: pip install 'drivetrain[fem3d]'")
         """The mesh is sized by the air gaps (h = gap / layers): a gap tiny against the radius asks for
         a mesh no machine holds. Refused from the band-circle node count, before any meshing."""
         from .mesh import MeshLevel, ring_nodes
@@ -114,6 +124,7 @@ def steel_of(key: str | float) -> Steel:
 # every module whose code computes a cached position (editing any of them invalidates the rows)
 _CODE = cache_mod.code_fingerprint("magnetics/fem.py", "magnetics/linalg.py", "magnetics/mesh.py", "magnetics/geometry.py",
                                    "magnetics/materials.py", "magnetics/probes.py", "magnetics/study.py")
+_CODE_3D = cache_mod.code_fingerprint("magnetics/fem3d.py", "magnetics/geometry.py", "magnetics/materials.py")
 
 
 def _solve_task(task: dict) -> list[dict]:
@@ -323,6 +334,8 @@ def run_pmg(cfg: PMGStudy, runner: Runner | None = None) -> xr.Dataset:
         pts = probe_points(d)
         th_sp = np.arange(cfg.analysis.probe_positions) * (2 * np.pi / d.n_s) / cfg.analysis.probe_positions
         probe_rows = run([(t, 0.0, th_peak - d.n_s / d.n_r * t) for t in th_sp], "field probes", probes=pts)
+    # 5. end effects: the peak position in 3D over the length L
+    end3d = _end_effects(cfg, d, steel, th_peak, runner) if cfg.analysis.end_effects == "fem3d" else None
     mp = d.mass_properties()
     every = scan + [peak] + rows + (grid[6] if grid else []) + probe_rows
     ds = xr.Dataset(
@@ -372,6 +385,8 @@ def run_pmg(cfg: PMGStudy, runner: Runner | None = None) -> xr.Dataset:
     for k in ("sun", "carrier", "ring"):
         ds[f"T_{k}_max"] = ((), float(peak[k]), {"units": "N m", "long_name": f"torque on the {k} at the sun's peak"})
     ds["theta_r_peak"] = ((), th_peak, {"units": "rad"})
+    if end3d is not None:
+        ds = _with_end_effects(ds, end3d)
     for k, v in mp.items():
         ds[k] = ((), v, {"units": "kg" if k.startswith("mass") else "kg m^2"})
     ds["node_x"] = (("node",), a_peak.p[0], {"units": "m"})
@@ -385,8 +400,57 @@ def run_pmg(cfg: PMGStudy, runner: Runner | None = None) -> xr.Dataset:
     ds.attrs.update(title=cfg.title, elements=int(gm.n_elements), unknowns=int(run.system.m),
                     element_order=int(run.system.order), mesh_seconds=run.mesh_seconds,
                     assembly_seconds=run.assembly_seconds, linear_backend=run.system_backend,
-                    cogging_factor=int(planetary.cogging_factor(d.n_s, d.q)), n_s=d.n_s, n_r=d.n_r, q=d.q)
+                    cogging_factor=int(planetary.cogging_factor(d.n_s, d.q)), n_s=d.n_s, n_r=d.n_r, q=d.q, L_m=d.L)
     return results.stamp(ds, study="pmg", inputs=cfg.model_dump(mode="json"))
+
+
+def _end_effects(cfg: PMGStudy, d: PMGDesign, steel: Steel, th_peak: float, runner: Runner) -> dict:
+    """The 3D solve of the peak position (:func:`drivetrain.magnetics.fem3d.end_effect_fields`), through
+    the result cache; run in this process (NGSolve uses both cores itself)."""
+    from .fem3d import Mesh3D, end_effect_fields
+
+    store = cache_mod.Cache(runner.cache_file()) if cfg.analysis.cache else None
+    payload = dict(design=cfg.design.model_dump(), steel=str(cfg.materials.steel), level=cfg.analysis.mesh3d_level,
+                   angles=[0.0, 0.0, th_peak])
+    t0 = time.perf_counter()
+    def compute():
+        return end_effect_fields(d, (0.0, 0.0, th_peak), steel, Mesh3D(level=cfg.analysis.mesh3d_level))
+
+    with progress_bar(disable=not runner.progress) as bar:
+        task = bar.add_task("3D end effects (mesh and one nonlinear solve)", total=1)
+        if store is None:
+            res, cached = compute(), False
+        else:
+            res, cached = store.get_or_compute_status(f"pmg.fem3d.{_CODE_3D}", payload, compute)
+            store.close()
+        bar.advance(task)
+    return dict(res, cached=cached, wall_seconds=time.perf_counter() - t0)
+
+
+def _with_end_effects(ds: xr.Dataset, e: dict) -> xr.Dataset:
+    """The 3D results beside the 2D ones: torques, end_effect_factor = T_sun,3d / T_sun,2d (the same
+    position, steel and magnets), the axial decay of the gap field and |B| on two cross-sections."""
+    ds = ds.assign_coords(gap=("gap", ["inner", "outer"]), z3d=("z3d", np.asarray(e["z"]), {"units": "m"}),
+                          plane_z=("plane_z", np.asarray(e["plane_z"]), {"units": "m"}),
+                          r3d=("r3d", np.asarray(e["r"]), {"units": "m"}),
+                          theta3d=("theta3d", np.asarray(e["theta"]), {"units": "rad"}))
+    for k in ("sun", "carrier", "ring"):
+        ds[f"T_{k}_max_3d"] = ((), float(e["torques"][k]), {"units": "N m",
+                               "long_name": f"torque on the {k} at the 2D peak position, 3D FEM over the length L"})
+    ds["T_total_3d"] = ((), float(e["torques"]["total"]), {"units": "N m",
+                        "long_name": "3D Maxwell torque on the whole gear (zero for an isolated gear: a check)"})
+    ds["end_effect_factor"] = ((), float(e["torques"]["sun"]) / float(ds.T_sun_max), {"units": "1",
+                               "long_name": "T_sun 3D / T_sun 2D at the peak position"})
+    ds["gap_rms_3d"] = (("gap", "z3d"), np.asarray(e["gap_rms"]), {"units": "T",
+                        "long_name": "RMS over a revolution of B_r at the middle of each gap (3D)"})
+    ds["B_plane_3d"] = (("plane_z", "r3d", "theta3d"), np.asarray(e["B_plane"]), {"units": "T",
+                        "long_name": "|B| on cross-sections of the 3D solution"})
+    ds["seconds_3d"] = ((), float(e["mesh_seconds"] + e["solve_seconds"]), {"units": "s",
+                        "long_name": "mesh and nonlinear solve of the 3D position when it was solved"})
+    ds.attrs.update(elements_3d=int(e["elements"]), unknowns_3d=int(e["ndof"]),
+                    newton_iterations_3d=int(e["newton_iterations"]), cached_3d=int(bool(e["cached"])),
+                    z_top_3d=float(e["extent"]["z_top"]), r_air_3d=float(e["extent"]["r_air"]))
+    return ds
 
 
 def _finite(v) -> float | None:
@@ -400,7 +464,8 @@ SUMMARY_UNITS = {"T_sun_max_Nm": "N m", "T_carrier_max_Nm": "N m", "T_ring_max_N
                  "torque_density_Nm_per_kg": "N m/kg", "ratio_ring_over_sun": "1", "torque_ripple_percent": "%",
                  "cogging_factor": "1", "elements": "1", "seconds_per_position": "s",
                  "seconds_per_warm_position": "s", "seconds_first_position": "s", "map_wall_s": "s",
-                 "cached_positions": "1"}
+                 "cached_positions": "1", "T_sun_max_3d_Nm": "N m", "T_ring_max_3d_Nm": "N m",
+                 "end_effect_factor": "1", "elements_3d": "1", "seconds_3d": "s"}
 
 
 def summary_pmg(ds: xr.Dataset) -> dict:
@@ -416,4 +481,8 @@ def summary_pmg(ds: xr.Dataset) -> dict:
                 seconds_per_warm_position=_finite(ds.seconds_per_warm_position),
                 seconds_first_position=_finite(ds.seconds_first_position),
                 map_wall_s=_finite(ds.map_wall_s) if "map_wall_s" in ds else None,
-                cached_positions=int(ds.cached_positions))
+                cached_positions=int(ds.cached_positions),
+                **({} if "end_effect_factor" not in ds else dict(
+                    T_sun_max_3d_Nm=float(ds.T_sun_max_3d), T_ring_max_3d_Nm=float(ds.T_ring_max_3d),
+                    end_effect_factor=float(ds.end_effect_factor), elements_3d=int(ds.attrs["elements_3d"]),
+                    seconds_3d=float(ds.seconds_3d))))

@@ -125,6 +125,25 @@ def _demo_one(job) -> dict:
                 summary=[(k, run.summary["units"].get(k, ""), _fmt(v)) for k, v in run.summary.items() if k != "units"])
 
 
+def _with_extras(configs: list[Path]) -> list[Path]:
+    """The configs whose optional extras are installed; the others named on stderr (a 3D end-effects
+    example needs NGSolve, the ``fem3d`` extra)."""
+    import sys
+
+    from ..config import read_toml
+    from ..magnetics.fem3d import available
+
+    if available():
+        return configs
+    keep = []
+    for c in configs:
+        if (read_toml(c).get("analysis") or {}).get("end_effects") == "fem3d":
+            print(f"demo: skipped {c.name}: it needs the 3D FEM (pip install 'drivetrain[fem3d]')", file=sys.stderr)
+        else:
+            keep.append(c)
+    return keep
+
+
 def build_demo(out: str | Path, examples: str | Path | None = None, scheduler: str | None = None,
                quick: bool = True, every: bool = False) -> Path:
     """Run the ``*.toml`` of ``examples`` into ``out/<name>/`` and write ``out/index.html``: per study
@@ -145,6 +164,7 @@ def build_demo(out: str | Path, examples: str | Path | None = None, scheduler: s
     configs = sorted(src.glob("*.toml"))
     if examples is None and not every:
         configs = [c for c in configs if c.stem in QUICK_SET]
+    configs = _with_extras(configs)
     if not configs:
         raise InputError("examples", f"no *.toml configs in '{src}'")
     out = check_out_dir(out)

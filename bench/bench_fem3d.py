@@ -1,0 +1,83 @@
+#!/usr/bin/env python3
+"""3D FEM of short magnetic gears (drivetrain.magnetics.fem3d): mesh convergence, the end air, the
+nonlinear solve of a Table 7.7 gear (target: under 5 minutes on 2 cores) and the independent GetDP
+3D solve timed in the same run. Prints one table; about 10 minutes on 2 cores.
+
+    python bench/bench_fem3d.py [--quick]
+"""
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import math
+import sys
+import time
+from pathlib import Path
+
+from drivetrain.magnetics import fem3d
+from drivetrain.magnetics.fem import system_for
+from drivetrain.magnetics.geometry import design_from_mm, table_6_5
+from drivetrain.magnetics.materials import Steel
+
+HERE = Path(__file__).resolve().parent
+
+
+def table_7_7(gear: int):
+    """The magnetic gearbox's gears of Table 7.7 (R_ext 62.5 mm, L 10 mm): gear 1 5/13/18, gear 2 7/11/18."""
+    ns, nr = ((5, 13), (7, 11))[gear - 1]
+    return design_from_mm(th_yoke_s_mm=6.0, th_pm_s_mm=6.75, gap_inner_mm=2.0, th_poles_mm=8.25, gap_outer_mm=2.0,
+                          th_pm_r_mm=5.0, th_yoke_r_mm=8.5, R_ext_mm=62.5, L_mm=10.0, n_s=ns, n_r=nr, q=18)
+
+
+def row(name, d, sol, t2d=None):
+    T = sol.torques
+    k = f"{T['sun'] / t2d:.4f}" if t2d else ""
+    print(f"{name:<44} {sol.elements:>8} {sol.ndof:>8} {sol.newton_iterations:>3} {sol.mesh_seconds:>7.1f} "
+          f"{sol.solve_seconds:>7.1f} {T['sun']:>9.4f} {T['ring']:>9.4f} {T['total']:>10.1e} {k:>7}", flush=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="level 1 only, no GetDP")
+    a = ap.parse_args()
+    lin = Steel(mu_r=1000.0)
+    print(f"{'case':<44} {'tets':>8} {'unknowns':>8} {'nwt':>3} {'mesh_s':>7} {'solve_s':>7} {'T_sun':>9} "
+          f"{'T_ring':>9} {'T_total':>10} {'3D/2D':>7}")
+    d = table_6_5()
+    th = (0.0, 0.0, math.pi / (2 * d.n_r))
+    s2 = system_for(d, 3, order=2)
+    t2_lin = s2.torques(s2.solve(th, lin).A)["sun"]
+    for level in (1,) if a.quick else (1, 2, 3):
+        row(f"Table 6.5, linear mu_r 1000, level {level}", d, fem3d.solve(d, th, lin, mesh=fem3d.Mesh3D(level=level)), t2_lin)
+    if not a.quick:
+        z = fem3d.default_z_air(d)
+        row(f"Table 6.5, linear, end air x2 ({2e3 * z:.0f} mm)", d,
+            fem3d.solve(d, th, lin, mesh=fem3d.Mesh3D(z_air=2 * z)), t2_lin)
+        row("Table 6.5, linear, infinite (slab)", d, fem3d.solve(d, th, lin, infinite=True), t2_lin)
+        spec = importlib.util.spec_from_file_location("getdp_pmg3d", HERE.parent / "tests/reference/getdp_pmg3d.py")
+        ref = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(ref)
+        if ref.available():
+            mm = {"R_ext": 62.5, "yoke_s": 13, "pm_s": 6.75, "gap": 1.5, "poles": 4.25, "pm_r": 5, "yoke_r": 11,
+                  "L": 10, "ns": 5, "nr": 13, "q": 18, "Br": 1.28}
+            for hg in (1.5, 1.0):
+                g = ref.solve(mm, mu_steel=1000.0, h_gap_mm=hg, h_mm=5.0, z_air_mm=20.0)
+                print(f"{'GetDP 3D, linear, h_gap ' + str(hg) + ' mm':<44} {g['elements']:>8} {'':>8} {'':>3} "
+                      f"{g['total_seconds'] - g['getdp_seconds']:>7.1f} {g['getdp_seconds']:>7.1f} {g['T_sun_Nm']:>9.4f} "
+                      f"{g['T_ring_Nm']:>9.4f} {g['T_total_Nm']:>10.1e}", flush=True)
+    steel = Steel()
+    t2 = s2.torques(s2.solve(th, steel).A)["sun"]
+    row("Table 6.5, 1010 steel, level 1", d, fem3d.solve(d, th, steel), t2)
+    for gear in (1, 2):
+        g = table_7_7(gear)
+        thg = (0.0, 0.0, math.pi / (2 * g.n_r))
+        sg = system_for(g, 3, order=2)
+        t0 = time.perf_counter()
+        sol = fem3d.solve(g, thg, steel)
+        wall = time.perf_counter() - t0
+        row(f"Table 7.7 gear {gear}, 1010 steel, level 1 ({wall:.0f} s)", g, sol, sg.torques(sg.solve(thg, steel).A)["sun"])
+    sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    main()
