@@ -97,12 +97,17 @@ class PMGStudy(StrictModel):
     analysis: AnalysisConfig = AnalysisConfig()
 
     @model_validator(mode="after")
-    def _mesh_size(self):
+    def _fem3d_installed(self):
+        """The 3D FEM needs its extra: refused at load, not after the 2D solves."""
         if self.analysis.end_effects == "fem3d":
             from .fem3d import available
 
             if not available():
                 raise InputError("analysis.end_effects", "'fem3d' needs NGSolve: pip install 'drivetrain[fem3d]'")
+        return self
+
+    @model_validator(mode="after")
+    def _mesh_size(self):
         """The mesh is sized by the air gaps (h = gap / layers): a gap tiny against the radius asks for
         a mesh no machine holds. Refused from the band-circle node count, before any meshing."""
         from .mesh import MeshLevel, ring_nodes
@@ -409,10 +414,11 @@ def _end_effects(cfg: PMGStudy, d: PMGDesign, steel: Steel, th_peak: float, runn
     the result cache; run in this process (NGSolve uses both cores itself)."""
     from .fem3d import Mesh3D, end_effect_fields
 
-    store = cache_mod.Cache(runner.cache_file()) if cfg.analysis.cache else None
+    path = runner.cache_file() if cfg.analysis.cache else None
+    store = cache_mod.Cache(path) if path else None
     payload = dict(design=cfg.design.model_dump(), steel=str(cfg.materials.steel), level=cfg.analysis.mesh3d_level,
                    angles=[0.0, 0.0, th_peak])
-    t0 = time.perf_counter()
+
     def compute():
         return end_effect_fields(d, (0.0, 0.0, th_peak), steel, Mesh3D(level=cfg.analysis.mesh3d_level))
 
@@ -424,7 +430,7 @@ def _end_effects(cfg: PMGStudy, d: PMGDesign, steel: Steel, th_peak: float, runn
             res, cached = store.get_or_compute_status(f"pmg.fem3d.{_CODE_3D}", payload, compute)
             store.close()
         bar.advance(task)
-    return dict(res, cached=cached, wall_seconds=time.perf_counter() - t0)
+    return dict(res, cached=cached)
 
 
 def _with_end_effects(ds: xr.Dataset, e: dict) -> xr.Dataset:
