@@ -8,18 +8,20 @@ nonlinear solve of a Table 7.7 gear (target: under 5 minutes on 2 cores) and the
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import math
 import sys
 import time
 from pathlib import Path
 
-from drivetrain.magnetics import fem3d
-from drivetrain.magnetics.fem import system_for
-from drivetrain.magnetics.geometry import design_from_mm, table_6_5
-from drivetrain.magnetics.materials import Steel
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "reference"))
+import getdp_pmg3d  # noqa: E402
+from getdp_pmg import TABLE_6_5_MM  # noqa: E402
 
-HERE = Path(__file__).resolve().parent
+from drivetrain.magnetics import fem3d  # noqa: E402
+from drivetrain.magnetics.fem import system_for  # noqa: E402
+from drivetrain.magnetics.geometry import design_from_mm, table_6_5  # noqa: E402
+from drivetrain.magnetics.materials import Steel  # noqa: E402
+
 
 
 def table_7_7(gear: int):
@@ -54,14 +56,9 @@ def main() -> None:
         row(f"Table 6.5, linear, end air x2 ({2e3 * z:.0f} mm)", d,
             fem3d.solve(d, th, lin, mesh=fem3d.Mesh3D(z_air=2 * z)), t2_lin)
         row("Table 6.5, linear, infinite (slab)", d, fem3d.solve(d, th, lin, infinite=True), t2_lin)
-        spec = importlib.util.spec_from_file_location("getdp_pmg3d", HERE.parent / "tests/reference/getdp_pmg3d.py")
-        ref = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(ref)
-        if ref.available():
-            mm = {"R_ext": 62.5, "yoke_s": 13, "pm_s": 6.75, "gap": 1.5, "poles": 4.25, "pm_r": 5, "yoke_r": 11,
-                  "L": 10, "ns": 5, "nr": 13, "q": 18, "Br": 1.28}
+        if getdp_pmg3d.available():
             for hg in (1.5, 1.0):
-                g = ref.solve(mm, mu_steel=1000.0, h_gap_mm=hg, h_mm=5.0, z_air_mm=20.0)
+                g = getdp_pmg3d.solve(TABLE_6_5_MM, mu_steel=1000.0, h_gap_mm=hg, h_mm=5.0, z_air_mm=20.0)
                 print(f"{'GetDP 3D, linear, h_gap ' + str(hg) + ' mm':<44} {g['elements']:>8} {'':>8} {'':>3} "
                       f"{g['total_seconds'] - g['getdp_seconds']:>7.1f} {g['getdp_seconds']:>7.1f} {g['T_sun_Nm']:>9.4f} "
                       f"{g['T_ring_Nm']:>9.4f} {g['T_total_Nm']:>10.1e}", flush=True)

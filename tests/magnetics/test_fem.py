@@ -19,8 +19,7 @@ from drivetrain.magnetics.mesh import STEEL, GearMesh, full_mesh, ring_nodes
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))
 import getdp_pmg  # noqa: E402  (the project's own independent GetDP reference)
 
-DESIGN_6_5 = {"R_ext": 62.5, "yoke_s": 13, "pm_s": 6.75, "gap": 1.5, "poles": 4.25, "pm_r": 5, "yoke_r": 11,
-              "L": 10, "ns": 5, "nr": 13, "q": 18, "Br": 1.28}
+DESIGN_6_5 = getdp_pmg.TABLE_6_5_MM
 # tests/reference/getdp_pmg.py on DESIGN_6_5 at theta_s = 0, theta_r = 90/13 deg (GetDP 3.5, Debian 12,
 # 26 210 triangles), run on 2026-12-17: used where GetDP is not installed (T_sun, T_ring on the ring)
 RECORDED = {False: (3.706226904903083, 9.620852676961885), True: (3.622663470190084, 9.418308325537824)}

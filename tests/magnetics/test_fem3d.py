@@ -4,6 +4,8 @@ the ends, and the H-form steel law."""
 from __future__ import annotations
 
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,14 +16,16 @@ from drivetrain.magnetics.fem import system_for
 from drivetrain.magnetics.geometry import table_6_5
 from drivetrain.magnetics.materials import NU0, Steel
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))
+import getdp_pmg3d  # noqa: E402  (the project's own independent 3D GetDP reference)
+from getdp_pmg import TABLE_6_5_MM  # noqa: E402
+
 pytestmark = pytest.mark.skipif(not fem3d.available(), reason="the fem3d extra (NGSolve) is not installed")
 
 # tests/reference/getdp_pmg3d.py on the Table 6.5 prototype (L = 10 mm), linear steel mu_r 1000,
 # theta_s = 0, theta_r = 90/13 deg, h_gap 1 mm, h 5 mm, 20 mm of end air, run on 2026-12-18: what
 # the test compares with where GetDP is not installed
 RECORDED_GETDP_3D = {"T_sun_Nm": 1.957104895159719, "T_ring_Nm": 5.070585816660962}
-PROTOTYPE_MM = {"R_ext": 62.5, "yoke_s": 13, "pm_s": 6.75, "gap": 1.5, "poles": 4.25, "pm_r": 5, "yoke_r": 11,
-                "L": 10, "ns": 5, "nr": 13, "q": 18, "Br": 1.28}
 LINEAR = Steel(mu_r=1000.0)
 
 
@@ -63,17 +67,11 @@ def test_short_gear_in_3d():
       0.5 % (measured 0.2 %, the size of the mesh's own scatter: levels 1-3 spread 0.15 %), and the
       gap field has decayed: 2 mm beyond the end below a quarter of its mid-plane value, at the top
       of the model below 1 %."""
-    import importlib.util
-
     d = table_6_5()
     sol = fem3d.solve(d, (0.0, 0.0, math.pi / (2 * d.n_r)), LINEAR)
     T = sol.torques
-    spec = importlib.util.spec_from_file_location("getdp_pmg3d", __file__.replace("magnetics/test_fem3d.py",
-                                                                                  "reference/getdp_pmg3d.py"))
-    ref = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(ref)
-    got = ref.solve(PROTOTYPE_MM, mu_steel=1000.0, h_gap_mm=1.0, h_mm=5.0, z_air_mm=20.0) if ref.available() \
-        else RECORDED_GETDP_3D
+    got = getdp_pmg3d.solve(TABLE_6_5_MM, mu_steel=1000.0, h_gap_mm=1.0, h_mm=5.0, z_air_mm=20.0) \
+        if getdp_pmg3d.available() else RECORDED_GETDP_3D
     assert T["sun"] == pytest.approx(got["T_sun_Nm"], rel=0.02)
     assert T["ring"] == pytest.approx(got["T_ring_Nm"], rel=0.02)
 
@@ -99,3 +97,4 @@ def test_bad_mesh_settings_are_one_line():
         fem3d.Mesh3D(level=7)
     with pytest.raises(InputError, match="mesh3d.r_air"):
         fem3d.Mesh3D(r_air=10e-3).air(table_6_5())
+

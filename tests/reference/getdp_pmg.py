@@ -46,8 +46,25 @@ RECORDED_TABLE_6_1 = {"a05": (32.07041589820196, 83.43176819754109),
                       "a09_thick": (37.87474017732358, 98.74102786496044)}
 
 
+# the Table 6.5 prototype in this script's DESIGN.json form (mm)
+TABLE_6_5_MM = {"R_ext": 62.5, "yoke_s": 13, "pm_s": 6.75, "gap": 1.5, "poles": 4.25, "pm_r": 5, "yoke_r": 11,
+                "L": 10, "ns": 5, "nr": 13, "q": 18, "Br": 1.28}
+LENGTHS = ("R_ext", "yoke_s", "pm_s", "gap", "poles", "pm_r", "yoke_r", "L")
+
+
 def available() -> bool:
     return shutil.which("getdp") is not None
+
+
+def to_si(design_mm: dict) -> dict:
+    """DESIGN.json (lengths in mm) with its lengths in m."""
+    return {k: (v * 1e-3 if k in LENGTHS else v) for k, v in design_mm.items()}
+
+
+def magnet_sign(a: float, th: float, n: int) -> str:
+    """'out' or 'in': the magnetisation of the magnet at angle a of a ring of n pole pairs whose first
+    north-out magnet starts at th."""
+    return "out" if int(math.floor(((a - th) % (2 * math.pi)) / (math.pi / n))) % 2 == 0 else "in"
 
 
 def radii(d: dict) -> list[float]:
@@ -121,23 +138,20 @@ def mesh(d: dict, th_s: float, th_r: float, path: Path, h_gap: float, h: float) 
 
 
 def _region(R, r, a, th_s, th_r, ns, nr, q) -> str:
-    def sign(a, th, n):
-        return "out" if int(math.floor(((a - th) % (2 * math.pi)) / (math.pi / n))) % 2 == 0 else "in"
-
     pitch = 2 * math.pi / q
     if r < R[0] or r > R[7]:
         return "air"
     if r < R[1] or r > R[6]:
         return "steel"
     if r < R[2]:
-        return f"pm_sun_{sign(a, th_s, ns)}"
+        return f"pm_sun_{magnet_sign(a, th_s, ns)}"
     if r < R[3]:
         return "gap_inner"
     if r < R[4]:
         return "steel" if (a + pitch / 4) % pitch < pitch / 2 else "air"
     if r < R[5]:
         return "gap_outer"
-    return f"pm_ring_{sign(a, th_r, nr)}"
+    return f"pm_ring_{magnet_sign(a, th_r, nr)}"
 
 
 def problem(d: dict, R: list[float], nonlinear: bool, mu_steel: float) -> str:
@@ -215,8 +229,7 @@ PostOperation {{ {{ Name Torque; NameOfPostProcessing MS; Operation {{
 def solve(design_mm: dict, theta_s_deg: float = 0.0, theta_r_deg: float | None = None, nonlinear: bool = False,
           mu_steel: float = 4000.0, h_gap_mm: float = 0.25, h_mm: float = 2.0, timeout: float = 600) -> dict:
     """Torques of a design by GetDP. theta_r_deg None: 90 electrical degrees of the ring."""
-    d = {k: (v * 1e-3 if k in ("R_ext", "yoke_s", "pm_s", "gap", "poles", "pm_r", "yoke_r", "L") else v)
-         for k, v in design_mm.items()}
+    d = to_si(design_mm)
     if theta_r_deg is None:
         theta_r_deg = 90.0 / d["nr"] - theta_s_deg * d["ns"] / d["nr"]
     t0 = time.perf_counter()

@@ -28,34 +28,21 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from getdp_pmg import available, magnet_sign, radii, to_si  # noqa: E402,F401  (the 2D reference's conventions)
 
 REGIONS = {"air": 1, "gap_inner": 2, "gap_outer": 3, "steel": 4, "pm_sun_out": 5, "pm_sun_in": 6,
            "pm_ring_out": 7, "pm_ring_in": 8, "outside": 9}
 BOUNDARY = 100
 
 
-def available() -> bool:
-    return shutil.which("getdp") is not None
-
-
-def radii(d: dict) -> list[float]:
-    """Bore radius, then the outer radius of each of the seven layers (m)."""
-    stack = [d["yoke_s"], d["pm_s"], d["gap"], d["poles"], d["gap"], d["pm_r"], d["yoke_r"]]
-    R = [d["R_ext"] - sum(stack)]
-    for t in stack:
-        R.append(R[-1] + t)
-    return R
-
-
 def _region(R, r, a, z, hz, th_s, th_r, ns, nr, q, r_sh) -> str:
-    def sign(a, th, n):
-        return "out" if int(math.floor(((a - th) % (2 * math.pi)) / (math.pi / n))) % 2 == 0 else "in"
-
     pitch = 2 * math.pi / q
     if R[2] < r < R[3]:
         return "gap_inner"
@@ -68,10 +55,10 @@ def _region(R, r, a, z, hz, th_s, th_r, ns, nr, q, r_sh) -> str:
     if r < R[1] or r > R[6]:
         return "steel"
     if r < R[2]:
-        return f"pm_sun_{sign(a, th_s, ns)}"
+        return f"pm_sun_{magnet_sign(a, th_s, ns)}"
     if r < R[4]:
         return "steel" if (a + pitch / 4) % pitch < pitch / 2 else "air"
-    return f"pm_ring_{sign(a, th_r, nr)}"
+    return f"pm_ring_{magnet_sign(a, th_r, nr)}"
 
 
 def mesh(d: dict, th_s: float, th_r: float, path: Path, h_gap: float, h: float, z_air: float) -> tuple[int, float]:
@@ -215,8 +202,7 @@ def solve(design_mm: dict, theta_s_deg: float = 0.0, theta_r_deg: float | None =
           h_gap_mm: float = 1.0, h_mm: float = 5.0, z_air_mm: float = 20.0, timeout: float = 1800) -> dict:
     """Torques (N m, whole gear) of a design by GetDP in 3D. theta_r_deg None: 90 electrical degrees
     of the ring."""
-    d = {k: (v * 1e-3 if k in ("R_ext", "yoke_s", "pm_s", "gap", "poles", "pm_r", "yoke_r", "L") else v)
-         for k, v in design_mm.items()}
+    d = to_si(design_mm)
     if theta_r_deg is None:
         theta_r_deg = 90.0 / d["nr"] - theta_s_deg * d["ns"] / d["nr"]
     t0 = time.perf_counter()

@@ -94,6 +94,9 @@ class Mesh3D:
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise InputError(f"mesh3d.{name}", f"must be a positive length (m), got {v}")
 
+    def max_size(self, d: PMGDesign) -> float:
+        return self.h_max or 0.1 * d.R_ext
+
     def h_gap(self, d: PMGDesign) -> float:
         return min(d.gap_inner, d.gap_outer) / LAYERS_ACROSS_GAP[self.level]
 
@@ -126,7 +129,7 @@ def _geometry(d: PMGDesign, angles, mesh: Mesh3D, infinite: bool):
     if not infinite:
         r_out = min(r_out, 0.5 * (R[7] + r_air))
     h_gap = mesh.h_gap(d)
-    h_max = mesh.h_max or 0.1 * d.R_ext
+    h_max = mesh.max_size(d)
 
     def annulus(r0, r1, z1):
         c = occ.Cylinder(occ.Pnt(0, 0, 0), occ.Z, r1, z1)
@@ -238,8 +241,7 @@ def solve(d: PMGDesign, angles=(0.0, 0.0, None), steel: Steel = Steel(), *, mesh
     ngs.SetNumThreads(n_threads)
     # NGSolve's task manager keeps its threads spinning while open: only with more than one thread
     with ngs.TaskManager() if n_threads > 1 else contextlib.nullcontext():
-        h_max = mesh.h_max or 0.1 * d.R_ext
-        m = ngs.Mesh(geo.GenerateMesh(maxh=h_max, grading=0.4))
+        m = ngs.Mesh(geo.GenerateMesh(maxh=mesh.max_size(d), grading=0.4))
         m.Curve(max(order, 2))
         t1 = time.perf_counter()
         out = _solve_mesh(ngs, m, d, steel, order, tol, max_iter, extent["r_out"])
@@ -271,23 +273,13 @@ def _solve_mesh(ngs, m, d: PMGDesign, steel: Steel, order: int, tol: float, max_
     x, y = ngs.x, ngs.y
     fes = ngs.H1(m, order=order, dirichlet="outer")
     u, v = fes.TnT()
-    mats = set(m.GetMaterials())
-    mu_lin = {k: d.mu_r_pm for k in PM_REGIONS if k in mats}
+    mu_r = _permeability(ngs, m, d, steel)
     rr = ngs.sqrt(x * x + y * y)
     er = ngs.CF((x / rr, y / rr, 0))
     sign = m.MaterialCF({"pm_sun_out": 1, "pm_ring_out": 1, "pm_sun_in": -1, "pm_ring_in": -1}, default=0)
     M = (d.Br / MU0) * sign * er                       # Br / mu0 (A/m)
-    steel_dx = ngs.dx(definedon=m.Materials("steel"))
-    other_dx = ngs.dx(definedon=m.Materials("|".join(sorted(mats - {"steel"}))))
     a = ngs.BilinearForm(fes, symmetric=True)
-    a += m.MaterialCF(mu_lin, default=1.0) * ngs.grad(u) * ngs.grad(v) * other_dx
-    if steel.linear:
-        mu_steel = ngs.CF(steel.mu_r)
-        a += mu_steel * ngs.grad(u) * ngs.grad(v) * steel_dx
-    else:
-        h2, mu_r = steel.h_form_table()
-        law = ngs.BSpline(2, [0.0] + list(h2), list(mu_r))      # mu_r(h^2), piecewise linear
-        a += law(ngs.grad(u) * ngs.grad(u)) * ngs.grad(u) * ngs.grad(v) * steel_dx
+    a += mu_r(ngs.grad(u)) * ngs.grad(u) * ngs.grad(v) * ngs.dx
     f = ngs.LinearForm(fes)
     f += M * ngs.grad(v) * ngs.dx(definedon=m.Materials("pm_.*"))
     f.Assemble()
@@ -331,7 +323,7 @@ def _solve_mesh(ngs, m, d: PMGDesign, steel: Steel, order: int, tol: float, max_
             raise SolverError("fem3d", f"the Newton line search failed at step {it + 1} (residual {r / fnorm:.1e})")
         r = r_new
         it += 1
-    B = MU0 * (-(_mu_cf(ngs, m, d, steel, mu_lin, gfu)) * ngs.grad(gfu) + M)
+    B = MU0 * (-mu_r(ngs.grad(gfu)) * ngs.grad(gfu) + M)
     return dict(torques=_torques(ngs, m, d, B, order, r_out), ndof=fes.ndof, newton_iterations=it, cg_iterations=cg_total,
                 residual=r / fnorm, B=B)
 
@@ -341,14 +333,23 @@ def _norm(vec, free) -> float:
     return float(np.linalg.norm(a[np.asarray(free, bool)]))
 
 
-def _mu_cf(ngs, m, d: PMGDesign, steel: Steel, mu_lin: dict, gfu):
-    """mu_r of every region at the solution (the steel's from its law at |H|^2)."""
+def _permeability(ngs, m, d: PMGDesign, steel: Steel):
+    """mu_r of every region as a function of the potential's gradient (-H): the magnets' mu_r_pm, air
+    1, the steel's law at |H|^2 (piecewise linear in h^2, :meth:`Steel.h_form_table`) or its linear
+    mu_r. One function for the Newton form and for B afterwards."""
+    mats = set(m.GetMaterials())
+    magnets = {k: d.mu_r_pm for k in PM_REGIONS if k in mats}
     if steel.linear:
-        mu_steel = steel.mu_r
+        law = None
     else:
-        h2, mu_r = steel.h_form_table()
-        mu_steel = ngs.BSpline(2, [0.0] + list(h2), list(mu_r))(ngs.grad(gfu) * ngs.grad(gfu))
-    return m.MaterialCF(dict(mu_lin, steel=mu_steel), default=1.0)
+        h2, mu_table = steel.h_form_table()
+        law = ngs.BSpline(2, [0.0] + list(h2), list(mu_table))
+
+    def mu_r(grad):
+        mu_steel = steel.mu_r if law is None else law(grad * grad)
+        return m.MaterialCF(dict(magnets, steel=mu_steel), default=1.0)
+
+    return mu_r
 
 
 def _torques(ngs, m, d: PMGDesign, B, order: int, r_out: float) -> dict[str, float]:
