@@ -98,3 +98,23 @@ def test_bad_mesh_settings_are_one_line():
     with pytest.raises(InputError, match="mesh3d.r_air"):
         fem3d.Mesh3D(r_air=10e-3).air(table_6_5())
 
+
+def _in_forked_child(d):
+    return fem3d.end_effect_fields(d, (0.0, 0.0, math.pi / (2 * d.n_r)), LINEAR)["torques"]
+
+
+def test_a_process_forked_after_a_3d_solve_can_solve_again():
+    """OpenCascade's thread pool does not survive a fork: a process forked after a 3D solve hung in
+    its own next one (a demo worker forked from a test process, in CI). The study's 3D solve runs in
+    a spawned process, so the forked child finishes (here within 5 minutes) with the torques of the
+    parent's own solve of the same gear (within the 0.2 % mesh scatter: Netgen's mesh is the same)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    d = table_6_5()
+    th = (0.0, 0.0, math.pi / (2 * d.n_r))
+    here = fem3d.solve(d, th, LINEAR)                       # OpenCascade's pool now runs in this process
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as pool:
+        there = pool.submit(_in_forked_child, d).result(timeout=300)
+    assert there["sun"] == pytest.approx(here.torques["sun"], rel=2e-3)
+    assert there["ring"] == pytest.approx(here.torques["ring"], rel=2e-3)

@@ -380,8 +380,25 @@ def plane_field(sol: Solution3D, d: PMGDesign, z: float, nr: int = 48, ntheta: i
 def end_effect_fields(d: PMGDesign, angles, steel: Steel = Steel(), mesh: Mesh3D = Mesh3D()) -> dict:
     """What the pmg study reports of one 3D solve, as plain numbers and lists (cacheable): the
     torques (N m), the solver figures, the axial decay of the gap field (:func:`gap_profile`) and
-    |B| on the mid-plane and near the end, at 90 % of the half-length (:func:`plane_field`)."""
-    sol = solve(d, angles, steel, mesh=mesh)
+    |B| on the mid-plane and near the end, at 90 % of the half-length (:func:`plane_field`).
+
+    Solved in a freshly spawned process: OpenCascade (Netgen's geometry kernel) keeps a thread pool
+    that a forked process inherits without its threads, so a process forked after any 3D solve
+    deadlocks in its next one (seen in CI: a demo worker forked from a test process hung in
+    BRepMesh's parallel loop). A spawned process starts clean whatever its parent did; it costs
+    about 2 s of imports beside a solve of 45 s. The thread count is decided here, in the caller."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from ..parallel import die_with_parent
+
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=die_with_parent) as pool:
+        return pool.submit(_end_effect_fields, d, tuple(angles), steel, mesh, _threads()).result()
+
+
+def _end_effect_fields(d: PMGDesign, angles, steel: Steel, mesh: Mesh3D, threads: int) -> dict:
+    sol = solve(d, angles, steel, mesh=mesh, threads=threads)
     z, rms = gap_profile(sol, d)
     planes = [0.0, 0.45 * d.L]
     fields = [plane_field(sol, d, zp) for zp in planes]
