@@ -27,9 +27,9 @@ tangential zero); it is far enough when moving it no longer changes the torque
 
 Torques: the Maxwell stress averaged over the volume of a cylindrical shell in each air gap (the 3D
 form of Arkkio's method, as the 2D FEM): T = (1/(r_o - r_i)) int_shell r B_r B_theta / mu0 dV, the
-shell taken over the whole height of the model, the end air included (the stress on its end cap
-is r B_theta B_z / mu0 = 0 where phi = 0 holds on the outer boundary... and where B_z = 0 on the
-mid-plane). T_sun = T(inner gap), T_sun + T_carrier = T(outer gap), the total T(shell outside the
+shell taken over the whole height of the model, the end air included, so that the shell closes on
+its two caps, where the torque density r B_theta B_z / mu0 vanishes: B_theta = 0 on the outer
+boundary (phi = 0 there), B_z = 0 on the mid-plane. T_sun = T(inner gap), T_sun + T_carrier = T(outer gap), the total T(shell outside the
 ring yoke) = T_sun + T_carrier + T_ring must vanish for an isolated gear: ``total``, the check.
 
 The 2D limit: with ``infinite=True`` the gear fills a slab between two symmetry planes (no end
@@ -55,6 +55,9 @@ LAYERS_ACROSS_GAP = {1: 1.0, 2: 1.5, 3: 2.0, 4: 3.0}    # mesh level -> elements
 DEFAULT_LEVEL = 1
 
 
+MISSING = "'fem3d' needs NGSolve: pip install 'drivetrain[fem3d]'"
+
+
 def available() -> bool:
     """Whether NGSolve (the ``fem3d`` extra) is installed."""
     import importlib.util
@@ -67,8 +70,7 @@ def _ngsolve():
         import ngsolve  # noqa: F401
         from netgen import occ  # noqa: F401
     except ImportError as e:  # pragma: no cover - the extra is installed in CI
-        raise InputError("analysis.end_effects", "'fem3d' needs NGSolve: pip install 'drivetrain[fem3d]' "
-                         f"({e})") from None
+        raise InputError("analysis.end_effects", f"{MISSING} ({e})") from None
     import ngsolve
     from netgen import occ
     return ngsolve, occ
@@ -182,7 +184,7 @@ def _geometry(d: PMGDesign, angles, mesh: Mesh3D, infinite: bool):
 @dataclass
 class Solution3D:
     """One solved position: torques (N m, the whole gear: twice the half model), the mesh and solver
-    figures, and the NGSolve objects (``mesh``, ``phi``, ``B``) for sampling fields."""
+    figures, and the NGSolve mesh and flux-density function (``mesh``, ``B``) for sampling fields."""
 
     torques: dict[str, float]
     angles: tuple[float, float, float]
@@ -230,7 +232,7 @@ def solve(d: PMGDesign, angles=(0.0, 0.0, None), steel: Steel = Steel(), *, mesh
     """Solve the 3D gear at rotor angles (theta_s, theta_c, theta_r) in rad (theta_r None: the ideal
     fundamental's peak pi/(2 n_r), as the 2D peak search starts). Newton converged when the residual
     (A/m, the equation divided by mu0) is below ``tol`` of the magnet source; torques in N m for
-    the whole length L (``infinite``: per the slab height L/2 of the half model, times 2)."""
+    the whole length L (``infinite``: of a length L of an infinitely long gear)."""
     ngs, _ = _ngsolve()
     if order not in (1, 2, 3):
         raise InputError("fem3d.order", f"must be 1, 2 or 3, got {order}")

@@ -100,10 +100,10 @@ class PMGStudy(StrictModel):
     def _fem3d_installed(self):
         """The 3D FEM needs its extra: refused at load, not after the 2D solves."""
         if self.analysis.end_effects == "fem3d":
-            from .fem3d import available
+            from .fem3d import MISSING, available
 
             if not available():
-                raise InputError("analysis.end_effects", "'fem3d' needs NGSolve: pip install 'drivetrain[fem3d]'")
+                raise InputError("analysis.end_effects", MISSING)
         return self
 
     @model_validator(mode="after")
