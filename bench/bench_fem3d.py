@@ -13,25 +13,26 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "reference"))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests" / "reference"))
 import getdp_pmg3d  # noqa: E402
 from getdp_pmg import TABLE_6_5_MM  # noqa: E402
 
+from drivetrain.config import load_config  # noqa: E402
 from drivetrain.magnetics import fem3d  # noqa: E402
 from drivetrain.magnetics.fem import system_for  # noqa: E402
-from drivetrain.magnetics.geometry import design_from_mm, table_6_5  # noqa: E402
+from drivetrain.magnetics.geometry import table_6_5  # noqa: E402
 from drivetrain.magnetics.materials import Steel  # noqa: E402
+from drivetrain.magnetics.study import PMGStudy  # noqa: E402
 
 
 
 def table_7_7(gear: int):
-    """The magnetic gearbox's gears of Table 7.7 (R_ext 62.5 mm, L 10 mm): gear 1 5/13/18, gear 2 7/11/18."""
-    ns, nr = ((5, 13), (7, 11))[gear - 1]
-    return design_from_mm(th_yoke_s_mm=6.0, th_pm_s_mm=6.75, gap_inner_mm=2.0, th_poles_mm=8.25, gap_outer_mm=2.0,
-                          th_pm_r_mm=5.0, th_yoke_r_mm=8.5, R_ext_mm=62.5, L_mm=10.0, n_s=ns, n_r=nr, q=18)
+    """The magnetic gearbox's gear 1 (5/13/18) or 2 (7/11/18) of Table 7.7, as its example config says."""
+    return load_config(ROOT / "examples" / f"mgbox_gear{gear}.toml", PMGStudy).design.design()
 
 
-def row(name, d, sol, t2d=None):
+def row(name, sol, t2d=None):
     T = sol.torques
     k = f"{T['sun'] / t2d:.4f}" if t2d else ""
     print(f"{name:<44} {sol.elements:>8} {sol.ndof:>8} {sol.newton_iterations:>3} {sol.mesh_seconds:>7.1f} "
@@ -50,12 +51,12 @@ def main() -> None:
     s2 = system_for(d, 3, order=2)
     t2_lin = s2.torques(s2.solve(th, lin).A)["sun"]
     for level in (1,) if a.quick else (1, 2, 3):
-        row(f"Table 6.5, linear mu_r 1000, level {level}", d, fem3d.solve(d, th, lin, mesh=fem3d.Mesh3D(level=level)), t2_lin)
+        row(f"Table 6.5, linear mu_r 1000, level {level}", fem3d.solve(d, th, lin, mesh=fem3d.Mesh3D(level=level)), t2_lin)
     if not a.quick:
         z = fem3d.default_z_air(d)
-        row(f"Table 6.5, linear, end air x2 ({2e3 * z:.0f} mm)", d,
+        row(f"Table 6.5, linear, end air x2 ({2e3 * z:.0f} mm)",
             fem3d.solve(d, th, lin, mesh=fem3d.Mesh3D(z_air=2 * z)), t2_lin)
-        row("Table 6.5, linear, infinite (slab)", d, fem3d.solve(d, th, lin, infinite=True), t2_lin)
+        row("Table 6.5, linear, infinite (slab)", fem3d.solve(d, th, lin, infinite=True), t2_lin)
         if getdp_pmg3d.available():
             for hg in (1.5, 1.0):
                 g = getdp_pmg3d.solve(TABLE_6_5_MM, mu_steel=1000.0, h_gap_mm=hg, h_mm=5.0, z_air_mm=20.0)
@@ -64,7 +65,7 @@ def main() -> None:
                       f"{g['T_ring_Nm']:>9.4f} {g['T_total_Nm']:>10.1e}", flush=True)
     steel = Steel()
     t2 = s2.torques(s2.solve(th, steel).A)["sun"]
-    row("Table 6.5, 1010 steel, level 1", d, fem3d.solve(d, th, steel), t2)
+    row("Table 6.5, 1010 steel, level 1", fem3d.solve(d, th, steel), t2)
     for gear in (1, 2):
         g = table_7_7(gear)
         thg = (0.0, 0.0, math.pi / (2 * g.n_r))
@@ -72,7 +73,7 @@ def main() -> None:
         t0 = time.perf_counter()
         sol = fem3d.solve(g, thg, steel)
         wall = time.perf_counter() - t0
-        row(f"Table 7.7 gear {gear}, 1010 steel, level 1 ({wall:.0f} s)", g, sol, sg.torques(sg.solve(thg, steel).A)["sun"])
+        row(f"Table 7.7 gear {gear}, 1010 steel, level 1 ({wall:.0f} s)", sol, sg.torques(sg.solve(thg, steel).A)["sun"])
     sys.stdout.flush()
 
 
