@@ -35,7 +35,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from getdp_pmg import available, magnet_sign, radii, to_si  # noqa: E402,F401  (the 2D reference's conventions)
+from getdp_pmg import _region as _region_2d  # noqa: E402  (the 2D reference's conventions)
+from getdp_pmg import available, radii, to_si  # noqa: E402,F401
 
 REGIONS = {"air": 1, "gap_inner": 2, "gap_outer": 3, "steel": 4, "pm_sun_out": 5, "pm_sun_in": 6,
            "pm_ring_out": 7, "pm_ring_in": 8, "outside": 9}
@@ -43,22 +44,15 @@ BOUNDARY = 100
 
 
 def _region(R, r, a, z, hz, th_s, th_r, ns, nr, q, r_sh) -> str:
-    pitch = 2 * math.pi / q
-    if R[2] < r < R[3]:
-        return "gap_inner"
-    if R[4] < r < R[5]:
-        return "gap_outer"
+    """The 2D reference's regions, with the gap shells over the whole height, the shell outside the
+    ring yoke (the whole gear's torque) and air above the gear's end."""
+    if R[2] < r < R[3] or R[4] < r < R[5]:
+        return _region_2d(R, r, a, th_s, th_r, ns, nr, q)
     if R[7] < r < r_sh:
         return "outside"
-    if z > hz or r < R[0] or r > R[7]:
+    if z > hz:
         return "air"
-    if r < R[1] or r > R[6]:
-        return "steel"
-    if r < R[2]:
-        return f"pm_sun_{magnet_sign(a, th_s, ns)}"
-    if r < R[4]:
-        return "steel" if (a + pitch / 4) % pitch < pitch / 2 else "air"
-    return f"pm_ring_{magnet_sign(a, th_r, nr)}"
+    return _region_2d(R, r, a, th_s, th_r, ns, nr, q)
 
 
 def mesh(d: dict, th_s: float, th_r: float, path: Path, h_gap: float, h: float, z_air: float) -> tuple[int, float]:
