@@ -1,6 +1,6 @@
 """The 3D FEM of the coaxial gear (drivetrain.magnetics.fem3d, issue 19): against the 2D FEM in the
-infinite-length limit, against an independent 3D GetDP solve, the torque balance, the air beyond
-the ends, and the H-form steel law."""
+infinite-length limit (torques and pole-coil fluxes), against an independent 3D GetDP solve, the
+torque balance, the air beyond the ends, and the H-form steel law."""
 from __future__ import annotations
 
 import math
@@ -15,6 +15,7 @@ from drivetrain.magnetics import fem3d
 from drivetrain.magnetics.fem import system_for
 from drivetrain.magnetics.geometry import table_6_5
 from drivetrain.magnetics.materials import NU0, Steel
+from drivetrain.magnetics.study import pole_coil_fluxes_2d
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))
 import getdp_pmg3d  # noqa: E402  (the project's own independent 3D GetDP reference)
@@ -53,6 +54,20 @@ def test_infinite_gear_equals_the_2d_fem(steel):
     for k in ("sun", "ring", "carrier"):
         assert sol.torques[k] == pytest.approx(T2[k], rel=0.01), k
     assert abs(sol.torques["total"]) < 1e-6 * abs(sol.torques["ring"])
+    # the pole-coil fluxes of the 3D field integrated over the coils' surfaces against the 2D ones,
+    # L (A(p2) - A(p1)) from the vector potential, at every pole (sign and size; least-squares ratio
+    # over the poles); in saturating poles the default mesh resolves the radial coil's flux to 4 %
+    # only (0.4 % at level 2), hence the study's ratio to the infinite 3D gear on the same mesh
+    f3 = fem3d.pole_coil_fluxes(sol, d)
+    f2 = pole_coil_fluxes_2d(sysm.solve(th, steel), d)
+    # (ratio, worst pole's error / amplitude): measured linear 1.5 % / 2.3 % radial, 1.0 / 1.6 %
+    # tangential; 1010 4.0 / 10.6 % radial, 0.4 / 1.9 % tangential
+    tol = {"radial": (0.02, 0.03), "tangential": (0.02, 0.03)} if steel.mu_r else \
+        {"radial": (0.05, 0.12), "tangential": (0.01, 0.03)}
+    for kind, (t_ratio, t_pole) in tol.items():
+        ratio = f3[kind] @ f2[kind] / (f2[kind] @ f2[kind])
+        assert ratio == pytest.approx(1.0, abs=t_ratio), kind
+        assert np.max(np.abs(f3[kind] - f2[kind])) < t_pole * np.max(np.abs(f2[kind])), kind
 
 
 def test_short_gear_in_3d():

@@ -517,3 +517,23 @@ def test_fem_overlay_agrees_with_the_measured_flux():
         fem, meas = ds[f"fem_flux_{kind}"].values, ds[f"fem_measured_flux_{kind}"].values
         assert fem.size == 6
         assert np.max(np.abs(fem - meas)) < 0.03 * np.max(np.abs(meas)), kind
+
+
+@pytest.mark.skipif(not __import__("drivetrain.magnetics.fem3d", fromlist=["available"]).available(),
+                    reason="the fem3d extra (NGSolve) is not installed")
+def test_fem_overlay_with_the_3d_coil_flux():
+    """[fem] end_effects = "fem3d": one 3D solve of the gear over its length (and of it infinitely
+    long) gives the pole-coil flux ratio, and the overlay carries the FEM fluxes times it. The 10 mm gear's coils
+    link less than the 2D flux, but a larger share than the torque keeps (the torque is a product of
+    two leaking fields, the flux one of them): k_torque (the quasi-3D factor) < ratio < 1."""
+    from drivetrain.magnetics import end_effects
+
+    acqs = [dict(file="a.tdms", test="t", powered="ring", speed_rpm=120.0)]
+    cfg = validate(RigStudy, dict(study="rig", acquisitions=acqs, simulate=dict(duration_s=2.0),
+                                  fem=dict(mesh_level=1, points=4, steel=1e4, end_effects="fem3d")))
+    ds = run_rig(cfg, RUNNER)
+    k = end_effects.factor(cfg.gear.pmg_design())
+    for kind in ("radial", "tangential"):
+        f = float(ds[f"coil_flux_factor_{kind}"])
+        assert k < f < 1.0, kind
+        np.testing.assert_allclose(ds[f"fem_flux_3d_{kind}"].values, f * ds[f"fem_flux_{kind}"].values)

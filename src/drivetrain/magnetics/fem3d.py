@@ -379,10 +379,34 @@ def plane_field(sol: Solution3D, d: PMGDesign, z: float, nr: int = 48, ntheta: i
     return r, th, np.sqrt(np.sum(B ** 2, axis=0))
 
 
+def pole_coil_fluxes(sol: Solution3D, d: PMGDesign, n_quad: int = 12) -> dict[str, np.ndarray]:
+    """Flux (Wb, one turn, the whole length L) of the two coils of every steel pole (q,), pole p at
+    theta_c + 2 pi p / q, as the 2D probes define them (:func:`drivetrain.magnetics.study.probe_points`)
+    over the length: the radial coil Phi = int_{-L/2}^{L/2} int B_r r_m dtheta dz over the pole's arc
+    at mid-radius r_m, the tangential coil Phi = -int int B_theta dr dz over the pole's radial extent
+    on its axis (the 2D L (A(p2) - A(p1)) for a field constant in z). Gauss-Legendre with
+    ``n_quad`` points per direction on the half model, doubled (phi even in z)."""
+    R = d.R
+    half = d.pole_arc_ratio * np.pi / d.q
+    rm = 0.5 * (R[3] + R[4])
+    x, w = np.polynomial.legendre.leggauss(n_quad)
+    z, wz = 0.25 * d.L * (x + 1), 0.25 * d.L * w                      # [0, L/2]
+    poles = sol.angles[1] + 2 * np.pi * np.arange(d.q) / d.q
+    th = (poles[:, None] + half * x[None, :]).ravel()                   # (q n,) arc points of every pole
+    Br = sol.polar_field([rm], th, z)[0, 0].reshape(d.q, n_quad, n_quad)  # (pole, arc point, z)
+    radial = 2 * rm * half * np.einsum("pjk,j,k->p", Br, w, wz)
+    r, wr = 0.5 * (R[3] + R[4]) + 0.5 * (R[4] - R[3]) * x, 0.5 * (R[4] - R[3]) * w
+    Bt = sol.polar_field(r, poles, z)[1]                                # (r, pole, z)
+    tangential = -2 * np.einsum("ipk,i,k->p", Bt, wr, wz)
+    return {"radial": radial, "tangential": tangential}
+
+
 def end_effect_fields(d: PMGDesign, angles, steel: Steel = Steel(), mesh: Mesh3D = Mesh3D()) -> dict:
     """What the pmg study reports of one 3D solve, as plain numbers and lists (cacheable): the
-    torques (N m), the solver figures, the axial decay of the gap field (:func:`gap_profile`) and
-    |B| on the mid-plane and near the end, at 90 % of the half-length (:func:`plane_field`).
+    torques (N m), the solver figures, the axial decay of the gap field (:func:`gap_profile`),
+    |B| on the mid-plane and near the end, at 90 % of the half-length (:func:`plane_field`), and the
+    pole-coil fluxes (:func:`pole_coil_fluxes`) of the gear and of the same position infinitely
+    long (a second, smaller solve: the reference of the coil-flux ratio).
 
     Solved in a freshly spawned process: OpenCascade (Netgen's geometry kernel) keeps a thread pool
     that a forked process inherits without its threads, so a process forked after any 3D solve
@@ -404,7 +428,14 @@ def _end_effect_fields(d: PMGDesign, angles, steel: Steel, mesh: Mesh3D, threads
     z, rms = gap_profile(sol, d)
     planes = [0.0, 0.45 * d.L]
     fields = [plane_field(sol, d, zp) for zp in planes]
-    return dict(torques=sol.torques, elements=sol.elements, ndof=sol.ndof, newton_iterations=sol.newton_iterations,
+    coils = pole_coil_fluxes(sol, d)
+    # the same position infinitely long on the same mesh settings: the reference of the coil-flux
+    # ratio. The flux through a coarse saturating pole is off by up to 4 % (level 1, radial coil)
+    # against the 2D FEM's; the ratio to the infinite gear cancels that (level 1 and 2 ratios within
+    # 0.3 %, measured on the prototype), the torques need no such care (0.1 %)
+    inf = pole_coil_fluxes(solve(d, angles, steel, mesh=mesh, infinite=True, threads=threads), d)
+    return dict(coil_flux={k: v.tolist() for k, v in coils.items()},
+                coil_flux_infinite={k: v.tolist() for k, v in inf.items()}, torques=sol.torques, elements=sol.elements, ndof=sol.ndof, newton_iterations=sol.newton_iterations,
                 residual=sol.residual, mesh_seconds=sol.mesh_seconds, solve_seconds=sol.solve_seconds,
                 z=z.tolist(), gap_rms=rms.tolist(), plane_z=planes, r=fields[0][0].tolist(),
                 theta=fields[0][1].tolist(), B_plane=[f[2].tolist() for f in fields], extent=sol.extent)

@@ -9,6 +9,7 @@ from matplotlib.colors import ListedColormap
 from matplotlib.tri import Triangulation
 
 from ..plotting import figure, save
+from .end_effects import validity
 
 
 def plot_pmg(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
@@ -101,10 +102,25 @@ def plot_pmg(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
 
 
 def _plot_end_effects(ds: xr.Dataset, out: Path) -> Path:
-    """The 3D solve: axial decay of the gap field, |B| on the mid-plane and near the end."""
-    fig, axes = figure(1, 3, figsize=(16, 5))
-    z = ds.z3d.values * 1e3
+    """The end-effect factor against L/R_ext (quasi-3D model; the 3D FEM's point when solved) and,
+    with the 3D solve, the axial decay of the gap field and |B| on the mid-plane and near the end."""
+    solved = "gap_rms_3d" in ds
+    fig, axes = figure(1, 4 if solved else 1, figsize=(21, 5) if solved else (7, 5))
+    axes = np.atleast_1d(axes)
+    lr_design = float(ds.L_over_R_design)
+    lo, hi = validity()["L_over_R"]
     ax = axes[0]
+    ax.plot(ds.L_over_R.values, ds.k_model.values, color="k", label="quasi-3D model k(L)")
+    ax.axvspan(lo, hi, color="0.92", zorder=-1, label=f"fitted range (L/R {lo:g}-{hi:g})")
+    ax.plot([lr_design], [float(ds.end_effect_factor_model)], "ks", mfc="none", label="this gear, model")
+    if solved:
+        ax.plot([lr_design], [float(ds.end_effect_factor)], "o", color="tab:red", label="this gear, 3D FEM")
+    ax.set_xscale("log"), ax.set_ylim(0, 1.02), ax.legend(loc="lower right")
+    ax.set_xlabel("L / R_ext"), ax.set_ylabel("k = T_3D / T_2D"), ax.set_title("end-effect factor of this cross-section")
+    if not solved:
+        return save(fig, out / "end_effects.png")
+    z = ds.z3d.values * 1e3
+    ax = axes[1]
     for i, (g, c) in enumerate((("inner", "tab:red"), ("outer", "tab:blue"))):
         ax.plot(z, ds.gap_rms_3d.values[i], color=c, label=f"{g} gap")
     L_half = 0.5 * float(ds.attrs["L_m"]) * 1e3
@@ -114,11 +130,11 @@ def _plot_end_effects(ds: xr.Dataset, out: Path) -> Path:
     r, th = ds.r3d.values * 1e3, ds.theta3d.values
     TH, RR = np.meshgrid(np.append(th, 2 * np.pi), r)
     vmax = min(2.2, float(np.nanpercentile(ds.B_plane_3d.values, 99.5)))
-    for ax, k in zip(axes[1:], range(2)):
+    for ax, k in zip(axes[2:], range(2)):
         B = ds.B_plane_3d.values[k]
         pc = ax.pcolormesh(RR * np.cos(TH), RR * np.sin(TH), np.concatenate([B, B[:, :1]], axis=1), cmap="viridis",
                            vmin=0, vmax=vmax, shading="gouraud")
         ax.set_aspect("equal"), ax.set_xlabel("x [mm]"), ax.set_ylabel("y [mm]")
         ax.set_title(f"|B| at z = {float(ds.plane_z[k]) * 1e3:.1f} mm ({'mid-plane' if k == 0 else 'near the end'})")
-    fig.colorbar(pc, ax=axes[1:].tolist(), label="|B| [T]")
+    fig.colorbar(pc, ax=axes[2:].tolist(), label="|B| [T]")
     return save(fig, out / "end_effects.png")

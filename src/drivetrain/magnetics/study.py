@@ -23,6 +23,7 @@ from ..errors import InputError
 from ..parallel import progress_bar
 from ..runner import Runner, default_runner
 from ..config import StrictModel
+from . import end_effects
 from .fem import Sweep, system_for
 from .linalg import SPDFactor
 from .geometry import PMGDesign, design_from_mm
@@ -77,9 +78,11 @@ class AnalysisConfig(StrictModel):
     probe_positions: int = Field(0, ge=0, le=2000, description="field probes along the ratio over one sun pole-pair pitch (0: none)")
     ring_speed_rpm: float = Field(600.0, gt=0, le=1e5, description="low-speed (ring) speed for the EMF (§7.6.3)")
     coil_turns: int = Field(100, ge=1, le=100_000)
-    end_effects: Literal["none", "fem3d"] = Field("none", description="'fem3d': the peak position solved again by the 3D "
-                                                  "FEM over the gear's length L (NGSolve: the 'fem3d' extra), reported "
-                                                  "beside the 2D torques with end_effect_factor = T_3d / T_2d")
+    end_effects: Literal["none", "factor", "fem3d"] = Field(
+        "none", description="'factor': the 2D torques times the quasi-3D end-effect factor k(L) "
+                            "(magnetics.end_effects, < 1 ms); 'fem3d': the peak position solved again by the 3D FEM "
+                            "over the gear's length L (NGSolve: the 'fem3d' extra); both report T_*_max_3d and "
+                            "end_effect_factor = T_3d / T_2d")
     mesh3d_level: int = Field(1, ge=1, le=4, description="3D mesh: 1, 1.5, 2 or 3 elements across the thinner gap")
     cache: bool = True
 
@@ -340,7 +343,10 @@ def run_pmg(cfg: PMGStudy, runner: Runner | None = None) -> xr.Dataset:
         th_sp = np.arange(cfg.analysis.probe_positions) * (2 * np.pi / d.n_s) / cfg.analysis.probe_positions
         probe_rows = run([(t, 0.0, th_peak - d.n_s / d.n_r * t) for t in th_sp], "field probes", probes=pts)
     # 5. end effects: the peak position in 3D over the length L
-    end3d = _end_effects(cfg, d, steel, th_peak, runner) if cfg.analysis.end_effects == "fem3d" else None
+    end3d = end_effect_solve(cfg.design, cfg.materials.steel, th_peak, cfg.analysis.mesh3d_level, runner,
+                             cfg.analysis.cache) if cfg.analysis.end_effects == "fem3d" else None
+    if end3d is not None:
+        end3d["coil_flux_2d"] = pole_coil_fluxes_2d(sol_peak, d)
     mp = d.mass_properties()
     every = scan + [peak] + rows + (grid[6] if grid else []) + probe_rows
     ds = xr.Dataset(
@@ -390,8 +396,8 @@ def run_pmg(cfg: PMGStudy, runner: Runner | None = None) -> xr.Dataset:
     for k in ("sun", "carrier", "ring"):
         ds[f"T_{k}_max"] = ((), float(peak[k]), {"units": "N m", "long_name": f"torque on the {k} at the sun's peak"})
     ds["theta_r_peak"] = ((), th_peak, {"units": "rad"})
-    if end3d is not None:
-        ds = _with_end_effects(ds, end3d)
+    if cfg.analysis.end_effects != "none":
+        ds = _with_end_effects(ds, d, end3d)
     for k, v in mp.items():
         ds[k] = ((), v, {"units": "kg" if k.startswith("mass") else "kg m^2"})
     ds["node_x"] = (("node",), a_peak.p[0], {"units": "m"})
@@ -409,18 +415,18 @@ def run_pmg(cfg: PMGStudy, runner: Runner | None = None) -> xr.Dataset:
     return results.stamp(ds, study="pmg", inputs=cfg.model_dump(mode="json"))
 
 
-def _end_effects(cfg: PMGStudy, d: PMGDesign, steel: Steel, th_peak: float, runner: Runner) -> dict:
-    """The 3D solve of the peak position (:func:`drivetrain.magnetics.fem3d.end_effect_fields`), through
-    the result cache; run in this process (NGSolve uses both cores itself)."""
+def end_effect_solve(design_cfg: DesignConfig, steel_key: str | float, th_r: float, level: int, runner: Runner,
+                     cache: bool = True) -> dict:
+    """The 3D solve of the position (0, 0, th_r) (:func:`drivetrain.magnetics.fem3d.end_effect_fields`),
+    through the result cache; run in this process (NGSolve uses both cores itself)."""
     from .fem3d import Mesh3D, end_effect_fields
 
-    path = runner.cache_file() if cfg.analysis.cache else None
+    path = runner.cache_file() if cache else None
     store = cache_mod.Cache(path) if path else None
-    payload = dict(design=cfg.design.model_dump(), steel=str(cfg.materials.steel), level=cfg.analysis.mesh3d_level,
-                   angles=[0.0, 0.0, th_peak])
+    payload = dict(design=design_cfg.model_dump(), steel=str(steel_key), level=level, angles=[0.0, 0.0, th_r])
 
     def compute():
-        return end_effect_fields(d, (0.0, 0.0, th_peak), steel, Mesh3D(level=cfg.analysis.mesh3d_level))
+        return end_effect_fields(design_cfg.design(), (0.0, 0.0, th_r), steel_of(steel_key), Mesh3D(level=level))
 
     with progress_bar(disable=not runner.progress) as bar:
         task = bar.add_task("3D end effects (mesh and one nonlinear solve)", total=1)
@@ -433,9 +439,60 @@ def _end_effects(cfg: PMGStudy, d: PMGDesign, steel: Steel, th_peak: float, runn
     return dict(res, cached=cached)
 
 
-def _with_end_effects(ds: xr.Dataset, e: dict) -> xr.Dataset:
-    """The 3D results beside the 2D ones: torques, end_effect_factor = T_sun,3d / T_sun,2d (the same
-    position, steel and magnets), the axial decay of the gap field and |B| on two cross-sections."""
+def coil_flux_factors(e: dict) -> dict[str, float]:
+    """Pole-coil flux of the short gear over that of the infinitely long one, both from the 3D
+    solve ``e`` (:func:`drivetrain.magnetics.fem3d.end_effect_fields`, the same position and mesh
+    settings, so that the discretisation error of the flux in coarse saturating poles cancels):
+    the q poles sample q relative positions of the flux waveform, so the least-squares ratio over
+    them, sum Phi_L Phi_inf / sum Phi_inf^2. The factor the 2D coil flux is multiplied by."""
+    out = {}
+    for kind in ("radial", "tangential"):
+        f3, fi = np.asarray(e["coil_flux"][kind]), np.asarray(e["coil_flux_infinite"][kind])
+        out[kind] = float(f3 @ fi / (fi @ fi))
+    return out
+
+
+def pole_coil_fluxes_2d(sol, d: PMGDesign) -> dict[str, np.ndarray]:
+    """The 2D coil fluxes (Wb, one turn, length L) of every steel pole (q,) at a solved position:
+    pole 0's coil points (:func:`probe_points`) turned to each pole, L (A(p2) - A(p1))."""
+    from . import probes
+
+    pts = probe_points(d)
+    out = {}
+    for kind in ("radial", "tangential"):
+        P = np.asarray(pts[f"coil_{kind}"])                    # (xy, side)
+        a = sol.angles[1] + 2 * np.pi * np.arange(d.q) / d.q
+        c, s_ = np.cos(a)[:, None], np.sin(a)[:, None]
+        x, y = c * P[0] - s_ * P[1], s_ * P[0] + c * P[1]       # (pole, side)
+        A = probes.vector_potential(sol, x.ravel(), y.ravel()).reshape(d.q, 2)
+        out[kind] = d.L * (A[:, 1] - A[:, 0])
+    return out
+
+
+def _with_end_effects(ds: xr.Dataset, d: PMGDesign, e: dict | None) -> xr.Dataset:
+    """The end effects beside the 2D results: the quasi-3D factor k(L) of
+    :mod:`drivetrain.magnetics.end_effects` and its curve over L/R_ext; with the 3D solve ``e``
+    ('fem3d') the 3D torques, end_effect_factor = T_sun,3d / T_sun,2d (the same position, steel and
+    magnets), the pole-coil flux factors, the axial decay of the gap field and |B| on two
+    cross-sections; without it ('factor') T_*_max_3d = k T_*_max."""
+    k_model = float(end_effects.factor(d))
+    lr = np.geomspace(0.05, 4.0, 60)
+    ds = ds.assign_coords(L_over_R=("L_over_R", lr, {"units": "1", "long_name": "gear length / external radius"}))
+    ds["k_model"] = (("L_over_R",), end_effects.factor(d, lr * d.R_ext), {"units": "1", "long_name":
+                     "quasi-3D end-effect factor of this cross-section against its length (magnetics.end_effects)"})
+    ds["end_effect_factor_model"] = ((), k_model, {"units": "1", "long_name": "quasi-3D end-effect factor at L"})
+    ds["L_over_R_design"] = ((), d.L / d.R_ext, {"units": "1", "long_name": "this gear's L / R_ext"})
+    inside = end_effects.in_validity_range(d)
+    ds.attrs.update(end_effects_in_fit_range=int(inside))
+    if not inside:
+        warnings.warn("the design lies outside the proportions the end-effect factor was fitted to "
+                      "(docs/magnetics-fem3d.md): k is extrapolated", stacklevel=2)
+    if e is None:
+        for k in ("sun", "carrier", "ring"):
+            ds[f"T_{k}_max_3d"] = ((), k_model * float(ds[f"T_{k}_max"]), {"units": "N m", "long_name":
+                                   f"torque on the {k} at the 2D peak position times the quasi-3D end-effect factor"})
+        ds["end_effect_factor"] = ((), k_model, {"units": "1", "long_name": "T_sun 3D / T_sun 2D: the quasi-3D factor"})
+        return ds
     ds = ds.assign_coords(gap=("gap", ["inner", "outer"]), z3d=("z3d", np.asarray(e["z"]), {"units": "m"}),
                           plane_z=("plane_z", np.asarray(e["plane_z"]), {"units": "m"}),
                           r3d=("r3d", np.asarray(e["r"]), {"units": "m"}),
@@ -451,6 +508,15 @@ def _with_end_effects(ds: xr.Dataset, e: dict) -> xr.Dataset:
                         "long_name": "RMS over a revolution of B_r at the middle of each gap (3D)"})
     ds["B_plane_3d"] = (("plane_z", "r3d", "theta3d"), np.asarray(e["B_plane"]), {"units": "T",
                         "long_name": "|B| on cross-sections of the 3D solution"})
+    ds = ds.assign_coords(pole=("pole", np.arange(d.q), {"units": "1", "long_name": "steel pole (carrier frame)"}))
+    for kind, f in coil_flux_factors(e).items():
+        ds[f"coil_flux_3d_{kind}"] = (("pole",), np.asarray(e["coil_flux"][kind]), {"units": "Wb", "long_name":
+                                      f"{kind} coil flux of each pole, 3D"})
+        ds[f"coil_flux_2d_{kind}"] = (("pole",), np.asarray(e["coil_flux_2d"][kind]), {"units": "Wb", "long_name":
+                                      f"{kind} coil flux of each pole, 2D x L"})
+        ds[f"coil_flux_factor_{kind}"] = ((), f, {"units": "1", "long_name":
+                                          f"{kind} pole-coil flux of the gear / of the infinitely long gear, 3D "
+                                          "(least squares over the q poles)"})
     ds["seconds_3d"] = ((), float(e["mesh_seconds"] + e["solve_seconds"]), {"units": "s",
                         "long_name": "mesh and nonlinear solve of the 3D position when it was solved"})
     ds.attrs.update(elements_3d=int(e["elements"]), unknowns_3d=int(e["ndof"]),
@@ -471,7 +537,8 @@ SUMMARY_UNITS = {"T_sun_max_Nm": "N m", "T_carrier_max_Nm": "N m", "T_ring_max_N
                  "cogging_factor": "1", "elements": "1", "seconds_per_position": "s",
                  "seconds_per_warm_position": "s", "seconds_first_position": "s", "map_wall_s": "s",
                  "cached_positions": "1", "T_sun_max_3d_Nm": "N m", "T_ring_max_3d_Nm": "N m",
-                 "end_effect_factor": "1", "elements_3d": "1", "seconds_3d": "s"}
+                 "end_effect_factor": "1", "end_effect_factor_model": "1", "coil_flux_factor_radial": "1",
+                 "coil_flux_factor_tangential": "1", "elements_3d": "1", "seconds_3d": "s"}
 
 
 def summary_pmg(ds: xr.Dataset) -> dict:
@@ -490,5 +557,9 @@ def summary_pmg(ds: xr.Dataset) -> dict:
                 cached_positions=int(ds.cached_positions),
                 **({} if "end_effect_factor" not in ds else dict(
                     T_sun_max_3d_Nm=float(ds.T_sun_max_3d), T_ring_max_3d_Nm=float(ds.T_ring_max_3d),
-                    end_effect_factor=float(ds.end_effect_factor), elements_3d=int(ds.attrs["elements_3d"]),
-                    seconds_3d=float(ds.seconds_3d))))
+                    end_effect_factor=float(ds.end_effect_factor),
+                    end_effect_factor_model=float(ds.end_effect_factor_model))),
+                **({} if "seconds_3d" not in ds else dict(
+                    coil_flux_factor_radial=float(ds.coil_flux_factor_radial),
+                    coil_flux_factor_tangential=float(ds.coil_flux_factor_tangential),
+                    elements_3d=int(ds.attrs["elements_3d"]), seconds_3d=float(ds.seconds_3d))))

@@ -7,6 +7,7 @@ run as independent tasks on the runner into one Dataset with a ``variant`` dimen
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from typing import Annotated, Literal
@@ -49,6 +50,9 @@ class GearConfig(StrictModel):
     q: int = Field(ge=2, le=300)
     T_max: float = Field(ge=0.01, le=1e5, description="sun pull-out torque, N m (finite: a rigid coupling "
                          "would make the coupling mode infinitely fast)")
+    end_effect_factor: float = Field(1.0, gt=0, le=1, description="T_max and the map times this factor: the 3D "
+                                     "pull-out torque of a short gear (drivetrain pmg's end_effect_factor, "
+                                     "end_effects = 'factor' or 'fem3d'; 1: the 2D torque as given)")
     phase_deg: float = Field(0.0, ge=-360, le=360)
     damping_ratio: float = Field(0.05, ge=0, lt=1, description="of the coupling mode on the sun side")
     map: InputPath | None = Field(None, description="NetCDF torque map torque_sun/ring(theta_s, theta_r)")
@@ -188,11 +192,15 @@ MAP_POINTS_PER_PERIOD = 12
 
 
 def coupling(g: GearConfig, J_sun: float) -> PMGCoupling:
-    """PMG block; the Rayleigh damping D gives the coupling mode (stiffness n_s T_max on the sun
-    side, inertia J_sun) the configured damping ratio: D = 2 zeta sqrt(n_s T_max J_sun) / n_s^2."""
-    D = 2 * g.damping_ratio * math.sqrt(g.n_s * g.T_max * J_sun) / g.n_s ** 2
+    """PMG block with the pull-out torque T_max (and the map) times the end-effect factor; the
+    Rayleigh damping D gives the coupling mode (stiffness n_s T_max on the sun side, inertia J_sun)
+    the configured damping ratio: D = 2 zeta sqrt(n_s T_max J_sun) / n_s^2."""
+    k = g.end_effect_factor
+    T_max = k * g.T_max
+    D = 2 * g.damping_ratio * math.sqrt(g.n_s * T_max * J_sun) / g.n_s ** 2
     tmap = TorqueMap.from_netcdf(g.map, "gears.map") if g.map else None
     if tmap is not None:
+        tmap = dataclasses.replace(tmap, torque_sun=k * tmap.torque_sun, torque_ring=k * tmap.torque_ring)
         # bilinear interpolation of a sine sampled n times a period errs by up to (2 pi / n)^2 / 8 of
         # its amplitude (3.4 % at n = 12), and a coarser map has gradients far steeper than the gear's
         # own stiffness n_s T_max: the explicit integrator then crawls over its kinks
@@ -201,7 +209,7 @@ def coupling(g: GearConfig, J_sun: float) -> PMGCoupling:
             if n < MAP_POINTS_PER_PERIOD:
                 raise InputError("gears.map", f"{ax} has {n:.3g} points per period of the {n_pole}-pole-pair field; "
                                  f"give at least {MAP_POINTS_PER_PERIOD}")
-    return PMGCoupling(g.n_s, g.n_r, g.q, g.T_max, math.radians(g.phase_deg), D, tmap)
+    return PMGCoupling(g.n_s, g.n_r, g.q, T_max, math.radians(g.phase_deg), D, tmap)
 
 
 def base_gain(cfg: MgboxStudy) -> float:

@@ -24,6 +24,7 @@ import numpy as np
 
 from .. import cache as cache_mod
 from ..errors import InputError
+from ..magnetics import end_effects
 from ..magnetics.geometry import PMGDesign, design_from_mm
 from ..runner import Runner
 
@@ -70,6 +71,7 @@ class Evaluator:
     j_eq: Literal["kinetic", "eq513"] = "kinetic"
     min_bore_mm: float = 1.0
     scan_points: int = 12
+    end_effects: bool = False        # torques times the quasi-3D factor k(L) (magnetics.end_effects)
     cache_path: str | None = None
     runner: Runner = field(default_factory=lambda: Runner(progress=False))
     parallel_min: int = 64           # analytic batches at least this big go through the runner
@@ -134,8 +136,10 @@ class Evaluator:
         values, computed = self.torques(X)
         out = {k: np.empty(len(X)) for k in QUANTITIES}
         for i, (x, v) in enumerate(zip(X, values)):
-            mp = self.design(x).mass_properties()
-            out["T_sun"][i], out["T_carrier"][i], out["T_ring"][i] = v["sun"], v["carrier"], v["ring"]
+            d = self.design(x)
+            mp = d.mass_properties()
+            k = float(end_effects.factor(d)) if self.end_effects else 1.0
+            out["T_sun"][i], out["T_carrier"][i], out["T_ring"][i] = k * v["sun"], k * v["carrier"], k * v["ring"]
             out["theta_r_peak"][i] = v["theta_r_peak"]
             out["mass"][i] = mp["mass_kg"]
             out["J_eq"][i] = mp["J_eq_kgm2"] if self.j_eq == "kinetic" else mp["J_eq_eq513_kgm2"]

@@ -31,6 +31,7 @@ from .. import cache as cache_mod
 from .. import results
 from ..config import StrictModel
 from ..errors import InputError
+from ..magnetics import end_effects
 from ..runner import Runner, default_runner
 from .objectives import QUANTITIES, VARIABLES, Evaluator, fem_torques, weighted_objective
 from .checkpoints import Checkpoints
@@ -121,6 +122,8 @@ class EvaluatorConfig(StrictModel):
     fem_level: int = Field(1, ge=1, le=4, description="kind fem: mesh level of the search")
     fem_order: Literal[1, 2] = Field(1, description="kind fem: element order of the search")
     scan_points: int = Field(12, ge=4, le=96, description="ring angles of the peak scan")
+    end_effects: bool = Field(False, description="true: the torques times the quasi-3D end-effect factor k(L) of each "
+                              "design (magnetics.end_effects): the optimum of a short gear, not of an infinitely long one")
 
 
 class ScansConfig(StrictModel):
@@ -229,7 +232,7 @@ def _evaluator(cfg: OptimizeStudy, runner: Runner) -> Evaluator:
     return Evaluator(fixed=cfg.fixed.design_kwargs(), kind=e.kind, steel_mu_r=e.steel_mu_r, fem_level=e.fem_level,
                      fem_order=e.fem_order,
                      saturation=Steel() if (e.kind == "analytic" and e.saturation == "full") else None,
-                     j_eq=cfg.j_eq, min_bore_mm=cfg.fixed.min_bore_mm, scan_points=e.scan_points,
+                     j_eq=cfg.j_eq, min_bore_mm=cfg.fixed.min_bore_mm, scan_points=e.scan_points, end_effects=e.end_effects,
                      cache_path=runner.cache_file(), runner=runner.quiet())
 
 
@@ -549,6 +552,10 @@ def run_optimize(cfg: OptimizeStudy, runner: Runner | None = None) -> xr.Dataset
         ds["verified_mass"] = (("verified",), q["mass"], {"units": "kg"})
         ds["verified_J_eq"] = (("verified",), q["J_eq"], {"units": "kg m^2"})
         ds["verified_T_search"] = (("verified",), q["T_sun"], {"units": "N m", "long_name": "torque the search used"})
+        # the FEM checks are 2D: the search's torque is compared with them before its end-effect factor
+        kv = [float(end_effects.factor(ev.design(x))) if ev.end_effects else 1.0 for x in Xv]
+        ds["verified_end_effect_factor"] = (("verified",), np.array(kv), {"units": "1", "long_name":
+                                            "quasi-3D factor in the search's torque (1: none)"})
         ds.attrs["verify_fem_level"] = vf.fem_level
         ds.attrs["verify_element_order"] = vf.element_order
 
@@ -562,6 +569,7 @@ def run_optimize(cfg: OptimizeStudy, runner: Runner | None = None) -> xr.Dataset
         ds["fem_evals_per_s"] = ((), sum(search_solved.values()) / wall,
                                  {"units": "1/s", "long_name": "designs solved by the FEM searches per second of their wall time"})
     ds.attrs.update(title=cfg.title, evaluator=cfg.evaluator.kind, saturation=cfg.evaluator.saturation, j_eq=cfg.j_eq,
+                    end_effects=int(cfg.evaluator.end_effects),
                     min_bore_mm=cfg.fixed.min_bore_mm)
     ds = results.stamp(ds, study="optimize", inputs=cfg.model_dump(mode="json"),
                        seed=cfg.weighted_sum.seed if cfg.weighted_sum else (cfg.nsga2.seed if cfg.nsga2 else None))
@@ -577,7 +585,7 @@ def units_of(k: str) -> str:
 
 #: the unit of each headline number of summary_optimize ("" text or a record of mixed entries, whose
 #: keys name their units; "1" a pure number)
-SUMMARY_UNITS = {"evaluator": "", "saturation": "", "analytic_ms_per_eval": "ms", "sweep_wall_s": "s",
+SUMMARY_UNITS = {"evaluator": "", "saturation": "", "end_effects": "", "analytic_ms_per_eval": "ms", "sweep_wall_s": "s",
                  "nsga2_wall_s": "s", "fem_evals_per_s": "1/s", "n_evaluations": "1", "n_solved": "1",
                  "analytic_vs_fem_linear_percent": "%", "analytic_vs_fem_nonlinear_percent": "%", "optima": "",
                  "thesis_design_distance_mm": "mm", "comparison": "", "nsga2_front": "",
@@ -586,6 +594,7 @@ SUMMARY_UNITS = {"evaluator": "", "saturation": "", "analytic_ms_per_eval": "ms"
 
 def summary_optimize(ds: xr.Dataset) -> dict:
     out: dict = dict(evaluator=ds.attrs["evaluator"], saturation=ds.attrs["saturation"],
+                     end_effects=bool(ds.attrs.get("end_effects", 0)),
                      analytic_ms_per_eval=float(ds.analytic_ms_per_eval),
                      sweep_wall_s=float(ds.sweep_wall_s) if "sweep_wall_s" in ds else None,
                      nsga2_wall_s=float(ds.nsga2_wall_s) if "nsga2_wall_s" in ds else None,
@@ -594,7 +603,7 @@ def summary_optimize(ds: xr.Dataset) -> dict:
     if "verified" in ds.coords:
         a = ds.verified_T_analytic_linear.values
         out["analytic_vs_fem_linear_percent"] = float(np.max(np.abs(a / ds.verified_T_fem_linear.values - 1)) * 100)
-        s = ds.verified_T_search.values
+        s = ds.verified_T_search.values / (ds.verified_end_effect_factor.values if "verified_end_effect_factor" in ds else 1.0)
         out["analytic_vs_fem_nonlinear_percent"] = float(np.max(np.abs(s / ds.verified_T_fem_nonlinear.values - 1)) * 100)
     if "alpha" in ds.coords:
         optima: dict = {}

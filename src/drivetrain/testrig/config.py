@@ -149,6 +149,18 @@ class FemConfig(StrictModel):
     mesh_level: int = Field(2, ge=1, le=6)
     points: int = Field(24, ge=4, le=720, description="FEM positions over one sun pole-pair pitch of the run")
     steel: Literal["1010"] | Annotated[float, Field(ge=1, le=1e6)] = "1010"
+    end_effects: Literal["none", "fem3d"] = Field("none", description="'fem3d': the FEM fluxes also times the 3D pole-coil "
+                                                  "flux factor (the gear over the infinitely long gear) of one 3D solve "
+                                                  "(NGSolve: the 'fem3d' extra)")
+
+    @model_validator(mode="after")
+    def _fem3d_installed(self):
+        if self.end_effects == "fem3d":
+            from ..magnetics.fem3d import MISSING, available
+
+            if not available():
+                raise InputError("fem.end_effects", MISSING)
+        return self
 
 
 class LossConfig(StrictModel):

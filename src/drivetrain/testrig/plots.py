@@ -161,7 +161,10 @@ def plot_rig(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
             ax.plot(ds.sun_angle.values, f * ds.flux_vs_sun_angle.values[j, k], label="from the EMF")
             ax.plot(ds.sun_angle.values, f * ds.model_flux_vs_sun_angle.values[j, k], ls="--", label="analytical model")
             if p == "pole1" and f"fem_flux_{kind}" in ds:
-                ax.plot(ds.fem_theta_s.values, f * ds[f"fem_flux_{kind}"].values, "o", ms=3, label="FEM probes")
+                ax.plot(ds.fem_theta_s.values, f * ds[f"fem_flux_{kind}"].values, "o", ms=3, label="FEM probes (2D)")
+                if f"fem_flux_3d_{kind}" in ds:
+                    ax.plot(ds.fem_theta_s.values, f * ds[f"fem_flux_3d_{kind}"].values, "s", ms=3, mfc="none",
+                            label=f"FEM, 3D-corrected (x{float(ds[f'coil_flux_factor_{kind}']):.2f})")
             ax.set_title(f"{p}_{kind} {what} at {_ring_rpm(ds, j):.0f} rpm ring")
             ax.set_ylabel(unit)
 

@@ -173,7 +173,8 @@ def _fem_overlay(cfg: RigStudy, res: dict, runner: Runner) -> dict | None:
     """FEM probe fluxes of coil 1 (§7.6: the probes of ``drivetrain pmg``) at ``points`` instants of
     the first acquisition spanning one sun pole-pair pitch, at the measured rotor angles."""
     from ..config import read_toml, validate
-    from ..magnetics.study import PMGStudy, PositionSolver, probe_points
+    from ..magnetics.fem3d import DEFAULT_LEVEL
+    from ..magnetics.study import PMGStudy, PositionSolver, coil_flux_factors, end_effect_solve, probe_points
 
     fem, gear = cfg.fem, cfg.gear
     if fem.pmg:
@@ -202,7 +203,11 @@ def _fem_overlay(cfg: RigStudy, res: dict, runner: Runner) -> dict | None:
     rows = solver(angles, "FEM coil probes", probes=probe_points(design_cfg.design()))
     out = {kind: np.array([r[f"flux_{kind}"] for r in rows]) for kind in COILS}
     meas = {kind: res["coils"][f"pole1_{kind}"]["phi"][idx] for kind in COILS if f"pole1_{kind}" in res["coils"]}
-    return dict(theta_s=np.mod(ths[idx], TWO_PI), fem=out, measured=meas, mesh_level=fem.mesh_level)
+    factors = None
+    if fem.end_effects == "fem3d":      # the 3D coil-flux ratio of one 3D solve (the ideal peak position)
+        th_r = math.pi / (2 * design_cfg.design().n_r)
+        factors = coil_flux_factors(end_effect_solve(design_cfg, steel, th_r, DEFAULT_LEVEL, runner))
+    return dict(theta_s=np.mod(ths[idx], TWO_PI), fem=out, measured=meas, mesh_level=fem.mesh_level, factors=factors)
 
 
 def run_rig(cfg: RigStudy, runner: Runner | None = None) -> xr.Dataset:
@@ -372,6 +377,12 @@ def _dataset(cfg: RigStudy, res: list[dict], fem: dict | None, truth: dict | Non
                                         "long_name": f"FEM probe flux of coil 1, mesh level {fem['mesh_level']}"})
             if kind in fem["measured"]:
                 data[f"fem_measured_flux_{kind}"] = (("fem_point",), fem["measured"][kind], {"units": "Wb"})
+            if fem["factors"] is not None:
+                f = fem["factors"][kind]
+                data[f"fem_flux_3d_{kind}"] = (("fem_point",), f * fem["fem"][kind], {"units": "Wb", "long_name":
+                                               "FEM probe flux of coil 1 times the 3D coil-flux factor"})
+                data[f"coil_flux_factor_{kind}"] = ((), f, {"units": "1", "long_name":
+                                                    "pole-coil flux of the gear / of the infinitely long gear (3D, least squares over the poles)"})
     if truth is not None:
         tr = truth["acquisitions"]
         data.update({
@@ -406,7 +417,7 @@ SUMMARY_UNITS = {"speed_steps_rpm": "rpm", "powered": "", "torque_loss_Nm": "N m
                  "ratio_mean": "1", "ratio_ripple_percent": "%", "ratio_ripple_band": "", "orders": "",
                  "constant_frequency_lines_Hz": "Hz", "decoding_errors": "1", "broken_lines": "",
                  "flux_max_Wb": "Wb", "induction_max_T": "T", "reversed_magnet": "", "reversed_magnet_angle_deg": "deg",
-                 "reversed_magnet_score": "1", "reversed_magnet_confidence": "1", "fem_flux_max_Wb": "Wb", "truth": ""}
+                 "reversed_magnet_score": "1", "reversed_magnet_confidence": "1", "fem_flux_max_Wb": "Wb", "fem_flux_3d_max_Wb": "Wb", "truth": ""}
 
 
 def summary_rig(ds: xr.Dataset) -> dict:
@@ -442,6 +453,8 @@ def summary_rig(ds: xr.Dataset) -> dict:
         out["reversed_magnet_confidence"] = float(ds.reversed_magnet_confidence)
     if "fem_point" in ds.coords:
         out["fem_flux_max_Wb"] = {f"pole1_{k}": float(np.max(np.abs(ds[f"fem_flux_{k}"].values))) for k in COILS}
+        if "fem_flux_3d_radial" in ds:
+            out["fem_flux_3d_max_Wb"] = {f"pole1_{k}": float(np.max(np.abs(ds[f"fem_flux_3d_{k}"].values))) for k in COILS}
     if "truth_torque_loss" in ds:
         out["truth"] = dict(torque_loss_Nm=_per_step(ds, "truth_torque_loss"),
                             ratio_ripple_percent=_per_step(ds, "truth_ratio_ripple"),
