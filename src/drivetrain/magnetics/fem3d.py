@@ -65,6 +65,12 @@ def available() -> bool:
     return importlib.util.find_spec("ngsolve") is not None and importlib.util.find_spec("netgen") is not None
 
 
+def require(field_name: str) -> None:
+    """Refuse, in one line naming the config field, a 3D option when NGSolve is not installed (at load)."""
+    if not available():
+        raise InputError(field_name, MISSING)
+
+
 def _ngsolve():
     try:
         import ngsolve  # noqa: F401
@@ -434,8 +440,8 @@ def _end_effect_fields(d: PMGDesign, angles, steel: Steel, mesh: Mesh3D, threads
     # against the 2D FEM's; the ratio to the infinite gear cancels that (level 1 and 2 ratios within
     # 0.3 %, measured on the prototype), the torques need no such care (0.1 %)
     inf = pole_coil_fluxes(solve(d, angles, steel, mesh=mesh, infinite=True, threads=threads), d)
-    return dict(coil_flux={k: v.tolist() for k, v in coils.items()},
-                coil_flux_infinite={k: v.tolist() for k, v in inf.items()}, torques=sol.torques, elements=sol.elements, ndof=sol.ndof, newton_iterations=sol.newton_iterations,
-                residual=sol.residual, mesh_seconds=sol.mesh_seconds, solve_seconds=sol.solve_seconds,
+    return dict(torques=sol.torques, elements=sol.elements, ndof=sol.ndof, newton_iterations=sol.newton_iterations,
+                coil_flux={k: v.tolist() for k, v in coils.items()},
+                coil_flux_infinite={k: v.tolist() for k, v in inf.items()}, residual=sol.residual, mesh_seconds=sol.mesh_seconds, solve_seconds=sol.solve_seconds,
                 z=z.tolist(), gap_rms=rms.tolist(), plane_z=planes, r=fields[0][0].tolist(),
                 theta=fields[0][1].tolist(), B_plane=[f[2].tolist() for f in fields], extent=sol.extent)

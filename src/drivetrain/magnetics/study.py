@@ -103,10 +103,9 @@ class PMGStudy(StrictModel):
     def _fem3d_installed(self):
         """The 3D FEM needs its extra: refused at load, not after the 2D solves."""
         if self.analysis.end_effects == "fem3d":
-            from .fem3d import MISSING, available
+            from .fem3d import require
 
-            if not available():
-                raise InputError("analysis.end_effects", MISSING)
+            require("analysis.end_effects")
         return self
 
     @model_validator(mode="after")

@@ -156,10 +156,9 @@ class FemConfig(StrictModel):
     @model_validator(mode="after")
     def _fem3d_installed(self):
         if self.end_effects == "fem3d":
-            from ..magnetics.fem3d import MISSING, available
+            from ..magnetics.fem3d import require
 
-            if not available():
-                raise InputError("fem.end_effects", MISSING)
+            require("fem.end_effects")
         return self
 
 
