@@ -102,11 +102,12 @@ def test_mgbox_pull_out_torque_takes_the_factor():
 
 @pytest.mark.skipif(not fem3d.available(), reason="the fem3d extra (NGSolve) is not installed")
 def test_pmg_reports_both_end_effect_modes(tmp_path, monkeypatch):
-    """`drivetrain pmg` on the Table 6.5 prototype, coarse 2D mesh: 'fem3d' solves its 2D peak
-    position in 3D (the search's peak, not the ideal one the fit used), 'factor' multiplies by the
-    quasi-3D k. The two T_sun,3D agree within 3 %; the 3D pole-coil fluxes of the short gear are
-    below the 2D ones, by less than the torque (one field, not a product of two), and the figure
-    is written."""
+    """`drivetrain pmg` on the Table 6.5 prototype, coarse 2D mesh, linear steel (mu_r 1000: one
+    Newton step in 3D; the factor is geometric to 0.7 % on this gear, 1010 vs linear): 'fem3d'
+    solves its 2D peak position in 3D (the search's peak, not the ideal one the fit used), 'factor'
+    multiplies by the quasi-3D k. The two T_sun,3D agree within 3 %; the 3D pole-coil fluxes of the
+    short gear are below the infinite gear's, by less than the torque (one field, not a product of
+    two), and the figure is written."""
     import tomllib
 
     from conftest import EXAMPLES
@@ -117,7 +118,8 @@ def test_pmg_reports_both_end_effect_modes(tmp_path, monkeypatch):
 
     monkeypatch.setenv("DRIVETRAIN_CACHE", str(tmp_path / "cache.sqlite"))
     d = tomllib.loads((EXAMPLES / "pmg_prototype.toml").read_text())
-    d["analysis"].update(mesh_level=1, peak_points=6, ripple_points=0)
+    d["analysis"].update(mesh_level=1, peak_points=6, ripple_points=0, probe_positions=0)
+    d["materials"]["steel"] = 1000.0
     runs = {}
     for mode in ("factor", "fem3d"):
         d["analysis"]["end_effects"] = mode

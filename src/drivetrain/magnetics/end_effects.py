@@ -37,8 +37,8 @@ DIMS = ("th_yoke_s", "th_pm_s", "gap_inner", "th_poles", "gap_outer", "th_pm_r",
 REFERENCE_CSV = Path(__file__).with_name("end_effects_3d.csv")
 
 #: rows: l_e, l_c; columns: the coefficients of the lengths of :func:`features`
-COEFFICIENTS = ((0.23951, 0.41077, -0.00104),
-                (0.17700, 0.42667, 0.06437))
+COEFFICIENTS = ((0.23890, 0.41014, 0.00215),
+                (0.17597, 0.42528, 0.07027))
 
 
 def features(d: PMGDesign) -> np.ndarray:
