@@ -51,9 +51,11 @@ def features(d: PMGDesign) -> np.ndarray:
     - tau^2 / (th_yoke,s + tau), the sun yoke's thinness against that wavelength (-> tau for a thin,
       saturating yoke, -> 0 for a thick one): a saturated yoke returns less of the end flux.
 
-    The set of up to three with the smallest leave-one-design-out error among ten candidate lengths
-    tried (also the air gaps, the magnets, the poles, the ring's wavelength, R_ext and other
-    measures of saturation); G and tau alone reach 1.8 % (2.2 % left out)."""
+    Picked by the leave-one-design-out error among sets of up to three of ten candidate lengths
+    (also the air gaps, the magnets, the poles, the ring's wavelength, R_ext and other measures of
+    saturation): this set 1.41 %; two that measure the saturation by the sun magnet's share of
+    magnet + yoke 1.24 and 1.35 % (the same to the 3 % asked; this one has the plainest meaning);
+    G and tau alone 1.7 % (2.1 % left out)."""
     R = d.R
     tau = 0.5 * (R[2] + R[3]) / d.n_s
     return np.array([R[6] - R[1], tau, tau * tau / (d.th_yoke_s + tau)])
