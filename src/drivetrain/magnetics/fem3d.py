@@ -401,7 +401,7 @@ def pole_coil_fluxes(sol: Solution3D, d: PMGDesign, n_quad: int = 12) -> dict[st
     th = (poles[:, None] + half * x[None, :]).ravel()                   # (q n,) arc points of every pole
     Br = sol.polar_field([rm], th, z)[0, 0].reshape(d.q, n_quad, n_quad)  # (pole, arc point, z)
     radial = 2 * rm * half * np.einsum("pjk,j,k->p", Br, w, wz)
-    r, wr = 0.5 * (R[3] + R[4]) + 0.5 * (R[4] - R[3]) * x, 0.5 * (R[4] - R[3]) * w
+    r, wr = rm + 0.5 * (R[4] - R[3]) * x, 0.5 * (R[4] - R[3]) * w
     Bt = sol.polar_field(r, poles, z)[1]                                # (r, pole, z)
     tangential = -2 * np.einsum("ipk,i,k->p", Bt, wr, wz)
     return {"radial": radial, "tangential": tangential}

@@ -457,14 +457,13 @@ def pole_coil_fluxes_2d(sol, d: PMGDesign) -> dict[str, np.ndarray]:
     from . import probes
 
     pts = probe_points(d)
-    out = {}
-    for kind in ("radial", "tangential"):
-        P = np.asarray(pts[f"coil_{kind}"])                    # (xy, side)
-        a = sol.angles[1] + 2 * np.pi * np.arange(d.q) / d.q
-        c, s_ = np.cos(a)[:, None], np.sin(a)[:, None]
-        x, y = c * P[0] - s_ * P[1], s_ * P[0] + c * P[1]       # (pole, side)
-        A = probes.vector_potential(sol, x.ravel(), y.ravel()).reshape(d.q, 2)
-        out[kind] = d.L * (A[:, 1] - A[:, 0])
+    kinds = ("radial", "tangential")
+    P = np.stack([np.asarray(pts[f"coil_{k}"]) for k in kinds], 1)      # (xy, kind, side)
+    a = sol.angles[1] + 2 * np.pi * np.arange(d.q) / d.q
+    c, s_ = np.cos(a)[:, None, None], np.sin(a)[:, None, None]
+    x, y = c * P[0] - s_ * P[1], s_ * P[0] + c * P[1]                    # (pole, kind, side)
+    A = probes.vector_potential(sol, x.ravel(), y.ravel()).reshape(d.q, len(kinds), 2)   # one search
+    out = {k: d.L * (A[:, i, 1] - A[:, i, 0]) for i, k in enumerate(kinds)}
     return out
 
 
