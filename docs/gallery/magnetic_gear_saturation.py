@@ -7,7 +7,7 @@ nonlinear FEM at the saturating model's peak angle. Prints a table; about 10 s.
 from drivetrain.magnetics.analytic import peak_torques
 from drivetrain.magnetics.geometry import table_6_5
 from drivetrain.magnetics.materials import Steel
-from drivetrain.optimize.objectives import fem_torques
+from drivetrain.magnetics.fem import fem_torques
 
 design = table_6_5()                                   # R_ext 62.5 mm, L 10 mm, 5/13/18 poles
 ideal = peak_torques(design)                           # infinitely permeable iron

@@ -39,6 +39,7 @@ _STUDY_HELP = {
     "nvh": "Gearshift noise (thesis §3.4-3.6): housing acceleration, shift events, clunk metrics, sensitivity.",
     "optimize": "Magnetic-gear design optimisation (thesis §5.2): analytical model, weighted sums, NSGA-II front, FEM check.",
     "rig": "Test-rig data of the magnetic gearbox (thesis ch. 8): speeds, torque loss, orders, ratio ripple, flux, magnets.",
+    "tolerance": "Manufacturing tolerances of a magnetic gear (ch. 2 on ch. 5-6): torque, ripple, bearing pull, coil flux.",
 }
 
 

@@ -44,6 +44,7 @@ STUDIES: dict[str, Study] = {
     "nvh": Study("nvh", "drivetrain.nvh.study", "NVHStudy", "drivetrain.nvh.plots"),
     "optimize": Study("optimize", "drivetrain.optimize.study", "OptimizeStudy", "drivetrain.optimize.plots"),
     "rig": Study("rig", "drivetrain.testrig.study", "RigStudy", "drivetrain.testrig.plots"),
+    "tolerance": Study("tolerance", "drivetrain.tolerance.study", "ToleranceStudy", "drivetrain.tolerance.plots"),
 }
 
 

@@ -13,7 +13,7 @@ from drivetrain.errors import InputError
 from drivetrain.magnetics.analytic import SaturatingModel, SubdomainModel, peak_torques
 from drivetrain.magnetics.geometry import design_from_mm
 from drivetrain.magnetics.materials import Steel
-from drivetrain.optimize.objectives import fem_torques
+from drivetrain.magnetics.fem import fem_torques
 
 LO, HI = np.array([6, 6, 4, 2, 2.0]), np.array([14, 14, 12, 12, 12.0])    # Table 5.2 bounds, mm
 

@@ -334,6 +334,22 @@ class SubdomainModel:
                          for body, rev in (("sun", self.reversed_sun_magnets), ("ring", self.reversed_ring_magnets)))
         self.set_yokes(self.yoke_mu_r if self.yoke_mu_r is not None else (self.steel_mu_r, self.steel_mu_r))
 
+    def with_magnets(self, design: PMGDesign) -> "SubdomainModel":
+        """This model for a gear that differs only in its magnets' errors (remanence scales and
+        position errors, :class:`PMGDesign`): the matrices depend on the geometry alone, so only the
+        magnets' Fourier coefficients are new (a copy; this model is unchanged)."""
+        import copy
+        import dataclasses
+
+        strip = dict(magnet_Br_scale_sun=(), magnet_Br_scale_ring=(), magnet_shift_sun=(), magnet_shift_ring=())
+        if dataclasses.replace(design, **strip) != dataclasses.replace(self.design, **strip):
+            raise InputError("design", "with_magnets: the gears differ in more than their magnets' errors")
+        m = copy.copy(self)
+        m.design = design
+        m._mu = tuple(_grouped_magnet_fourier(design.q, self.N, _magnet_pattern(design, body, rev))
+                      for body, rev in (("sun", self.reversed_sun_magnets), ("ring", self.reversed_ring_magnets)))
+        return m
+
     def set_yokes(self, mus: tuple[float | None, float | None]) -> "SubdomainModel":
         """(Re)build the parts that depend on the yokes' permeability (sun, ring; None: ideal iron):
         the magnets' elimination, the gap maps and the block matrices. Returns self."""
@@ -510,20 +526,34 @@ class SubdomainModel:
         solution rather than restating it. ``carrier=False`` skips it (NaN)."""
         shape = np.broadcast_shapes(*(np.shape(x) for x in (theta_s, theta_c, theta_r)))
         ts, tc, tr = (np.broadcast_to(np.asarray(x, float), shape).ravel() for x in (theta_s, theta_c, theta_r))
-        f = self.solve(ts, tc, tr)
-        L, R = self.design.L, self.R
-        pos = self._positive()
-        nn = self._n[:, :, None]
-        t3 = np.sum(np.where(pos, nn * np.imag(f["alpha3"] * np.conj(f["beta3"])), 0.0), axis=(0, 1))
-        t4 = np.sum(np.where(pos, nn * np.imag(f["alpha4"] * np.conj(f["beta4"])), 0.0), axis=(0, 1))
-        T_sun = 4 * math.pi * L * R[3] / MU0 * t3
-        T_ring = -4 * math.pi * L * R[4] / MU0 * t4
+        T_sun, T_ring = self._stress_torques(self.solve(ts, tc, tr))
         if carrier:
             W = self.coenergy(np.concatenate([ts, ts]), np.concatenate([tc + h, tc - h]), np.concatenate([tr, tr]))
             T_car = (W[:ts.size] - W[ts.size:]) / (2 * h)
         else:
             T_car = np.full(ts.size, np.nan)
         return {"sun": T_sun.reshape(shape), "carrier": T_car.reshape(shape), "ring": T_ring.reshape(shape)}
+
+    def _stress_torques(self, f: dict) -> tuple[np.ndarray, np.ndarray]:
+        """Sun and ring torques (N m, (n_angles,)) of a :meth:`solve` result by the Maxwell stress."""
+        L, R = self.design.L, self.R
+        pos = self._positive()
+        nn = self._n[:, :, None]
+        t3 = np.sum(np.where(pos, nn * np.imag(f["alpha3"] * np.conj(f["beta3"])), 0.0), axis=(0, 1))
+        t4 = np.sum(np.where(pos, nn * np.imag(f["alpha4"] * np.conj(f["beta4"])), 0.0), axis=(0, 1))
+        return 4 * math.pi * L * R[3] / MU0 * t3, -4 * math.pi * L * R[4] / MU0 * t4
+
+    def along(self, theta_s, theta_c, theta_r, pole: int = 0) -> dict[str, np.ndarray]:
+        """Everything the tolerance study reads at a list of positions (1-D arrays of rotor angles,
+        rad), from one solve: the torques on sun and ring (N m), the net forces on them (complex N,
+        :meth:`forces`) and the two coil fluxes of steel pole ``pole`` (Wb, :meth:`pole_flux`)."""
+        ts, tc, tr = np.broadcast_arrays(*(np.atleast_1d(np.asarray(x, float)) for x in (theta_s, theta_c, theta_r)))
+        f = self.solve(ts, tc, tr)
+        T_sun, T_ring = self._stress_torques(f)
+        F = self._forces(f, tc.ravel())
+        radial, tangential = self._pole_flux(f, pole)
+        return dict(sun=T_sun, ring=T_ring, F_sun=F["sun"], F_ring=F["ring"], flux_radial=radial,
+                    flux_tangential=tangential)
 
     # ---------------------------------------------------------------- fields
     def slot_potential(self, f: dict, slots: np.ndarray, r: float, phi: np.ndarray) -> np.ndarray:
@@ -550,9 +580,12 @@ class SubdomainModel:
         pole's two side faces at mid-radius (A there from the slots on either side); tangential coil,
         p1 and p2 the inner and outer faces on the pole axis (A from the inner and outer gap series).
         Vectorised over angles (broadcast together)."""
-        d, R, q = self.design, self.R, self.design.q
         shape = np.broadcast_shapes(*(np.shape(x) for x in (theta_s, theta_c, theta_r)))
-        f = self.solve(theta_s, theta_c, theta_r)
+        radial, tangential = self._pole_flux(self.solve(theta_s, theta_c, theta_r), pole)
+        return radial.reshape(shape), tangential.reshape(shape)
+
+    def _pole_flux(self, f: dict, pole: int) -> tuple[np.ndarray, np.ndarray]:
+        d, R, q = self.design, self.R, self.design.q
         rm = 0.5 * (R[3] + R[4])
         left_slot, right_slot = (pole - 1) % q, pole % q                 # slot k lies between poles k and k+1
         A_left_face = self.slot_potential(f, np.array([left_slot]), rm, np.array([self.w]))[0, :, 0]
@@ -562,24 +595,23 @@ class SubdomainModel:
         e = np.exp(1j * self._n[:, :, None] * axis)
         A3 = np.real(np.sum(f["alpha3"] * e, axis=(0, 1)))
         A4 = np.real(np.sum(f["alpha4"] * e, axis=(0, 1)) + f["c0_outer"])
-        tangential = d.L * (A4 - A3)
-        return radial.reshape(shape), tangential.reshape(shape)
+        return radial, d.L * (A4 - A3)
 
-    def gap_field(self, gap: int, r: float, theta: np.ndarray, theta_s=0.0, theta_c=0.0, theta_r=0.0):
-        """(B_r, B_theta) in T on a circle of radius r in the inner (gap=1) or outer (gap=2) air gap,
-        at angles theta (carrier frame), for one set of rotor angles."""
-        f = self.solve(theta_s, theta_c, theta_r)
+    def _gap_coefficients(self, f: dict, gap: int, r: float) -> tuple[np.ndarray, np.ndarray]:
+        """Harmonics a_n(r) and a_n'(r) (q, J, n_angles) of A on a circle of radius r in the inner
+        (gap=1) or outer (gap=2) air gap, from a :meth:`solve` result: a_n = c (r/Rb)^n + d (Ra/r)^n
+        through the known value and slope at R3 (gap 1) or R4 (gap 2)."""
         R = self.R
         if gap == 1:
-            Ra, Rb, al, be, R0 = R[2], R[3], f["alpha3"][..., 0], f["beta3"][..., 0], R[3]
+            Ra, Rb, al, be, R0 = R[2], R[3], f["alpha3"], f["beta3"], R[3]
         elif gap == 2:
-            Ra, Rb, al, be, R0 = R[4], R[5], f["alpha4"][..., 0], f["beta4"][..., 0], R[4]
+            Ra, Rb, al, be, R0 = R[4], R[5], f["alpha4"], f["beta4"], R[4]
         else:
             raise InputError("gap", f"expected 1 (inner) or 2 (outer), got {gap}")
         if not Ra <= r <= Rb:
             raise InputError("r", f"{r} m is outside air gap {gap} ({Ra}..{Rb} m)")
-        n = np.where(self._valid, np.abs(self._n), 1.0)
-        # a_n = c (r/Rb)^n + d (Ra/r)^n through the known value al and slope be at R0
+        valid = self._valid[:, :, None]
+        n = np.where(self._valid, np.abs(self._n), 1.0)[:, :, None]
         g1, g2 = (R0 / Rb) ** n, (Ra / R0) ** n
         s1, s2 = n / R0 * g1, -n / R0 * g2
         det = g1 * s2 - g2 * s1
@@ -587,12 +619,45 @@ class SubdomainModel:
         dd = (g1 * be - s1 * al) / det
         a = c * (r / Rb) ** n + dd * (Ra / r) ** n
         da = c * n / r * (r / Rb) ** n - dd * n / r * (Ra / r) ** n
-        a, da = np.where(self._valid, a, 0.0).ravel(), np.where(self._valid, da, 0.0).ravel()
+        return np.where(valid, a, 0.0), np.where(valid, da, 0.0)
+
+    def gap_field(self, gap: int, r: float, theta: np.ndarray, theta_s=0.0, theta_c=0.0, theta_r=0.0):
+        """(B_r, B_theta) in T on a circle of radius r in the inner (gap=1) or outer (gap=2) air gap,
+        at angles theta (carrier frame), for one set of rotor angles."""
+        a, da = (x[..., 0].ravel() for x in self._gap_coefficients(self.solve(theta_s, theta_c, theta_r), gap, r))
         ns = self._n.ravel()
         ph = np.exp(1j * np.outer(np.asarray(theta, float), ns))
         B_r = np.real(ph @ (1j * ns * a)) / r
         B_t = -np.real(ph @ da)
         return B_r, B_t
+
+    def forces(self, theta_s, theta_c, theta_r) -> dict[str, np.ndarray]:
+        """Net radial (unbalanced) magnetic forces (N) on the sun and the ring, complex F_x + i F_y
+        in the carrier frame, at arrays of rotor angles (broadcast together): the Maxwell stress on a
+        circle of radius r in the middle of a gap, F = (L r/mu0) int (B_r B - |B|^2 e_r/2) dtheta =
+        (L r/(2 mu0)) int (B_r + i B_theta)^2 e^{i theta} dtheta = (pi L r/mu0) sum_n b_n b_{-1-n},
+        b_n = i (n a_n/r - a_n') the harmonics of B_r + i B_theta. The inner gap's circle encloses
+        the sun; the outer one sun and carrier, whose force is minus the ring's (the gear's
+        total is zero). Only harmonics n and -1-n pair up, so a gear whose field has only odd (or
+        only even) harmonics, as every concentric gear with like magnets and odd n_s, n_r and even
+        q, pulls on no bearing; individual magnet errors add the missing harmonics."""
+        shape = np.broadcast_shapes(*(np.shape(x) for x in (theta_s, theta_c, theta_r)))
+        ts, tc, tr = (np.broadcast_to(np.asarray(x, float), shape).ravel() for x in (theta_s, theta_c, theta_r))
+        return {k: v.reshape(shape) for k, v in self._forces(self.solve(ts, tc, tr), tc).items()}
+
+    def _forces(self, f: dict, tc: np.ndarray) -> dict[str, np.ndarray]:
+        N, R, L = self.N, self.R, self.design.L
+        n = self._n[self._valid].astype(int)
+        out = {}
+        for gap, body, sign in ((1, "sun", 1.0), (2, "ring", -1.0)):
+            r = 0.5 * (R[2] + R[3]) if gap == 1 else 0.5 * (R[4] + R[5])
+            a, da = self._gap_coefficients(f, gap, r)
+            b = np.zeros((2 * N + 1, tc.size), complex)
+            b[n + N] = 1j * (n[:, None] * a[self._valid] / r - da[self._valid])
+            # sum_n b_n b_{-1-n}: n = -N..N-1 pairs with -1-n = N-1..-N
+            F = np.sum(b[:-1] * b[-2::-1], axis=0) * (math.pi * L * r / MU0)
+            out[body] = sign * F * np.exp(1j * tc)
+        return out
 
 
 @functools.lru_cache(maxsize=32)
@@ -751,7 +816,7 @@ class SaturatingModel:
         # odd n_s and n_r with an even q: the field turns sign under a half turn (every magnet meets
         # one of the other polarity, every pole another pole): only odd harmonics (the odd blocks
         # kappa) and half the poles are unknowns
-        self.antiperiodic = d.n_s % 2 == 1 and d.n_r % 2 == 1 and q % 2 == 0
+        self.antiperiodic = d.n_s % 2 == 1 and d.n_r % 2 == 1 and q % 2 == 0 and d.magnets_alike
         pat = self._pat = _saturation_pattern(q, m.N, m.M, m.w, self.antiperiodic, min(int(self.n_yoke_harmonics), m.N),
                                               self.n_face, self.points_per_pitch)
         Bk = self._blocks = pat["Bk"]
@@ -780,7 +845,7 @@ class SaturatingModel:
         K = [m._particular(i, np.zeros(1))[1][Bk][:, :, 0] for i in (0, 1)]
         on = [np.abs(k) > 1e-12 * np.abs(k).max() for k in K]
         nb, J, nc = f["alpha3"].shape
-        nm = int(max((on[0] | on[1]).sum(axis=1)))
+        nm = int(max(on[0].sum(axis=1) + on[1].sum(axis=1)))      # a harmonic both excite: two columns
         Km = np.zeros((2, nb, J, nm), complex)
         self._mag_n, self._mag_sun = np.zeros((nb, nm)), np.zeros((nb, nm), bool)   # padding: n = 0, K = 0
         for b in range(nb):
@@ -958,7 +1023,13 @@ class SaturatingModel:
         T_ring = -4 * math.pi * L * R[4] / MU0 * t4
         return {"sun": float(T_sun), "carrier": float(-(T_sun + T_ring)), "ring": float(T_ring)}
 
-    def peak(self, theta_r0: float) -> dict:
+    @property
+    def z(self) -> np.ndarray:
+        """The unknowns (the iron's potential drops) of the last solve: a start for a neighbouring
+        design of the same pole counts and series."""
+        return self._z.copy()
+
+    def peak(self, theta_r0: float, z0: np.ndarray | None = None) -> dict:
         """Torques at the ring angle of maximum sun torque (theta_s = theta_c = 0). The sun torque's
         fundamental in the ring angle, A cos y + B sin y, y = n_r (theta - theta_r0), has no
         constant term at this sun and carrier position (the mirror theta -> -theta turns the
@@ -970,10 +1041,11 @@ class SaturatingModel:
         half a period first). Fixed angles keep the result a continuous function of the design
         (the torque's derivative in the angle is not: the piecewise-linear nu(B^2) puts kinks in
         it, and a peak search on it jumps). Adds theta_r_peak, residual and the Newton iterations
-        (total)."""
+        (total). ``z0``: the first solve's start (default zero: the ideal-iron field), e.g. the
+        result of a neighbouring design (:attr:`z`); the converged result does not depend on it."""
         n_r = self.design.n_r
         dx = np.pi / 4 / n_r
-        s0 = self.solve(theta_r0, z0=np.zeros(self.nz))
+        s0 = self.solve(theta_r0, z0=np.zeros(self.nz) if z0 is None else z0)
         its = s0["iterations"]
         if self.torques(s0)["sun"] < 0:                    # the other half period
             theta_r0 += np.pi / n_r

@@ -132,6 +132,7 @@ class Solution:
     torques: dict = field(default_factory=dict)
     cg_iterations: int = 0
     factorisations: int = 0
+    shifts: tuple | None = None     # ((dx, dy) per body, m) of an eccentric solve, None: concentric
 
     @property
     def A_nodes(self) -> np.ndarray:
@@ -139,7 +140,17 @@ class Solution:
 
     @cached_property
     def assembled(self) -> Assembled:
-        return self.system.gm.at(*self.angles)
+        a = self.system.gm.at(*self.angles)
+        if self.shifts is not None:          # eccentric bodies: their nodes moved with them
+            off = np.asarray(self.shifts, float)[self.system.body_of_node]      # (n_nodes, 2)
+            a.p = a.p + off.T
+        return a
+
+    @cached_property
+    def forces(self) -> dict[str, np.ndarray]:
+        """Net magnetic forces (N, (Fx, Fy) in the fixed frame) on sun, carrier and ring:
+        :meth:`GearSystem.forces`."""
+        return self.system.forces(self.A, self.angles)
 
     def potential(self, elem: np.ndarray, lam: np.ndarray) -> np.ndarray:
         """A (Wb/m) at barycentric points lam (3, n) of elements elem (n,)."""
@@ -309,6 +320,29 @@ class GearSystem:
             r = np.hypot(X[0], X[1])
             self._tq[gap] = (idx, X[0] / r, X[1] / r, L / (MU0 * dr) * r * self.w[idx])
 
+    def forces(self, A: np.ndarray, angles) -> dict[str, np.ndarray]:
+        """Net forces (N, (Fx, Fy) in the fixed frame) on sun, carrier and ring of a potential at
+        rotor angles (rad): the Maxwell stress averaged over the same air layers as the torque
+        (:meth:`_torque_weights`), F = L/(mu0 sum dr) int (B_r B - |B|^2 e_r / 2) dS, i.e. the
+        weighted-stress form -int T . grad w dS with w falling linearly across the layers from 1 on
+        the inner side to 0 on the outer (exact for any such w in the exact field; the band, where
+        w is constant, takes no part). Formed in each element's body frame (turned back by that
+        body's angle): F(gap 1) on the sun, F(gap 2) on sun + carrier, F(outer air) on the whole gear
+        (zero for an isolated gear). Eccentric bodies (:meth:`solve` ``shifts``) keep their layers
+        in their own frames: the weighting stays a valid w. This is the unbalanced magnetic pull on
+        the bearings."""
+        F = {}
+        for gap, (idx, c, s, w) in self._tq.items():
+            g = np.einsum("ie,ikeq->keq", A[self.e_body[:, idx]], self.Gq[:, :, idx])
+            Bx, By = g[1], -g[0]
+            Br = Bx * c + By * s
+            B2 = 0.5 * (Bx * Bx + By * By)
+            ww = w / np.hypot(self.X[0, idx], self.X[1, idx])        # L/(mu0 sum dr) dS: the torque weight over r
+            fx, fy = np.sum(ww * (Br * Bx - B2 * c), axis=-1), np.sum(ww * (Br * By - B2 * s), axis=-1)   # (n_idx,)
+            th = np.asarray(angles, float)[self.body_of_element[idx]]
+            F[gap] = np.array([np.sum(np.cos(th) * fx - np.sin(th) * fy), np.sum(np.sin(th) * fx + np.cos(th) * fy)])
+        return {"sun": F[1], "carrier": F[2] - F[1], "ring": F[3] - F[2], "total": F[3]}
+
     def torques(self, A: np.ndarray) -> dict[str, float]:
         """Torques on sun, carrier and ring (N m) of a potential (all degrees of freedom): T_sun =
         T(gap 1), T_sun + T_carrier = T(gap 2), T_ring = T(outer air) - T(gap 2), with T(outer air)
@@ -342,12 +376,15 @@ class GearSystem:
         dofs[~on_body] = nv + self.n_edges + inv
         return tb, np.concatenate([tb, dofs])
 
-    def band_matrix(self, angles):
+    def band_matrix(self, angles, shifts=None):
         """The air of the two sliding bands at the rotor angles on the free unknowns, the bands'
-        triangles (nodes) and degrees of freedom."""
+        triangles (nodes) and degrees of freedom; ``shifts``: see :meth:`solve`."""
         tb, eb = self.band_dofs(angles)
         lam, wq = QUADRATURE[self.order]
-        G, area = p1_gradients(self._rotated(angles, np.unique(tb)), tb)
+        G, area = p1_gradients(self._rotated(angles, np.unique(tb), shifts), tb)
+        if shifts is not None and np.any(area <= 0):
+            raise InputError("eccentricity", "a rotor displaced this far folds the sliding band's triangles: at most "
+                             "about a sixth of the air gap")
         Gq = shape_gradients(self.order, G, lam)
         unit = np.einsum("ikeq,jkeq,eq->ije", Gq, Gq, np.abs(area)[:, None] * wq * NU0)   # either orientation
         tr = self.red[eb]
@@ -357,15 +394,17 @@ class GearSystem:
         K = sp.csr_matrix((unit.ravel()[ok], (rows[ok], cols[ok])), shape=(self.m, self.m))
         return K, tb, eb
 
-    def _rotated(self, angles, nodes=None) -> np.ndarray:
-        """Global coordinates of all nodes (or only of ``nodes``; others left at the body frame)."""
+    def _rotated(self, angles, nodes=None, shifts=None) -> np.ndarray:
+        """Global coordinates of all nodes (or only of ``nodes``; others left at the body frame),
+        each body turned by its angle and then moved by its shift (m; None: none)."""
         p = self.p_body.copy()
         idx = np.arange(self.n_nodes) if nodes is None else nodes
         for bi, th in enumerate(angles):
             k = idx[self.body_of_node[idx] == bi]
             c, s = math.cos(th), math.sin(th)
             x, y = self.p_body[0, k], self.p_body[1, k]
-            p[0, k], p[1, k] = c * x - s * y, s * x + c * y
+            dx, dy = (0.0, 0.0) if shifts is None else (float(v) for v in shifts[bi])
+            p[0, k], p[1, k] = c * x - s * y + dx, s * x + c * y + dy
         return p
 
     def _band_start(self, A: np.ndarray, tb: np.ndarray, eb: np.ndarray) -> np.ndarray:
@@ -400,8 +439,11 @@ class GearSystem:
         return self.s_scatter.csr(vals)
 
     def solve(self, angles, steel: Steel = Steel(), *, A0: np.ndarray | None = None,
-              factor: SPDFactor | None = None, tol: float = 1e-5, max_iter: int = 60) -> Solution:
-        """Solve at rotor angles (theta_s, theta_c, theta_r) (rad).
+              factor: SPDFactor | None = None, tol: float = 1e-5, max_iter: int = 60, shifts=None) -> Solution:
+        """Solve at rotor angles (theta_s, theta_c, theta_r) (rad); ``shifts``: an eccentric gear,
+        ((dx, dy) of the sun, carrier and ring, m, fixed frame), each body moved rigidly off the axis
+        after its rotation (the bodies' element matrices and sources do not change under a rigid
+        motion, only the sliding bands do); None: concentric.
 
         Newton with a backtracking line search on the residual norm. Each step is solved by CG
         preconditioned with ``factor``, a Cholesky factor of an earlier Jacobian of this gear (passed
@@ -413,7 +455,9 @@ class GearSystem:
         is below ``tol`` of the magnet source (1e-5: torques to a few 1e-6, measured). A failed line
         search or too many iterations raise SolverError."""
         angles = tuple(float(a) for a in angles)
-        Kb, tb, eb = self.band_matrix(angles)
+        if shifts is not None:
+            shifts = tuple((float(a), float(b)) for a, b in shifts)
+        Kb, tb, eb = self.band_matrix(angles, shifts)
         K = self.K_body + Kb
         factor = SPDFactor() if factor is None else factor
         x = np.zeros(self.m) if A0 is None else self._band_start(np.asarray(A0, float), tb, eb)[self.free]
@@ -422,13 +466,13 @@ class GearSystem:
             J = K + self.s_scatter.csr(np.sum(self.s_unit, axis=-1) * (NU0 / steel.mu_r))
             factor.factor(J)
             x = factor.solve(self.f)
-            return self._solution(x, angles, eb, 1, 0.0, n_cg, factor.numeric - n_fact0)
+            return self._solution(x, angles, eb, 1, 0.0, n_cg, factor.numeric - n_fact0, shifts)
         r, state = self._residual(x, K, steel)
         res = np.linalg.norm(r) / self.fnorm
         last_cg = factor.last_cg if (factor.ready and factor.n == self.m) else REFACTOR_CG + 1
         for it in range(1, max_iter + 1):
             if res < tol:
-                return self._solution(x, angles, eb, it - 1, res, n_cg, factor.numeric - n_fact0)
+                return self._solution(x, angles, eb, it - 1, res, n_cg, factor.numeric - n_fact0, shifts)
             J = K + self._jacobian_steel(state)
             dx = None
             if last_cg <= REFACTOR_CG and res < DIRECT_ABOVE:
@@ -457,11 +501,11 @@ class GearSystem:
             factor.last_cg = last_cg
         raise SolverError("solver", f"Newton did not converge in {max_iter} iterations (residual {res:.2e})")
 
-    def _solution(self, x, angles, eb, it, res, n_cg, n_fact) -> Solution:
+    def _solution(self, x, angles, eb, it, res, n_cg, n_fact, shifts=None) -> Solution:
         A = np.zeros(self.n)
         A[self.free] = x
         return Solution(A, self, angles, np.concatenate([self.e_body, eb], axis=1), it, res, self.torques(A),
-                        n_cg, n_fact)
+                        n_cg, n_fact, shifts)
 
 
 class Sweep:
@@ -493,8 +537,8 @@ class Sweep:
             return A1 + s * (A1 - A0)
         return A1
 
-    def solve(self, angles) -> Solution:
-        sol = self.system.solve(angles, self.steel, A0=self.start(angles), factor=self.factor)
+    def solve(self, angles, shifts=None) -> Solution:
+        sol = self.system.solve(angles, self.steel, A0=self.start(angles), factor=self.factor, shifts=shifts)
         self._hist = (self._hist + [(np.asarray(angles, float), sol.A)])[-2:]
         return sol
 
@@ -549,3 +593,43 @@ def _pcg(J: sp.csr_matrix, b: np.ndarray, factor: SPDFactor, rtol: float):
 def solve(gm: GearMesh, angles, steel: Steel = Steel(), magnet: Magnet = Magnet(), order: int = 1, **kw) -> Solution:
     """One position of a mesh: ``GearSystem(gm, magnet, order=order).solve(angles, steel, **kw)``."""
     return GearSystem(gm, magnet, order=order).solve(angles, steel, **kw)
+
+
+def fem_torques(d, level: int, theta_r: float, nonlinear: bool = True, fit: bool = True,
+                linear_mu_r: float = 1e4, sweep=None, with_sweep: bool = False, order: int = 1):
+    """Torques (N m) of a design by the 2D FEM at theta_s = theta_c = 0 near the ring angle theta_r.
+
+    fit=False: one solve at theta_r. fit=True: the peak located by the fundamental through three
+    solves at theta_r and theta_r +- pi/(4 n_r) (T = c + A cos y + B sin y, y = n_r (x - theta_r):
+    B = (f+ - f-)/(2 sin phi), A = (f0 - (f+ + f-)/2)/(1 - cos phi), peak at y* = atan2(B, A)), then
+    solved there; warm starts between the solves (the mesh turns rigidly). ``sweep``: the
+    :class:`~drivetrain.magnetics.fem.Sweep` of the design before (kept when the topology is the
+    same); ``with_sweep=True`` returns (torques, sweep) to pass on. ``order``: element order."""
+    from ..parallel import one_blas_thread
+
+    if not 1 <= level <= 6:
+        raise InputError("fem_level", f"must be 1..6, got {level}")
+    steel = Steel() if nonlinear else Steel(mu_r=linear_mu_r)
+    system = system_for(d, level, order=order)
+    if sweep is None or sweep.steel != steel:
+        sweep = Sweep(system, steel)
+    else:
+        sweep.adopt(system)
+
+    def at(th):
+        return sweep.solve((0.0, 0.0, th)).torques
+
+    with one_blas_thread():
+        if not fit:
+            out = dict(at(theta_r), theta_r_peak=theta_r)
+        else:
+            phi = np.pi / 4
+            dx = phi / d.n_r
+            f0 = at(theta_r)["sun"]
+            fp = at(theta_r + dx)["sun"]
+            fm = at(theta_r - dx)["sun"]
+            B = (fp - fm) / (2 * np.sin(phi))
+            A = (f0 - 0.5 * (fp + fm)) / (1 - np.cos(phi))
+            th = theta_r + np.arctan2(B, A) / d.n_r
+            out = dict(at(th), theta_r_peak=float(th))
+    return (out, sweep) if with_sweep else out

@@ -127,6 +127,9 @@ def default_z_air(d: PMGDesign) -> float:
 def _geometry(d: PMGDesign, angles, mesh: Mesh3D, infinite: bool):
     """The OCC geometry of half the gear (z from the mid-plane 0 to L/2) with its end air, every
     region named by material; angles (theta_s, theta_c, theta_r) in rad."""
+    if d.magnet_Br_scale_sun or d.magnet_Br_scale_ring:
+        raise InputError("design", "the 3D FEM takes one remanence for all magnets; individual magnet errors are "
+                         "modelled in 2D (the tolerance study)")
     _, occ = _ngsolve()
     th_s, th_c, th_r = (float(a) for a in angles)
     R = d.R

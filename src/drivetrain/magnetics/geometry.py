@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -24,7 +24,8 @@ VARIANTS = ("standard", "gap", "split_gap", "split_nogap")
 @dataclass(frozen=True)
 class Sector:
     """An annular sector r_in..r_out, angle a0..a1 (rad, in the rotor frame), of one material.
-    ``magnetisation`` is +1 (radially outwards), -1 (inwards) or 0."""
+    ``magnetisation`` is the remanence along r over the design's Br: +1 (radially outwards), -1
+    (inwards), 0; a magnet with a remanence error carries +-(1 + its error)."""
 
     body: Literal["sun", "carrier", "ring"]
     material: Literal["pm", "steel", "air"]
@@ -32,7 +33,7 @@ class Sector:
     r_out: float
     a0: float
     a1: float
-    magnetisation: int = 0
+    magnetisation: float = 0
 
     @property
     def area(self) -> float:
@@ -69,6 +70,13 @@ class PMGDesign:
     rho_pm: float = 7500.0               # kg/m^3
     rho_steel: float = 7650.0            # kg/m^3
     rho_carrier_structure: float = 0.0   # resin between the poles: massless unless configured
+    # manufacturing errors of individual magnets (the tolerance study): per magnet 1..2 n_p in angle
+    # order, its remanence over Br and its angular position error (rad, positive counter-clockwise);
+    # () is the ideal gear
+    magnet_Br_scale_sun: tuple[float, ...] = ()
+    magnet_Br_scale_ring: tuple[float, ...] = ()
+    magnet_shift_sun: tuple[float, ...] = ()
+    magnet_shift_ring: tuple[float, ...] = ()
     field_name: str = field(default="design", compare=False)
 
     def __post_init__(self):
@@ -99,6 +107,17 @@ class PMGDesign:
                                      f"(pole pitch {1e3 * pitch:.2f} mm at its inner radius)")
         if not (self.Br > 0 and self.mu_r_pm >= 1):
             raise InputError(f"{f}.Br", "Br must be > 0 T and mu_r_pm >= 1")
+        for body, n in (("sun", self.n_s), ("ring", self.n_r)):
+            pitch = math.pi / n
+            for kind, ok, what in (("Br_scale", lambda v: v > 0, "positive"),
+                                   ("shift", lambda v: abs(v) < 0.25 * pitch, f"within +-{0.25 * pitch:.4g} rad "
+                                    "(a quarter of the magnet pitch)")):
+                name = f"magnet_{kind}_{body}"
+                v = getattr(self, name)
+                if len(v) not in (0, 2 * n):
+                    raise InputError(f"{f}.{name}", f"one value per {body} magnet (2 n = {2 * n}) or none, got {len(v)}")
+                if not all(np.isfinite(x) and ok(x) for x in v):
+                    raise InputError(f"{f}.{name}", f"every value must be {what}, got {v}")
 
     # -------------------------------------------------------------- radii
     @property
@@ -120,6 +139,24 @@ class PMGDesign:
         return tuple(r)
 
     @property
+    def magnets_alike(self) -> bool:
+        """True when every magnet of each rotor has the same remanence and position error (the gear
+        keeps the symmetries of its pole counts; individual errors break them)."""
+        return all(len(set(getattr(self, f"magnet_{k}_{b}"))) <= 1 for k in ("Br_scale", "shift") for b in ("sun", "ring"))
+
+    def alike(self) -> "PMGDesign":
+        """The same gear with each rotor's magnets at their mean remanence and without position
+        errors (itself when its magnets are alike already)."""
+        if self.magnets_alike:
+            return self
+        kw = {}
+        for b, n in (("sun", self.n_s), ("ring", self.n_r)):
+            sc = getattr(self, f"magnet_Br_scale_{b}")
+            kw[f"magnet_Br_scale_{b}"] = (float(np.mean(sc)),) * (2 * n) if sc else ()
+            kw[f"magnet_shift_{b}"] = ()
+        return replace(self, **kw)
+
+    @property
     def ratio_ring_over_sun(self) -> float:
         """|T_ring/T_sun| at the fundamental = n_r/n_s; the speed ratio is G = -n_r/n_s (Eq. 4.6)."""
         return self.n_r / self.n_s
@@ -133,14 +170,26 @@ class PMGDesign:
         gap = 0.0 if self.variant == "standard" else self.magnet_gap / r_ref
         seg_gap = self.segment_gap / r_ref if self.variant == "split_gap" else 0.0
         nseg = 1 if self.variant in ("standard", "gap") else self.n_segments
+        scale = getattr(self, f"magnet_Br_scale_{body}") or (1.0,) * (2 * n)
+        shift = np.asarray(getattr(self, f"magnet_shift_{body}") or (0.0,) * (2 * n), float)
+        span = pitch - gap
+        w = (span - (nseg - 1) * seg_gap) / nseg
+        # each magnet's arc moved by its position error; where two neighbours would overlap, the
+        # common edge is the middle of the overlap (both magnets lose half of it), a gap stays a gap
+        base = np.arange(2 * n) * pitch + gap / 2 + shift
+        lo, hi = base, base + span
+        nxt = np.roll(lo, -1) + np.r_[np.zeros(2 * n - 1), 2 * np.pi]
+        over = hi > nxt
+        mid = 0.5 * (hi + nxt)
+        hi = np.where(over, mid, hi)
+        lo = np.where(np.roll(over, 1), np.roll(mid, 1) - np.r_[2 * np.pi, np.zeros(2 * n - 1)], lo)
         out = []
         for k in range(2 * n):
-            a0 = k * pitch + gap / 2
-            span = pitch - gap
-            w = (span - (nseg - 1) * seg_gap) / nseg
+            m = (1.0 if k % 2 == 0 else -1.0) * float(scale[k])
             for s in range(nseg):
-                b0 = a0 + s * (w + seg_gap)
-                out.append(Sector(body, "pm", r_in, r_out, b0, b0 + w, +1 if k % 2 == 0 else -1))
+                b0 = lo[k] if s == 0 else base[k] + s * (w + seg_gap)
+                b1 = hi[k] if s == nseg - 1 else base[k] + s * (w + seg_gap) + w
+                out.append(Sector(body, "pm", r_in, r_out, float(b0), float(b1), m))
         return out
 
     def pole_sectors(self) -> list[Sector]:

@@ -249,7 +249,7 @@ class BodyMesh:
     p: np.ndarray            # (2, Np) in the body frame
     t: np.ndarray            # (3, Ne), counter-clockwise
     material: np.ndarray     # (Ne,) AIR/STEEL/PM
-    magnet: np.ndarray       # (Ne,) +1/-1 radial magnetisation, 0 elsewhere
+    magnet: np.ndarray       # (Ne,) radial remanence over Br (+-1, +-(1 + error)), 0 elsewhere
     rings: dict[str, np.ndarray]   # band circle name -> node indices in angle order (N equal steps)
     ring_offset: dict[str, float]  # band circle name -> angle of its first node in the body frame (rad)
     outer: np.ndarray        # node indices on the outer boundary (ring body only)
@@ -262,7 +262,7 @@ def _classify(d: PMGDesign, body: str, x: np.ndarray, y: np.ndarray):
     a = np.mod(np.arctan2(y, x), 2 * np.pi)
     R = d.R
     mat = np.full(r.shape, AIR)
-    mag = np.zeros(r.shape, int)
+    mag = np.zeros(r.shape)
 
     def in_sectors(sectors: list[Sector], rr, aa):
         """Inside which (non-overlapping) sector each point lies: the last sector starting at or
@@ -316,7 +316,7 @@ def body_mesh(d: PMGDesign, body: str, level: MeshLevel, rotation: float = 0.0) 
         offset += len(ang)
     p = np.concatenate(pts, axis=1)
     key = (body, plan.topology, hashlib.sha1(np.round(np.concatenate(circle_angles), 12).tobytes()).hexdigest(),
-           tuple(np.round(d.R, 12) > 0), d.n_s, d.n_r, d.q)
+           tuple(np.round(d.R, 12) > 0), d.n_s, d.n_r, d.q, d.magnet_Br_scale_sun, d.magnet_Br_scale_ring)
     if key in _TRIANGLES:          # the same counts and angles: the radial morph of a mesh made before
         t, mat, mag = _TRIANGLES[key]
         _TRIANGLES.move_to_end(key)

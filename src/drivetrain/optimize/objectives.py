@@ -166,6 +166,7 @@ def _evaluate_chunk(tasks: list[dict], chain: dict | None = None) -> list[dict]:
     morph: same triangles, nodes moved) keeps its sparsity pattern, Cholesky factor and potential as
     the starting point."""
     from ..magnetics.analytic import peak_torques
+    from ..magnetics.fem import fem_torques
 
     chain = {} if chain is None else chain
     out, sweep = [], chain.get("sweep")
@@ -183,43 +184,90 @@ def _evaluate_chunk(tasks: list[dict], chain: dict | None = None) -> list[dict]:
     return out
 
 
-def fem_torques(d: PMGDesign, level: int, theta_r: float, nonlinear: bool = True, fit: bool = True,
-                linear_mu_r: float = 1e4, sweep=None, with_sweep: bool = False, order: int = 1):
-    """Torques (N m) of a design by the 2D FEM at theta_s = theta_c = 0 near the ring angle theta_r.
+@dataclass(frozen=True)
+class RobustEvaluator:
+    """The evaluator of the robust front: the quantities of ``ev`` with ``T_rho`` the tolerance
+    quantile, T_rho,q = T_rho x Q_q(T_lin(tolerant gear) / T_lin(gear)) (``T_rho_nominal`` keeps the
+    nominal value). The quantile of the relative pull-out torque comes from the linear subdomain
+    model over the same seeded tolerance samples for every design (common random numbers: the
+    objective is a smooth function of the design); it multiplies the nominal evaluator's torque, so
+    saturation (and the end effects) enter through it and their change across the tolerances is
+    left out (second order). ``dev`` (S, n_cols): the samples' deviations from the nominal values
+    (drivetrain.tolerance.model.apply: percentages follow each design's own value)."""
 
-    fit=False: one solve at theta_r. fit=True: the peak located by the fundamental through three
-    solves at theta_r and theta_r +- pi/(4 n_r) (T = c + A cos y + B sin y, y = n_r (x - theta_r):
-    B = (f+ - f-)/(2 sin phi), A = (f0 - (f+ + f-)/2)/(1 - cos phi), peak at y* = atan2(B, A)), then
-    solved there; warm starts between the solves (the mesh turns rigidly). ``sweep``: the
-    :class:`~drivetrain.magnetics.fem.Sweep` of the design before (kept when the topology is the
-    same); ``with_sweep=True`` returns (torques, sweep) to pass on. ``order``: element order."""
-    from ..magnetics.fem import Sweep, system_for
-    from ..magnetics.materials import Steel
-    from ..parallel import one_blas_thread
+    ev: Evaluator
+    params: tuple
+    cols: tuple
+    dev: np.ndarray
+    magnets: object
+    quantile_percent: float = 5.0
 
-    if not 1 <= level <= 6:
-        raise InputError("fem_level", f"must be 1..6, got {level}")
-    steel = Steel() if nonlinear else Steel(mu_r=linear_mu_r)
-    system = system_for(d, level, order=order)
-    if sweep is None or sweep.steel != steel:
-        sweep = Sweep(system, steel)
-    else:
-        sweep.adopt(system)
+    @property
+    def min_bore_mm(self) -> float:
+        return self.ev.min_bore_mm
 
-    def at(th):
-        return sweep.solve((0.0, 0.0, th)).torques
+    def _payload(self, x) -> dict:
+        return dict(self.ev._payload(x), robust=dict(q=self.quantile_percent, dev=np.round(self.dev, 12).tolist(),
+                                                     targets=[c.label for c in self.cols],
+                                                     params=[p.cfg.model_dump(mode="json") for p in self.params],
+                                                     magnets=self.magnets.model_dump(mode="json")))
 
-    with one_blas_thread():
-        if not fit:
-            out = dict(at(theta_r), theta_r_peak=theta_r)
+    def ratios(self, X: np.ndarray) -> np.ndarray:
+        """Q_q of T_lin(tolerant)/T_lin(nominal) of each design, through the cache and the runner."""
+        X = np.atleast_2d(np.asarray(X, float))
+        ns = f"optimize.robust.{_CODE_ROBUST}"
+        payloads = [self._payload(x) for x in X]
+        store = cache_mod.Cache(self.ev.cache_path) if self.ev.cache_path else None
+        if store is not None:
+            keys, values = store.get_many(ns, payloads, check=cache_mod.has_numbers("ratio"))
         else:
-            phi = np.pi / 4
-            dx = phi / d.n_r
-            f0 = at(theta_r)["sun"]
-            fp = at(theta_r + dx)["sun"]
-            fm = at(theta_r - dx)["sun"]
-            B = (fp - fm) / (2 * np.sin(phi))
-            A = (f0 - 0.5 * (fp + fm)) / (1 - np.cos(phi))
-            th = theta_r + np.arctan2(B, A) / d.n_r
-            out = dict(at(th), theta_r_peak=float(th))
-    return (out, sweep) if with_sweep else out
+            keys, values = [None] * len(X), [None] * len(X)
+        miss = [i for i, v in enumerate(values) if v is None]
+        if miss:
+            tasks = [dict(rev=self, x=X[i]) for i in miss]
+            workers = self.ev.runner.n_workers() if not self.ev.runner.scheduler else 2
+            if len(miss) >= 4 and workers > 1:
+                chunks = [c for c in np.array_split(np.arange(len(tasks)), min(len(tasks), 4 * workers)) if len(c)]
+                got = [r for c in self.ev.runner.map(_robust_chunk, [[tasks[j] for j in c] for c in chunks],
+                                                     "tolerance quantiles") for r in c]
+            else:
+                got = _robust_chunk(tasks)
+            for i, r in zip(miss, got):
+                values[i] = r
+            if store is not None:
+                store.put_many([(keys[i], values[i]) for i in miss], ns)
+        if store is not None:
+            store.close()
+        return np.array([v["ratio"] for v in values])
+
+    def __call__(self, X: np.ndarray) -> tuple[dict[str, np.ndarray], int]:
+        q, computed = self.ev(X)
+        q = dict(q, T_rho_nominal=q["T_rho"])
+        q["T_rho"] = q["T_rho"] * self.ratios(X)
+        return q, computed
+
+
+_CODE_ROBUST = cache_mod.code_fingerprint("magnetics/analytic.py", "magnetics/geometry.py", "tolerance/model.py",
+                                          "tolerance/config.py", "optimize/objectives.py")
+
+
+def _robust_chunk(tasks: list[dict]) -> list[dict]:
+    from ..magnetics.analytic import peak_torques
+    from ..parallel import one_blas_thread
+    from ..tolerance.model import apply
+
+    out = []
+    with one_blas_thread():
+        for t in tasks:
+            rev: RobustEvaluator = t["rev"]
+            d = rev.ev.design(t["x"])
+            T0 = abs(peak_torques(d, scan_points=rev.ev.scan_points)["sun"])
+            T = []
+            for row in rev.dev:
+                try:
+                    T.append(abs(peak_torques(apply(d, rev.params, rev.cols, row, rev.magnets)[0],
+                                              scan_points=rev.ev.scan_points)["sun"]))
+                except InputError:      # the tolerant gear cannot be built (no bore left): it transmits nothing
+                    T.append(0.0)
+            out.append(dict(ratio=float(np.percentile(np.array(T) / T0, rev.quantile_percent))))
+    return out

@@ -65,6 +65,12 @@ def plot_optimize(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
         fig, ax = figure(figsize=(8, 5.5))
         if has_front:
             ax.plot(ds.front_T_rho, ds.front_J_eq * 1e3, ".", color="0.55", ms=5, label="NSGA-II front")
+        if "robust_front" in ds.coords:
+            q = ds.attrs["robust_quantile_percent"]
+            ax.plot(ds.robust_front_T_rho, ds.robust_front_J_eq * 1e3, "^", color="tab:purple", ms=4,
+                    label=f"robust front: T_rho at P{q:g} of the tolerances")
+            ax.plot(ds.front_T_rho_robust, ds.front_J_eq * 1e3, ".", color="tab:purple", ms=3, alpha=0.5,
+                    label=f"nominal front at P{q:g}")
         if has_ws:
             for ir, r in enumerate(ds.run.values):
                 for a in ds.algorithm.values:

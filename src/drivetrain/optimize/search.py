@@ -238,7 +238,7 @@ def _restore_nsga2(algo, state: dict, counted: "_Counted") -> bool:
 
 
 def nsga2(ev: Evaluator, space: Space, population: int, generations: int, seed: int,
-          checkpoint=None, progress: bool = True) -> dict:
+          checkpoint=None, progress: bool = True, name: str = "nsga2") -> dict:
     """The (T_rho, J_eq) front by NSGA-II. With ``checkpoint`` (the run's signed checkpoints) the
     state is saved after every generation as plain data and a saved state resumed: it carries pymoo's
     random generator, so the resumed search is the uninterrupted one. Returns the feasible
@@ -253,7 +253,7 @@ def nsga2(ev: Evaluator, space: Space, population: int, generations: int, seed: 
     problem = _pymoo_problem(2, _FrontFn(counted))
     algo = NSGA2(pop_size=population)
     algo.setup(problem, termination=("n_gen", generations), seed=seed)
-    saved = checkpoint.load("nsga2.json") if checkpoint is not None else None
+    saved = checkpoint.load(f"{name}.json") if checkpoint is not None else None
     if saved is not None and not _restore_nsga2(algo, saved, counted):
         saved = None
     start_gen = int(algo.n_iter) - 1 if saved is not None else 0
@@ -263,7 +263,7 @@ def nsga2(ev: Evaluator, space: Space, population: int, generations: int, seed: 
         while algo.has_next():
             algo.next()
             if checkpoint is not None:
-                checkpoint.save("nsga2.json", _nsga2_state(algo, counted))
+                checkpoint.save(f"{name}.json", _nsga2_state(algo, counted))
             bar.update(tid, completed=int(algo.n_iter) - 1)
     opt = algo.opt
     feas = np.asarray(opt.get("feas")).ravel().astype(bool)

@@ -33,7 +33,9 @@ from ..config import StrictModel
 from ..errors import InputError
 from ..magnetics import end_effects
 from ..runner import Runner, default_runner
-from .objectives import QUANTITIES, VARIABLES, Evaluator, fem_torques, weighted_objective
+from ..magnetics.fem import fem_torques
+from ..tolerance.config import MagnetsConfig, ParameterConfig
+from .objectives import QUANTITIES, VARIABLES, Evaluator, RobustEvaluator, weighted_objective
 from .checkpoints import Checkpoints
 from .search import Space, dominated_by, nsga2, weighted_run
 
@@ -186,6 +188,21 @@ class VerifyConfig(StrictModel):
     linear_mu_r: float = Field(1e4, ge=100, le=1e7, description="linear-steel FEM (the analytic model's assumption)")
 
 
+class RobustConfig(StrictModel):
+    """The robust front: NSGA-II again on (T_rho at a tolerance quantile, J_eq). ``parameters``: the
+    tolerance table of a ``tolerance`` study (its targets; a percentage follows each design's own
+    value, an absolute width is the same for every design); eccentricities do not change the
+    pull-out torque to first order and are refused."""
+
+    quantile_percent: float = Field(5.0, gt=0, lt=100, description="the torque density exceeded by this much of the "
+                                    "production: 5 = the P5 design value")
+    samples: int = Field(32, ge=4, le=4096, description="tolerance samples per design (Latin hypercube, the same for "
+                         "every design)")
+    seed: int = Field(1, ge=0, le=2 ** 32 - 1)
+    magnets: MagnetsConfig = MagnetsConfig()
+    parameters: list[ParameterConfig] = Field(min_length=1, max_length=200)
+
+
 class OptimizeStudy(StrictModel):
     study: Literal["optimize"] = "optimize"
     title: str = ""
@@ -196,7 +213,29 @@ class OptimizeStudy(StrictModel):
     scans: ScansConfig = ScansConfig()
     weighted_sum: WeightedSumConfig | None = WeightedSumConfig()
     nsga2: NSGA2Config | None = NSGA2Config()
+    robust: RobustConfig | None = None
     verify: VerifyConfig | None = VerifyConfig()
+
+    def reference_design(self):
+        """The gear at the scans' base point: the nominal values a tolerance table is read against."""
+        from ..magnetics.study import DesignConfig
+
+        b = self.scans.base
+        return DesignConfig(**self.fixed.design_kwargs(), th_yoke_s_mm=b.th_yoke_s_mm, th_pm_s_mm=b.th_pm_s_mm,
+                            th_poles_mm=b.th_poles_mm, th_pm_r_mm=b.th_pm_r_mm, th_yoke_r_mm=b.th_yoke_r_mm)
+
+    def robust_parameters(self) -> list:
+        """The robust table's parameters, parsed against :meth:`reference_design`."""
+        from ..tolerance.config import Parameter, parse_target
+
+        d, out = self.reference_design(), []
+        for i, p in enumerate(self.robust.parameters):
+            t = parse_target(p.target, d, self.robust.magnets.reference_temperature_C, f"robust.parameters.{i}.target")
+            if t.kind == "eccentricity":
+                raise InputError(f"robust.parameters.{i}.target", "an eccentricity does not change the pull-out torque "
+                                 "to first order: the robust front leaves it out (the tolerance study takes it)")
+            out.append(Parameter(p.name, t, p, 2 * (d.n_s if t.body == "sun" else d.n_r) if t.magnet == 0 else 1))
+        return out
 
     @model_validator(mode="after")
     def _feasible(self):
@@ -219,6 +258,12 @@ class OptimizeStudy(StrictModel):
             missing = [a for a in self.verify.alphas if not any(abs(a - b) < 1e-9 for b in have)]
             if missing:
                 raise InputError("verify.alphas", f"{missing} are not among weighted_sum.alphas")
+        if self.robust is not None:
+            if self.nsga2 is None or self.nsga2.generations == 0:
+                raise InputError("robust", "the robust front is an NSGA-II front: give [nsga2] generations > 0")
+            from ..tolerance.config import check_parameters
+
+            check_parameters(self.robust_parameters(), "robust.parameters")
         if self.evaluator.kind == "fem" and self.scans.points > 11:
             raise InputError("scans.points", "FEM-evaluated scans are limited to 11 x 11 points (set 0 to skip)")
         return self
@@ -234,6 +279,20 @@ def _evaluator(cfg: OptimizeStudy, runner: Runner) -> Evaluator:
                      saturation=Steel() if (e.kind == "analytic" and e.saturation == "full") else None,
                      j_eq=cfg.j_eq, min_bore_mm=cfg.fixed.min_bore_mm, scan_points=e.scan_points, end_effects=e.end_effects,
                      cache_path=runner.cache_file(), runner=runner.quiet())
+
+
+def _robust_evaluator(cfg: OptimizeStudy, ev: Evaluator) -> RobustEvaluator:
+    """The robust table's seeded Latin-hypercube deviations (the same for every design) around the
+    nominal evaluator."""
+    from ..tolerance.model import columns
+    from ..uncertainty.sampling import unit_samples
+
+    r = cfg.robust
+    params = cfg.robust_parameters()
+    cols = columns(params)
+    u = 0.5 * (unit_samples("lhs", len(cols), r.samples, r.seed, "uniform") + 1.0)
+    dev = np.stack([params[c.index].ppf(u[:, j]) - params[c.index].target.nominal for j, c in enumerate(cols)], axis=1)
+    return RobustEvaluator(ev, tuple(params), tuple(cols), dev, r.magnets, r.quantile_percent)
 
 
 def _starts(space: Space, ev: Evaluator, x_ref: np.ndarray, n: int, seed: int) -> np.ndarray:
@@ -522,6 +581,29 @@ def run_optimize(cfg: OptimizeStudy, runner: Runner | None = None) -> xr.Dataset
             ds["ws_dominates_front"] = (("run", "algorithm", "alpha"), dom.reshape(ds["best_T_rho"].shape),
                                         {"units": "1", "long_name": "weighted-sum optimum dominating a front point by > 0.2 %"})
 
+    # 3a. the robust front: NSGA-II on (T_rho at the tolerance quantile, J_eq)
+    if cfg.robust is not None and front is not None:
+        rev = _robust_evaluator(cfg, ev)
+        t0 = time.perf_counter()
+        rfront = nsga2(rev, space, cfg.nsga2.population, cfg.nsga2.generations, cfg.nsga2.seed, checkpoint=state,
+                       progress=runner.progress, name="nsga2_robust")
+        ds["robust_wall_s"] = ((), time.perf_counter() - t0, {"units": "s", "long_name": "wall time of the robust NSGA-II"})
+        counts["requested"] += rfront["n_evals"]
+        counts["solved"] += rfront["n_computed"]
+        ds = ds.assign_coords(robust_front=("robust_front", np.arange(len(rfront["x"])),
+                                            {"units": "1", "long_name": "robust NSGA-II front point, by J_eq"}))
+        ds["robust_front_x"] = (("robust_front", "variable"), rfront["x"], {"units": "mm"})
+        qr = rfront["quantities"]
+        ds["robust_front_T_rho"] = (("robust_front",), qr["T_rho"], {"units": "N m/kg", "long_name":
+                                    f"torque density at the P{cfg.robust.quantile_percent:g} of the tolerances"})
+        ds["robust_front_T_rho_nominal"] = (("robust_front",), qr["T_rho_nominal"], {"units": "N m/kg"})
+        ds["robust_front_J_eq"] = (("robust_front",), qr["J_eq"], {"units": "kg m^2"})
+        # the nominal front's designs at the same quantile: what a nominal optimum keeps in production
+        ds["front_T_rho_robust"] = (("front",), rev(front["x"])[0]["T_rho"] if len(front["x"]) else np.zeros(0),
+                                    {"units": "N m/kg", "long_name": "the nominal front's designs at the tolerance quantile"})
+        ds.attrs.update(robust_quantile_percent=cfg.robust.quantile_percent, robust_samples=cfg.robust.samples,
+                        robust_seed=cfg.robust.seed)
+
     # 4. FEM verification
     vf = cfg.verify
     labels, Xv = [], []
@@ -589,7 +671,8 @@ SUMMARY_UNITS = {"evaluator": "", "saturation": "", "end_effects": "", "analytic
                  "nsga2_wall_s": "s", "fem_evals_per_s": "1/s", "n_evaluations": "1", "n_solved": "1",
                  "analytic_vs_fem_linear_percent": "%", "analytic_vs_fem_nonlinear_percent": "%", "optima": "",
                  "thesis_design_distance_mm": "mm", "comparison": "", "nsga2_front": "",
-                 "weighted_sum_points_dominating_front": "1"}
+                 "weighted_sum_points_dominating_front": "1", "robust_quantile_percent": "%", "robust_front": "",
+                 "robust_T_rho_best": "N m/kg", "nominal_front_T_rho_robust_best": "N m/kg"}
 
 
 def summary_optimize(ds: xr.Dataset) -> dict:
@@ -635,6 +718,11 @@ def summary_optimize(ds: xr.Dataset) -> dict:
                                             T_sun_fem_Nm=float(ds.cmp_T_sun_fem.sel(algorithm=a, alpha=al)),
                                             distance_to_fem_optimum_mm=float(ds.cmp_distance_mm.sel(algorithm=a, alpha=al)))
                                for a in ds.algorithm.values} for al in ds.alpha.values}}
+    if "robust_front" in ds.coords:
+        out["robust_quantile_percent"] = float(ds.attrs["robust_quantile_percent"])
+        out["robust_front"] = [[float(t), float(j)] for t, j in zip(ds.robust_front_T_rho.values, ds.robust_front_J_eq.values)]
+        out["robust_T_rho_best"] = float(ds.robust_front_T_rho.max())
+        out["nominal_front_T_rho_robust_best"] = float(ds.front_T_rho_robust.max())
     if "front" in ds.coords:
         out["nsga2_front"] = [[float(t), float(j)] for t, j in zip(ds.front_T_rho.values, ds.front_J_eq.values)]
         out["weighted_sum_points_dominating_front"] = int(ds.ws_dominates_front.values.sum()) if "ws_dominates_front" in ds else 0

@@ -45,9 +45,10 @@ QUICK: dict[str, dict] = {
             "events": {"phases": {"upshift": [2.9, 5.0]}}},
     "optimize": {"scans": {"points": 5}, "weighted_sum": {"alphas": [0.5], "starts": 1, "max_evals": 12},
                  "nsga2": {"population": 8, "generations": 2},
-                 "verify": {"fem_level": 1, "alphas": [0.5], "front_points": 1}},
+                 "verify": {"fem_level": 1, "alphas": [0.5], "front_points": 1}, "robust": {"samples": 8}},
     "uncertainty": {"uncertainty": {"samples": 100}},
     "rig": {"simulate": {"duration_s": 2.0}, "fem": {"points": 6}},
+    "tolerance": {"propagation": {"samples": 200, "fem_check": 1, "fem_mesh_level": 1}, "analysis": {"positions": 18}},
 }
 
 
@@ -89,11 +90,12 @@ def quick_config(cfg: Path, dest: Path) -> Path:
 
 
 # the default demo (the Quick start's first command): one shipped example per capability, quick settings
-QUICK_SET = ("dct_sedan", "nvh_sedan", "mgbox_test1", "pmg_prototype", "pmg_optimisation", "rig", "uncertain_2dof")
+QUICK_SET = ("dct_sedan", "nvh_sedan", "mgbox_test1", "pmg_prototype", "pmg_optimisation", "rig", "uncertain_2dof",
+             "tolerance_prototype")
 # studies that run the DCT network's compiled kernels: one after another in one worker, so a cold
 # machine compiles them once (measured cold: 75-83 s) while the other studies run beside them
 _COMPILED = ("dct", "nvh")
-_PRIORITY = {"dct": 0, "nvh": 1, "optimize": 2, "rig": 3, "uncertainty": 4, "mgbox": 5, "pmg": 6}
+_PRIORITY = {"dct": 0, "nvh": 1, "optimize": 2, "rig": 3, "tolerance": 4, "uncertainty": 5, "mgbox": 6, "pmg": 7}
 
 
 def _study_name(cfg: Path) -> str:

@@ -1,0 +1,1 @@
+"""Manufacturing tolerances of magnetic gears: sampling, the perturbed gear, the ``tolerance`` study."""
