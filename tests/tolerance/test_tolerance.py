@@ -105,6 +105,22 @@ def test_saturating_model_with_magnet_errors_against_fem():
     assert dec["ring"] == pytest.approx(pk["ring"], rel=2e-3)
 
 
+def test_many_angles_by_the_magnets_columns_equal_direct_solves():
+    """Above 2 J angles the subdomain model combines each magnet harmonic's field (solved once)
+    instead of solving every angle: the same field, torques, forces and coil fluxes as solving the
+    angles in small batches (the direct path), on a gear without symmetries."""
+    lin = SubdomainModel(_errors())
+    ths, thr = tm.positions(lin.design, TH_PEAK, 200, 2 * np.pi)
+    many = lin.along(ths, 0.1, thr)
+    few = {k: np.concatenate([lin.along(ths[i:i + 20], 0.1, thr[i:i + 20])[k] for i in range(0, 200, 20)]) for k in many}
+    for k in many:
+        assert np.allclose(many[k], few[k], rtol=0, atol=1e-12 * np.max(np.abs(few[k]))), k
+    f = lin.solve(ths, 0.1, thr)
+    g = {k: np.concatenate([lin.solve(ths[i:i + 20], 0.1, thr[i:i + 20])[k] for i in range(0, 200, 20)], axis=-1) for k in f}
+    for k in f:
+        assert np.allclose(f[k], g[k], rtol=0, atol=1e-12 * max(np.max(np.abs(g[k])), 1e-300)), k
+
+
 # ----------------------------------------------------------------------------- forces
 def test_unbalanced_pull_of_an_eccentric_sun():
     """FEM, 1010 steel: the concentric prototype pulls on no bearing (odd n_s, n_r, even q: only odd
@@ -235,7 +251,7 @@ def test_cli_run_writes_the_summary_schema(tmp_path):
     from drivetrain.studies import run_to_files
 
     text = (Path(__file__).parents[2] / "examples" / "tolerance_prototype.toml").read_text()
-    text = text.replace("samples = 400", "samples = 16").replace("positions = 36", "positions = 8")
+    text = text.replace("samples = 400", "samples = 16").replace("positions = 72", "positions = 8")
     cfg = tmp_path / "t.toml"
     cfg.write_text(text)
     run = run_to_files(cfg, tmp_path / "out", runner=RUN)

@@ -345,7 +345,7 @@ class SubdomainModel:
         if dataclasses.replace(design, **strip) != dataclasses.replace(self.design, **strip):
             raise InputError("design", "with_magnets: the gears differ in more than their magnets' errors")
         m = copy.copy(self)
-        m.design = design
+        m.design, m._cols = design, None
         m._mu = tuple(_grouped_magnet_fourier(design.q, self.N, _magnet_pattern(design, body, rev))
                       for body, rev in (("sun", self.reversed_sun_magnets), ("ring", self.reversed_ring_magnets)))
         return m
@@ -397,6 +397,7 @@ class SubdomainModel:
         A[0, M1, 2 * M1] = -q                          # kappa = 0: q c0 in v_hat_00
         A[0, 2 * M1, 0], A[0, 2 * M1, M1] = -1.0, 1.0  # F_hat_00 = 0
         self._Ainv = np.linalg.inv(A)       # blocks of 2 (M + 1) + 1: one product per solve, any columns
+        self._cols = None                   # the magnets' columns (:meth:`_columns`) follow the matrices
         return self
 
     # ---------------------------------------------------------------- sources and solve
@@ -407,17 +408,68 @@ class SubdomainModel:
         K = self.design.Br * 1j * self._n[:, :, None] * mu / self._kdiv[:, :, None]
         return mu, K
 
-    def solve(self, theta_s, theta_c, theta_r) -> dict[str, np.ndarray]:
+    def solve(self, theta_s, theta_c, theta_r, fields: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
         """Field coefficients for arrays of rotor angles (rad, broadcast together, flattened to
         n_angles): alpha, beta (harmonics of A and dA/dr) at R3 and R4, the slot-mode transforms
         u_hat, v_hat, the magnets' coefficients; harmonic arrays are (q, J, n_angles) in the
-        grouping of ``self._n``."""
+        grouping of ``self._n``.
+
+        Many angles: the field is linear in the magnets' harmonics and a rotor's angle only turns
+        its harmonic n by e^{-i n theta}, so the field of each harmonic of each rotor is solved once
+        (:meth:`_columns`, 2 J columns per block) and every angle is their combination, one batched
+        product per quantity instead of a solve per angle (the same numbers to round-off, tested).
+        ``fields``: only these quantities (by the columns; None: all, and the magnets' mu_s, K_s,
+        mu_r, K_r)."""
         ts, tc, tr = np.broadcast_arrays(*(np.atleast_1d(np.asarray(x, float)) for x in (theta_s, theta_c, theta_r)))
         ts, tr = (ts - tc).ravel(), (tr - tc).ravel()
-        mu_s, K_s = self._particular(0, ts)
-        mu_r, K_r = self._particular(1, tr)
-        f = self._field(K_s * self._p[0][:, :, None], K_r * self._p[1][:, :, None])
-        return f | dict(mu_s=mu_s, K_s=K_s, mu_r=mu_r, K_r=K_r)
+        if ts.size <= 2 * self._n.shape[1]:
+            mu_s, K_s = self._particular(0, ts)
+            mu_r, K_r = self._particular(1, tr)
+            f = self._field(K_s * self._p[0][:, :, None], K_r * self._p[1][:, :, None])
+            return f | dict(mu_s=mu_s, K_s=K_s, mu_r=mu_r, K_r=K_r)
+        (Cs, Cr), slices, (c0s, c0r) = self._columns()
+        Es, Er = self._phases(ts), self._phases(tr)
+        F = np.matmul(Cs, Es) + np.matmul(Cr, Er)           # every quantity stacked: one product per rotor
+        f = {k: F[:, sl] for k, sl in slices.items() if fields is None or k in fields}
+        if fields is None or "c0_outer" in fields:
+            f["c0_outer"] = c0s @ Es[0] + c0r @ Er[0]
+        if fields is None:
+            f.update(zip(("mu_s", "K_s"), self._particular(0, ts)))
+            f.update(zip(("mu_r", "K_r"), self._particular(1, tr)))
+        return f
+
+    def _columns(self) -> tuple:
+        """The field of every magnet harmonic at angle 0, sun and ring apart, built once per model:
+        per rotor the quantities stacked, (q, rows, J) with column j the response to harmonic j of
+        the block; the rows of each quantity (slices); c0_outer (J,) of block 0's harmonics."""
+        if getattr(self, "_cols", None) is None:
+            q, J = self._n.shape
+            eye = np.eye(J)[None, :, :]
+            zero = np.zeros((q, J, J), complex)
+            cols = []
+            for which in (0, 1):
+                K0 = self._particular(which, np.zeros(1))[1][:, :, 0]          # (q, J)
+                src = (K0 * self._p[which])[:, :, None] * eye
+                cols.append(self._field(src, zero) if which == 0 else self._field(zero, src))
+            keys = [k for k in cols[0] if k != "c0_outer"]
+            sizes = np.cumsum([0] + [cols[0][k].shape[1] for k in keys])
+            slices = {k: slice(int(a), int(b)) for k, a, b in zip(keys, sizes[:-1], sizes[1:])}
+            stacks = tuple(np.ascontiguousarray(np.concatenate([c[k] for k in keys], axis=1)) for c in cols)
+            self._cols = (stacks, slices, (cols[0]["c0_outer"], cols[1]["c0_outer"]))
+        return self._cols
+
+    def _phases(self, t: np.ndarray) -> np.ndarray:
+        """e^{-i n t} (q, J, n_angles) of the grouped harmonics: n = kappa + q m in block kappa, so
+        the product of e^{-i kappa t} and e^{-i q m t} (q + the number of distinct m exponentials
+        per angle instead of q J; padding entries get some finite phase, their columns are zero)."""
+        q, J = self._n.shape
+        if getattr(self, "_m_index", None) is None:
+            m = np.rint((self._n - np.arange(q)[:, None]) / q).astype(int)
+            self._m_values, inv = np.unique(m, return_inverse=True)
+            self._m_index = inv.reshape(q, J)
+        Eb = np.exp(-1j * np.arange(q)[:, None] * t[None, :])
+        Em = np.exp(-1j * q * self._m_values[:, None] * t[None, :])
+        return Eb[:, None, :] * Em[self._m_index]
 
     def block_response(self, blocks: np.ndarray, g_sun: np.ndarray, g_ring: np.ndarray,
                        wall_hat: np.ndarray | None = None, face_hat: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -526,7 +578,7 @@ class SubdomainModel:
         solution rather than restating it. ``carrier=False`` skips it (NaN)."""
         shape = np.broadcast_shapes(*(np.shape(x) for x in (theta_s, theta_c, theta_r)))
         ts, tc, tr = (np.broadcast_to(np.asarray(x, float), shape).ravel() for x in (theta_s, theta_c, theta_r))
-        T_sun, T_ring = self._stress_torques(self.solve(ts, tc, tr))
+        T_sun, T_ring = self._stress_torques(self.solve(ts, tc, tr, fields=("alpha3", "beta3", "alpha4", "beta4")))
         if carrier:
             W = self.coenergy(np.concatenate([ts, ts]), np.concatenate([tc + h, tc - h]), np.concatenate([tr, tr]))
             T_car = (W[:ts.size] - W[ts.size:]) / (2 * h)
@@ -548,7 +600,7 @@ class SubdomainModel:
         rad), from one solve: the torques on sun and ring (N m), the net forces on them (complex N,
         :meth:`forces`) and the two coil fluxes of steel pole ``pole`` (Wb, :meth:`pole_flux`)."""
         ts, tc, tr = np.broadcast_arrays(*(np.atleast_1d(np.asarray(x, float)) for x in (theta_s, theta_c, theta_r)))
-        f = self.solve(ts, tc, tr)
+        f = self.solve(ts, tc, tr, fields=("alpha3", "beta3", "alpha4", "beta4", "u_hat", "v_hat", "c0_outer"))
         T_sun, T_ring = self._stress_torques(f)
         F = self._forces(f, tc.ravel())
         radial, tangential = self._pole_flux(f, pole)
@@ -600,12 +652,19 @@ class SubdomainModel:
     def _gap_coefficients(self, f: dict, gap: int, r: float) -> tuple[np.ndarray, np.ndarray]:
         """Harmonics a_n(r) and a_n'(r) (q, J, n_angles) of A on a circle of radius r in the inner
         (gap=1) or outer (gap=2) air gap, from a :meth:`solve` result: a_n = c (r/Rb)^n + d (Ra/r)^n
-        through the known value and slope at R3 (gap 1) or R4 (gap 2)."""
+        through the known value and slope at R3 (gap 1) or R4 (gap 2), i.e. a linear combination of
+        them with weights of the radii alone (:meth:`_gap_weights`)."""
+        wa, wb, wc, wd = self._gap_weights(gap, r)
+        al, be = (f["alpha3"], f["beta3"]) if gap == 1 else (f["alpha4"], f["beta4"])
+        return wa * al + wb * be, wc * al + wd * be
+
+    def _gap_weights(self, gap: int, r: float) -> tuple[np.ndarray, ...]:
+        """(q, J, 1) weights of a_n(r) = wa alpha + wb beta, a_n'(r) = wc alpha + wd beta."""
         R = self.R
         if gap == 1:
-            Ra, Rb, al, be, R0 = R[2], R[3], f["alpha3"], f["beta3"], R[3]
+            Ra, Rb, R0 = R[2], R[3], R[3]
         elif gap == 2:
-            Ra, Rb, al, be, R0 = R[4], R[5], f["alpha4"], f["beta4"], R[4]
+            Ra, Rb, R0 = R[4], R[5], R[4]
         else:
             raise InputError("gap", f"expected 1 (inner) or 2 (outer), got {gap}")
         if not Ra <= r <= Rb:
@@ -615,11 +674,11 @@ class SubdomainModel:
         g1, g2 = (R0 / Rb) ** n, (Ra / R0) ** n
         s1, s2 = n / R0 * g1, -n / R0 * g2
         det = g1 * s2 - g2 * s1
-        c = (al * s2 - g2 * be) / det
-        dd = (g1 * be - s1 * al) / det
-        a = c * (r / Rb) ** n + dd * (Ra / r) ** n
-        da = c * n / r * (r / Rb) ** n - dd * n / r * (Ra / r) ** n
-        return np.where(valid, a, 0.0), np.where(valid, da, 0.0)
+        pa, pd = (r / Rb) ** n, (Ra / r) ** n
+        # c = (alpha s2 - g2 beta)/det, d = (g1 beta - s1 alpha)/det; a = c pa + d pd, a' = (n/r)(c pa - d pd)
+        wa, wb = (s2 * pa - s1 * pd) / det, (-g2 * pa + g1 * pd) / det
+        wc, wd = n / r * (s2 * pa + s1 * pd) / det, n / r * (-g2 * pa - g1 * pd) / det
+        return tuple(np.where(valid, w, 0.0) for w in (wa, wb, wc, wd))
 
     def gap_field(self, gap: int, r: float, theta: np.ndarray, theta_s=0.0, theta_c=0.0, theta_r=0.0):
         """(B_r, B_theta) in T on a circle of radius r in the inner (gap=1) or outer (gap=2) air gap,

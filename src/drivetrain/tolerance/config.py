@@ -208,8 +208,9 @@ class PropagationConfig(StrictModel):
 
 
 class AnalysisConfig(StrictModel):
-    positions: int = Field(36, ge=2, le=2000, description="rotor positions along the gear ratio (ripple, cogging, "
-                           "forces, coil flux)")
+    positions: int = Field(72, ge=2, le=2000, description="rotor positions along the gear ratio (ripple, cogging, "
+                           "forces, coil flux); over a full sun turn 72 (5 deg) resolve the bearing pull within 2 % "
+                           "and the ripple's P95 within 5 % of 720 positions (measured on the prototype)")
     span_deg: float = Field(360.0, gt=0, le=3600, description="sun travel over the positions (360: a full turn, "
                             "as individual magnet errors need)")
     end_effects: Literal["none", "factor"] = Field("none", description="'factor': the torques times the quasi-3D "
