@@ -26,6 +26,7 @@ nav:
   - Magnetic-gear FEM: magnetics-fem.md
   - Saturating analytical model: magnetics-saturation.md
   - Short gears in 3D (end effects): magnetics-fem3d.md
+  - Manufacturing tolerances: tolerance.md
   - API:
       - Config, runner, results: api/config-runner-results.md
       - Uncertainty (ch. 2): api/uncertainty.md
@@ -35,5 +36,6 @@ nav:
       - NVH (ch. 3.4-3.6): api/nvh.md
       - Magnetics (ch. 5-7.6): api/magnetics.md
       - Optimisation (ch. 5.2): api/optimize.md
+      - Tolerances (ch. 2 on ch. 5-6): api/tolerance.md
       - Magnetic gearbox (ch. 5.3, 7): api/mgbox.md
       - Test rig (ch. 8): api/testrig.md

@@ -62,7 +62,8 @@ def main() -> None:
     rows = []
     for model in ("linear", "analytic", "saturating"):
         cold, warm = per_sample(model, 40)
-        rows.append((f"one sample, {model} model (1 core)", f"{cold:.1f} ms cold, {warm:.1f} ms warm", ""))
+        rows.append((f"one sample, {model} model (1 core, {config().analysis.positions} positions)",
+                     f"{cold:.1f} ms cold, {warm:.1f} ms warm", ""))
     for label, over, target in ((f"{n_mc} Monte Carlo samples, analytic", dict(method="montecarlo", samples=n_mc), 60.0),
                                 (f"Sobol, 8 parameters x {n_sobol} base ({n_sobol * 10} runs)",
                                  dict(method="sobol", samples=n_sobol), 300.0)):
@@ -75,7 +76,8 @@ def main() -> None:
     cfg = config(propagation=dict(samples=50, fem_check=1))
     t0 = time.perf_counter()
     run_tolerance(cfg, runner)
-    rows.append(("50 samples + FEM check of 3 gears (level 2, 36 positions)", f"{time.perf_counter() - t0:.1f} s", ""))
+    rows.append((f"50 samples + FEM check of 3 gears (level 2, {cfg.analysis.positions} positions)",
+                 f"{time.perf_counter() - t0:.1f} s", ""))
     w = max(len(r[0]) for r in rows)
     print(f"{'case':<{w}}  measured  (target)")
     for a, b, c in rows:
