@@ -94,6 +94,22 @@ def test_dask_optimisation_equals_local_pool(cluster, tmp_path):
         np.testing.assert_array_equal(local[name].values, remote[name].values, err_msg=name)
 
 
+def test_dask_tolerance_equals_local_pool(cluster):
+    """The tolerance study's sample chunks, eccentricity stiffness and FEM check go through the
+    runner: on Dask they give the local pool's numbers (the chunks start their warm starts afresh)."""
+    from conftest import example_data
+    from drivetrain.tolerance.study import ToleranceStudy, run_tolerance
+
+    d = example_data("tolerance_prototype.toml")
+    d["propagation"].update(samples=24, fem_check=1, fem_mesh_level=1)
+    d["analysis"]["positions"] = 8
+    cfg = validate(ToleranceStudy, d)
+    local = run_tolerance(cfg, Runner(workers=2, progress=False, cache_path=None))
+    remote = run_tolerance(cfg, Runner(scheduler=cluster.scheduler_address, progress=False, cache_path=None))
+    for name in ("x", "T_sun_max_Nm", "ump_sun_N", "coil_flux_max_Wb", "ecc_stiffness_K_re", "fem_T_sun_max_Nm"):
+        np.testing.assert_allclose(local[name].values, remote[name].values, rtol=1e-9, err_msg=name)
+
+
 # ----------------------------------------------------------------------------- failures end in one line
 import os  # noqa: E402
 import shutil  # noqa: E402
