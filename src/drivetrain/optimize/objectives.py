@@ -42,6 +42,26 @@ _CODE = {"analytic": cache_mod.code_fingerprint("magnetics/analytic.py", "magnet
                                            "optimize/objectives.py", "optimize/study.py")}
 
 
+def cached_batch(cache_path: str | None, ns: str, payloads: list[dict], check, compute) -> tuple[list, int]:
+    """The values of ``payloads`` through the result cache (namespace ``ns``, rows validated by
+    ``check``): ``compute(miss)`` returns the values of the indices not found, which are stored.
+    Returns the values and how many were computed."""
+    store = cache_mod.Cache(cache_path) if cache_path else None
+    if store is not None:
+        keys, values = store.get_many(ns, payloads, check=check)
+    else:
+        keys, values = [None] * len(payloads), [None] * len(payloads)
+    miss = [i for i, v in enumerate(values) if v is None]
+    if miss:
+        for i, r in zip(miss, compute(miss)):
+            values[i] = r
+        if store is not None:
+            store.put_many([(keys[i], values[i]) for i in miss], ns)
+    if store is not None:
+        store.close()
+    return values, len(miss)
+
+
 def weighted_objective(T_rho, J_eq, alpha: float, T_rho_ref: float, J_eq_ref: float):
     """Eq. (5.14), to be maximised."""
     return alpha * np.asarray(T_rho) / T_rho_ref - (1 - alpha) * np.asarray(J_eq) / J_eq_ref
@@ -104,31 +124,19 @@ class Evaluator:
         """Peak torques of each design (dicts with sun, carrier, ring, theta_r_peak) and how many
         were computed (not found in the cache)."""
         X = np.atleast_2d(np.asarray(X, float))
-        ns = f"optimize.{self.kind}.{_CODE[self.kind]}"
-        payloads = [self._payload(x) for x in X]
-        store = cache_mod.Cache(self.cache_path) if self.cache_path else None
-        if store is not None:
-            keys, values = store.get_many(ns, payloads, check=cache_mod.has_numbers("sun", "carrier", "ring", "theta_r_peak"))
-        else:
-            keys, values = [None] * len(X), [None] * len(X)
-        miss = [i for i, v in enumerate(values) if v is None]
-        if miss:
+
+        def compute(miss):
             tasks = [dict(kind=self.kind, x=X[i], ev=self) for i in miss]
             workers = self.runner.n_workers() if not self.runner.scheduler else 2
             if (self.kind == "fem" and len(tasks) > 1 and workers > 1) or len(miss) >= self.parallel_min:
                 n_chunks = max(1, min(len(tasks), 4 * workers))
                 bounds = np.linspace(0, len(tasks), n_chunks + 1).astype(int)
                 chunks = [tasks[a:b] for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-                got = [r for c in self.runner.map(_evaluate_chunk, chunks, f"{self.kind} evaluations") for r in c]
-            else:           # here, one after another: FEM designs continue the chain of this process
-                got = _evaluate_chunk(tasks, _CHAIN)
-            for i, r in zip(miss, got):
-                values[i] = r
-            if store is not None:
-                store.put_many([(keys[i], values[i]) for i in miss], ns)
-        if store is not None:
-            store.close()
-        return values, len(miss)
+                return [r for c in self.runner.map(_evaluate_chunk, chunks, f"{self.kind} evaluations") for r in c]
+            return _evaluate_chunk(tasks, _CHAIN)   # here, one after another: FEM designs continue this process's chain
+
+        return cached_batch(self.cache_path, f"optimize.{self.kind}.{_CODE[self.kind]}", [self._payload(x) for x in X],
+                            cache_mod.has_numbers("sun", "carrier", "ring", "theta_r_peak"), compute)
 
     def __call__(self, X: np.ndarray) -> tuple[dict[str, np.ndarray], int]:
         """Quantities (arrays over designs) of :data:`QUANTITIES` and the number computed."""
@@ -215,29 +223,18 @@ class RobustEvaluator:
     def ratios(self, X: np.ndarray) -> np.ndarray:
         """Q_q of T_lin(tolerant)/T_lin(nominal) of each design, through the cache and the runner."""
         X = np.atleast_2d(np.asarray(X, float))
-        ns = f"optimize.robust.{_CODE_ROBUST}"
-        payloads = [self._payload(x) for x in X]
-        store = cache_mod.Cache(self.ev.cache_path) if self.ev.cache_path else None
-        if store is not None:
-            keys, values = store.get_many(ns, payloads, check=cache_mod.has_numbers("ratio"))
-        else:
-            keys, values = [None] * len(X), [None] * len(X)
-        miss = [i for i, v in enumerate(values) if v is None]
-        if miss:
+
+        def compute(miss):
             tasks = [dict(rev=self, x=X[i]) for i in miss]
             workers = self.ev.runner.n_workers() if not self.ev.runner.scheduler else 2
-            if len(miss) >= 4 and workers > 1:
-                chunks = [c for c in np.array_split(np.arange(len(tasks)), min(len(tasks), 4 * workers)) if len(c)]
-                got = [r for c in self.ev.runner.map(_robust_chunk, [[tasks[j] for j in c] for c in chunks],
-                                                     "tolerance quantiles") for r in c]
-            else:
-                got = _robust_chunk(tasks)
-            for i, r in zip(miss, got):
-                values[i] = r
-            if store is not None:
-                store.put_many([(keys[i], values[i]) for i in miss], ns)
-        if store is not None:
-            store.close()
+            if len(miss) < 4 or workers < 2:
+                return _robust_chunk(tasks)
+            chunks = [c for c in np.array_split(np.arange(len(tasks)), min(len(tasks), 4 * workers)) if len(c)]
+            return [r for c in self.ev.runner.map(_robust_chunk, [[tasks[j] for j in c] for c in chunks],
+                                                  "tolerance quantiles") for r in c]
+
+        values, _ = cached_batch(self.ev.cache_path, f"optimize.robust.{_CODE_ROBUST}", [self._payload(x) for x in X],
+                                 cache_mod.has_numbers("ratio"), compute)
         return np.array([v["ratio"] for v in values])
 
     def __call__(self, X: np.ndarray) -> tuple[dict[str, np.ndarray], int]:

@@ -5,8 +5,10 @@ every-magnet target one column per magnet). :func:`perturbed` turns it into a
 :class:`~drivetrain.magnetics.geometry.PMGDesign` (design fields, per-magnet remanence and position
 errors, the magnets' temperature) and the rotors' eccentricities. Outputs per sample (``OUTPUTS``):
 
-- the pull-out torques of sun and ring at theta_s = theta_c = 0 (§5.1.4): the saturating subdomain
-  model (``analytic``), the ideal-iron one (``linear``) or the FEM's three-point peak (``fem``);
+- the pull-out torques of sun and ring at theta_s = theta_c = 0 (§5.1.4): the linear (ideal-iron)
+  subdomain model with the saturation correction of :class:`SaturationCorrection` (``analytic``), the
+  saturating model at every sample (``saturating``, :func:`saturated_peak`), the linear model alone
+  (``linear``) or the FEM's three-point peak (``fem``);
 - along the gear ratio at ``positions`` sun angles over ``span`` (theta_r = theta_r,peak - (n_s/n_r)
   theta_s): the sun torque's ripple (peak to peak over the mean), the cogging (peak to peak of the
   sun torque at no load, theta_r shifted a quarter electrical period), the net radial forces on the

@@ -21,7 +21,6 @@ import numpy as np
 import xarray as xr
 
 from .. import results
-from ..errors import InputError
 from ..runner import Runner, default_runner
 from . import model as tm
 from .config import ToleranceStudy
@@ -140,10 +139,11 @@ def run_tolerance(cfg: ToleranceStudy, runner: Runner | None = None) -> xr.Datas
     ds = xr.Dataset(coords={"sample": ("sample", np.arange(S), {"units": "1"}),
                             "parameter": ("parameter", [c.label for c in cols]),
                             "position": ("position", np.arange(a.positions), {"units": "1"})})
-    ds["parameter_unit"] = ("parameter", [params[c.index].target.unit for c in cols])
-    ds["parameter_target"] = ("parameter", [params[c.index].target.key for c in cols])
-    ds["x"] = (("sample", "parameter"), X, {"units": "per parameter_unit", "description": "the sampled values"})
-    ds["x_nominal"] = (("parameter",), nominal_row, {"units": "per parameter_unit"})
+    ds = ds.assign_coords(parameter_unit=("parameter", [params[c.index].target.unit for c in cols]),
+                          parameter_target=("parameter", [params[c.index].target.key for c in cols]))
+    ds["x"] = (("sample", "parameter"), X, {"units": "parameter_unit", "description": "the sampled values, each "
+                                            "parameter in the unit its parameter_unit coordinate declares"})
+    ds["x_nominal"] = (("parameter",), nominal_row, {"units": "parameter_unit"})
     for k, unit in tm.OUTPUTS.items():
         ds[k] = (("sample",), np.array([r[k] for r in rows]), {"units": unit})
         ds[f"{k}_nominal"] = ((), float(nom[k]), {"units": unit})
@@ -262,5 +262,3 @@ def _num(v) -> float | None:
     v = float(v)
     return v if np.isfinite(v) else None
 
-
-__all__ = ["ToleranceStudy", "run_tolerance", "summary_tolerance", "SUMMARY_UNITS", "InputError"]
