@@ -89,14 +89,17 @@ def mechanical_configurations(z_sun: int, z_ring: int) -> list[dict]:
 
 # ------------------------------------------------------------------ magnetic planetary (Table 4.2)
 def check_poles(n_s: int, n_r: int, q: int, field: str = "poles", strict: bool = True) -> None:
-    """q = n_s + n_r (Eq. 4.5): an error when ``strict`` (kinematic studies), a warning otherwise."""
+    """q = n_s + n_r (Eq. 4.5), the one check of it (the gear geometry, the gearbox and the rig call it):
+    an error when ``strict`` (kinematic and dynamic studies), a warning otherwise (a gear's fields can be
+    solved at any pole counts). ``field``: the prefix of the error's field ('' for none)."""
+    at = (lambda name: f"{field}.{name}") if field else (lambda name: name)    # noqa: E731
     for name, v in (("n_s", n_s), ("n_r", n_r), ("q", q)):
-        _positive_int(f"{field}.{name}", v)
+        _positive_int(at(name), v)
     if q != n_s + n_r:
         msg = f"q = {q} differs from n_s + n_r = {n_s + n_r} (Eq. 4.5): no fundamental torque coupling"
         if strict:
-            raise InputError(f"{field}.q", msg)
-        warnings.warn(msg, stacklevel=2)
+            raise InputError(at("q"), msg)
+        warnings.warn(f"{field}: {msg}" if field else msg, stacklevel=3)
 
 
 def magnetic_ratio(n_s: int, n_r: int, q: int) -> float:

@@ -11,7 +11,7 @@ from scipy.integrate import solve_ivp
 from drivetrain.config import read_toml, validate
 from drivetrain.errors import InputError
 from drivetrain.mechanics.blocks import EngineMap, PMGCoupling, TorqueMap
-from drivetrain.mgbox import analytic
+from drivetrain.mgbox import upshift
 from drivetrain.mgbox.control import PID, ShiftSchedule, pid_poles_eq_7_22, pid_transfer_eq_7_22, ramp
 from drivetrain.mgbox.simulate import E_IN, W_IN, energy_balance_error, simulate
 from drivetrain.mgbox.study import MgboxStudy, build, run_mgbox, run_mgbox_variants, summary_mgbox
@@ -48,14 +48,14 @@ def run_controllers(name, gains: dict, workers=1, **edits):
 
 
 def test_analytic_steady_speeds_equal_fig_7_8_intersections():
-    p = analytic.UpshiftParameters()
-    r = analytic.upshift(p)
+    p = upshift.UpshiftParameters()
+    r = upshift.upshift(p)
     for tau, w_sim in ((p.tau1, r["steady_gear1"]), (p.tau2, r["steady_gear2"])):
         # independent: the quadratic T_M0 - k w - T_BM = (f0 + T_BR)/(tau eta) + f2 w^2/(tau^3 eta)
         a, b, c = p.f2 / (tau ** 3 * p.eta), p.k_M, p.T_BM + (p.f0 + p.T_BR) / (tau * p.eta) - p.T_M0
         w_exact = (-b + math.sqrt(b * b - 4 * a * c)) / (2 * a)
         assert w_sim == pytest.approx(w_exact, rel=2e-4)
-        assert analytic.steady_speed(p, tau) == pytest.approx(w_exact, rel=1e-10)
+        assert upshift.steady_speed(p, tau) == pytest.approx(w_exact, rel=1e-10)
     T = r["times"]
     assert T["t2"] - T["t1"] == pytest.approx(p.t_CM / 2) and T["t4"] - T["t3"] == pytest.approx(p.t_CM / 2)
     # phase 3 ends exactly at synchronism: w_M = tau2 w_R

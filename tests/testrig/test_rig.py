@@ -486,7 +486,7 @@ def test_config_refuses_at_load_time(tmp_path):
     with pytest.raises(InputError, match="not found"):
         validate(RigStudy, base)
     ok = dict(base, simulate={})
-    for over, msg in ((dict(gear=dict(q=17)), "q = n_s \\+ n_r"), (dict(gear=dict(coil_poles=[0])), "numbered 1..18"),
+    for over, msg in ((dict(gear=dict(q=17)), "differs from n_s \\+ n_r"), (dict(gear=dict(coil_poles=[0])), "numbered 1..18"),
                       (dict(encoders={"in": {"rotor": "ring"}}), "different rotors"),
                       (dict(channels={"speed": "x"}), "unknown logical channel")):
         with pytest.raises(InputError, match=msg):

@@ -9,13 +9,13 @@ millimetres in fields named ``*_mm``.
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
 
 from ..errors import InputError
+from ..planetary import check_poles
 
 Variant = Literal["standard", "gap", "split_gap", "split_nogap"]
 VARIANTS = ("standard", "gap", "split_gap", "split_nogap")
@@ -85,13 +85,7 @@ class PMGDesign:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise InputError(f"{f}.{name}", f"must be a positive length, got {v}")
-        for name in ("n_s", "n_r", "q"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or v <= 0:
-                raise InputError(f"{f}.{name}", f"must be a positive integer, got {v!r}")
-        if self.q != self.n_s + self.n_r:
-            warnings.warn(f"{f}: q = {self.q} differs from n_s + n_r = {self.n_s + self.n_r} (Eq. 4.5): "
-                          "the gear transmits little or no steady torque", stacklevel=3)
+        check_poles(self.n_s, self.n_r, self.q, field=f, strict=False)
         if self.bore_radius <= 0:
             raise InputError(f"{f}.R_ext", f"the stack ({1e3 * self.stack:.2f} mm) does not fit inside R_ext = "
                              f"{1e3 * self.R_ext:.2f} mm with a positive bore")

@@ -16,12 +16,12 @@ import numpy as np
 import xarray as xr
 from pydantic import Field, field_validator, model_validator
 
-from .. import results
+from .. import planetary, results
 from ..runner import Runner, default_runner
 from ..config import InputPath, StrictModel, dataclass_model
 from ..errors import InputError
 from ..mechanics.blocks import BearingLoss, ElectricMotor, EngineMap, PMGCoupling, TorqueMap, VehicleLoad
-from . import analytic
+from . import upshift
 from .control import PID, ShiftSchedule, speed_loop_poles, warn_if_unstable
 from .simulate import (MAX_EXPLICIT_EVALS, SHIFT_METRIC_UNITS, E_IN, E_LOSS, E_MOD, W_IN, W_OUT, Driveline,
                        coupling_mode_rad_s, energy_balance_error, explicit_evals_estimate, shift_metrics, simulate)
@@ -59,8 +59,7 @@ class GearConfig(StrictModel):
 
     @model_validator(mode="after")
     def _poles(self):
-        if self.q != self.n_s + self.n_r:
-            raise InputError("q", f"q = {self.q} must equal n_s + n_r = {self.n_s + self.n_r} (Eq. 4.5)")
+        planetary.check_poles(self.n_s, self.n_r, self.q, field="")
         if self.map:
             TorqueMap.from_netcdf(self.map, "map")       # the map file is checked when loading
         return self
@@ -137,7 +136,7 @@ class SimulationConfig(StrictModel):
         return self
 
 
-AnalyticConfig = dataclass_model("AnalyticConfig", analytic.UpshiftParameters, "analytic", __name__)
+AnalyticConfig = dataclass_model("AnalyticConfig", upshift.UpshiftParameters, "analytic", __name__)
 """[analytic]: the parameters of the analytic upshift (§7.2, Table 7.1), checked when loading."""
 
 
@@ -218,11 +217,11 @@ def base_gain(cfg: MgboxStudy) -> float:
     if cfg.controller.base_gain != "eq_7_23":
         return float(cfg.controller.base_gain)
     g1, g2 = cfg.gears
-    p = analytic.UpshiftParameters(J_M=cfg.motor.inertia, J_R=cfg.load.inertia, T_BM=cfg.motor.bearing_torque,
+    p = upshift.UpshiftParameters(J_M=cfg.motor.inertia, J_R=cfg.load.inertia, T_BM=cfg.motor.bearing_torque,
                                    T_BR=cfg.load.bearing_torque, f0=cfg.load.f0, f2=cfg.load.f2,
                                    tau1=g1.n_r / g1.n_s, tau2=g2.n_r / g2.n_s, k_M=cfg.motor.k, T_M0=cfg.motor.T0,
                                    eta=1.0)
-    w1 = analytic.steady_speed(p, p.tau1)
+    w1 = upshift.steady_speed(p, p.tau1)
     w_sync = w1 * p.tau2 / p.tau1
     return float(p.motor_torque(w_sync) / (w1 - w_sync))
 
@@ -361,8 +360,8 @@ def _assemble(cfgs, names, pids, outs, K0) -> xr.Dataset:
 
 def _run_analytic(cfg: MgboxStudy) -> xr.Dataset:
     p = cfg.analytic.build()
-    r = analytic.upshift(p)
-    w1, w2 = analytic.steady_speed(p, p.tau1), analytic.steady_speed(p, p.tau2)
+    r = upshift.upshift(p)
+    w1, w2 = upshift.steady_speed(p, p.tau1), upshift.steady_speed(p, p.tau2)
     wgrid = np.linspace(0.0, 1.2 * max(w1, w2), 400) if p.k_M == 0 else np.linspace(0.0, p.T_M0 / p.k_M, 400)
     ds = xr.Dataset(
         {"omega_motor": ("time", r["omega_motor"], {"units": "rad/s"}),

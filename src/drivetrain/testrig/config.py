@@ -13,6 +13,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
+from .. import planetary
 from ..config import ConfigPath, InputPath, StrictModel
 from ..errors import InputError
 from ..magnetics.study import DesignConfig
@@ -60,8 +61,7 @@ class GearConfig(StrictModel):
 
     @model_validator(mode="after")
     def _check(self):
-        if self.q != self.n_s + self.n_r:
-            raise InputError("q", f"a coaxial gear needs q = n_s + n_r = {self.n_s + self.n_r}, got {self.q}")
+        planetary.check_poles(self.n_s, self.n_r, self.q, field="")
         for p in self.coil_poles:
             if not 1 <= p <= self.q:
                 raise InputError("coil_poles", f"poles are numbered 1..{self.q}, got {p}")
