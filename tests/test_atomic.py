@@ -119,7 +119,12 @@ def test_out_is_checked_before_computing(tmp_path):
 def test_ctrl_c_ends_in_one_line(tmp_path):
     """SIGINT to the process group during a pool computation (what Ctrl-C does): exit 130, the promised
     one-line message, no traceback from the main process or the workers, nothing written."""
-    cfg = EXAMPLES / "pmg_prototype.toml"
+    from drivetrain.config import dumps_toml, read_toml
+
+    data = read_toml(EXAMPLES / "pmg_prototype.toml")
+    data["analysis"]["ripple_points"] = 400      # a run far longer than the 6 s before the signal on any machine
+    cfg = tmp_path / "pmg.toml"
+    cfg.write_text(dumps_toml(data))
     env = {**ENV, "DRIVETRAIN_CACHE": str(tmp_path / "cache.sqlite")}
     p = subprocess.Popen([sys.executable, "-m", "drivetrain", "pmg", str(cfg), "--out", str(tmp_path / "o")],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
