@@ -18,6 +18,7 @@ Weighted sum, Eq. (5.14), maximised:  of = alpha T_rho/T_rho,ref - (1 - alpha) J
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -214,11 +215,15 @@ class RobustEvaluator:
     def min_bore_mm(self) -> float:
         return self.ev.min_bore_mm
 
+    @cached_property
+    def _spec(self) -> dict:
+        """The tolerance table in the cache key (the same for every design: formed once)."""
+        return dict(q=self.quantile_percent, dev=np.round(self.dev, 12).tolist(), targets=[c.label for c in self.cols],
+                    params=[p.cfg.model_dump(mode="json") for p in self.params],
+                    magnets=self.magnets.model_dump(mode="json"))
+
     def _payload(self, x) -> dict:
-        return dict(self.ev._payload(x), robust=dict(q=self.quantile_percent, dev=np.round(self.dev, 12).tolist(),
-                                                     targets=[c.label for c in self.cols],
-                                                     params=[p.cfg.model_dump(mode="json") for p in self.params],
-                                                     magnets=self.magnets.model_dump(mode="json")))
+        return dict(self.ev._payload(x), robust=self._spec)
 
     def ratios(self, X: np.ndarray) -> np.ndarray:
         """Q_q of T_lin(tolerant)/T_lin(nominal) of each design, through the cache and the runner."""

@@ -140,6 +140,11 @@ class Parameter:
     width: int
 
     @property
+    def in_percent(self) -> bool:
+        """Its width given as a percentage of the nominal value (half_width_percent or sigma_percent)."""
+        return (self.cfg.half_width_percent or self.cfg.sigma_percent) is not None
+
+    @property
     def center(self) -> float:
         return self.target.nominal if self.cfg.center is None else self.cfg.center
 
@@ -186,7 +191,7 @@ def check_parameters(params: list[Parameter], field: str) -> None:
     if dup:
         raise InputError(field, f"one parameter per target, repeated: {', '.join(dup)}")
     for i, p in enumerate(params):
-        if p.target.nominal == 0 and ((p.cfg.half_width_percent or p.cfg.sigma_percent) is not None):
+        if p.target.nominal == 0 and p.in_percent:
             raise InputError(f"{field}.{i}", f"{p.target.key} is 0 in the nominal gear: give half_width or sigma "
                              f"in {p.target.unit}, not a percentage")
 

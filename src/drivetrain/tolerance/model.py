@@ -59,12 +59,14 @@ def columns(params) -> list[Column]:
     return out
 
 
-def perturbed(cfg, params, cols: list[Column], row: np.ndarray) -> tuple[PMGDesign, np.ndarray]:
+def perturbed(cfg, params, cols: list[Column], row: np.ndarray, nominal: PMGDesign | None = None
+              ) -> tuple[PMGDesign, np.ndarray]:
     """The gear of one sample row (values in the targets' units) and its eccentricities (m),
-    ((static, dynamic) of sun, (static, dynamic) of ring), shape (2, 2)."""
-    nominal = np.array([params[c.index].target.nominal for c in cols])
-    return apply(design_from_mm(**cfg.design.model_dump(), field_name="design"), params, cols, np.asarray(row) - nominal,
-                 cfg.magnets)
+    ((static, dynamic) of sun, (static, dynamic) of ring), shape (2, 2). ``nominal``: the config's
+    gear when the caller has it already (a chunk of samples builds it once)."""
+    x0 = np.array([params[c.index].target.nominal for c in cols])
+    d0 = design_from_mm(**cfg.design.model_dump(), field_name="design") if nominal is None else nominal
+    return apply(d0, params, cols, np.asarray(row) - x0, cfg.magnets)
 
 
 def apply(d: PMGDesign, params, cols: list[Column], dev: np.ndarray, magnets) -> tuple[PMGDesign, np.ndarray]:
@@ -81,11 +83,10 @@ def apply(d: PMGDesign, params, cols: list[Column], dev: np.ndarray, magnets) ->
         p = params[c.index]
         t, v = p.target, float(v)
         rel = v / t.nominal if t.nominal else 0.0            # the deviation as a fraction of the nominal value
-        percent = (p.cfg.half_width_percent or p.cfg.sigma_percent) is not None
         if t.kind == "design":
             name = t.key.removesuffix("_mm")
             base = kw.get(name, getattr(d, name))
-            kw[name] = base * (1 + rel) if percent else base + (1e-3 * v if t.key.endswith("_mm") else v)
+            kw[name] = base * (1 + rel) if p.in_percent else base + (1e-3 * v if t.key.endswith("_mm") else v)
         elif t.kind == "Br_body":
             scale[t.body] *= 1 + rel
         elif t.kind == "Br_magnet":

@@ -58,10 +58,11 @@ def _evaluate_chunk(task: dict) -> list[dict]:
     cfg, params, cols = task["cfg"], task["params"], task["cols"]
     steel = steel_of(cfg.materials.steel)
     a = cfg.analysis
+    d0 = cfg.design.design()
     out, z = [], None
     with one_blas_thread():
         for row in task["rows"]:
-            d, ecc = tm.perturbed(cfg, params, cols, row)
+            d, ecc = tm.perturbed(cfg, params, cols, row, nominal=d0)
             res, prof = tm.evaluate_fast(d, ecc, steel, cfg.propagation.model, a.positions, np.radians(a.span_deg),
                                          a.coil_pole, task["K"], a.end_effects == "factor", task.get("correction"), z0=z)
             z = prof["z"]
