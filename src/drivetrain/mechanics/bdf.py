@@ -281,7 +281,7 @@ def _advance_template(t_bound, y, D, J, R, piv, sf, si, model, z, rtol, rtols, a
         error_norm = 0.0
         t_new = t
         while not accepted:
-            if h_abs < min_step:
+            if not h_abs >= min_step:        # also a NaN step (never loop on one)
                 sf[H_] = h_abs
                 return TOO_SMALL
             t_new = t + h_abs
@@ -365,8 +365,10 @@ def _advance_template(t_bound, y, D, J, R, piv, sf, si, model, z, rtol, rtols, a
                 scale[j] = atol[j] + rtols[j] * abs(y_new[j])
                 res[j] = ERROR_CONST[order] * d[j]
             error_norm = rms_scaled(res, scale)
-            if error_norm > 1:
-                factor = max(MIN_FACTOR, safety * error_norm ** (-1.0 / (order + 1)))
+            if not error_norm <= 1:          # also a NaN error (a law that is not finite): reject
+                factor = MIN_FACTOR
+                if error_norm < np.inf:
+                    factor = max(MIN_FACTOR, safety * error_norm ** (-1.0 / (order + 1)))
                 h_abs *= factor
                 change_D(D, order, factor)
                 si[NEQ_] = 0
