@@ -12,6 +12,7 @@ Python and a scalar meaning under numba (``numba.extending.overload``):
     pick(y, i)            y[i] (per sample over time) | y[i]
     add_at2(J, i, j, v)   np.add.at(J, (i, j), v) |  J[i, j] += v
     rows(P, vt)           one vectorised pass     |  range(P.shape[0])
+    each(P, vt)           a pass per instance     |  range(P.shape[0])
     prow(P, r) / irow(I, r)  P.T (P.T[..., None] over time) | P[r]
 
 Compiled functions are cached on disk (``cache=True``) so a machine compiles once; the cache lives
@@ -112,6 +113,13 @@ _VEC = (_Vec(False),)
 _VEC_T = (_Vec(True),)
 
 
+class _Row:
+    """Marker of one instance's pass in Python (:func:`each`): its parameters and indices as scalars."""
+
+    def __init__(self, r: int, over_time: bool):
+        self.r, self.over_time = r, over_time
+
+
 def sel(c, a, b):
     """np.where(c, a, b); under numba, for scalars, ``a if c else b``. Arrays are aligned on their
     leading (instance) axis: over time, a per-instance value (n,) meets a per-sample condition (n, n_t)."""
@@ -182,8 +190,25 @@ def _rows(P, over_time=False):
     return impl
 
 
+def each(P, over_time=False):
+    """The passes over a component table one instance at a time, in Python too: for kernels that read
+    a table of their own from their parameter row (a torque map, an engine map), which a pass
+    vectorised over instances cannot slice."""
+    return tuple(_Row(r, over_time) for r in range(P.shape[0]))
+
+
+@overload(each)
+def _each(P, over_time=False):
+    def impl(P, over_time=False):
+        return range(P.shape[0])
+    return impl
+
+
 def prow(P, r):
-    """Parameters of a pass: P.T (a column per instance; over time, broadcastable against (n, n_t))."""
+    """Parameters of a pass: P.T (a column per instance; over time, broadcastable against (n, n_t));
+    of an :func:`each` pass, the instance's row."""
+    if isinstance(r, _Row):
+        return P[r.r]
     return P.T[:, :, None] if r.over_time else P.T
 
 
@@ -195,7 +220,9 @@ def _prow(P, r):
 
 
 def irow(I, r):
-    """Indices of a pass: I.T (index arrays per instance)."""
+    """Indices of a pass: I.T (index arrays per instance); of an :func:`each` pass, the instance's row."""
+    if isinstance(r, _Row):
+        return I[r.r]
     return I.T
 
 

@@ -14,7 +14,7 @@ from conftest import EXAMPLES
 from drivetrain.config import validate
 from drivetrain.dct import components as C
 from drivetrain.dct import study as S
-from drivetrain.dct.network import TYPES, rhs
+from drivetrain.dct.network import M_SPRING, TYPES, rhs
 from drivetrain.errors import InputError
 from drivetrain.runner import Runner
 
@@ -98,12 +98,17 @@ def single_type(model: tuple, kind: str) -> tuple:
     out = list(model)
     for i, k in enumerate(TYPES):
         if k != kind:
-            out[4 + 2 * i] = model[4 + 2 * i][:0]
-            out[5 + 2 * i] = model[5 + 2 * i][:0]
+            out[M_SPRING + 2 * i] = model[M_SPRING + 2 * i][:0]
+            out[M_SPRING + 2 * i + 1] = model[M_SPRING + 2 * i + 1][:0]
     return tuple(out)
 
 
-@pytest.mark.parametrize("kind", TYPES)
+# the DCT's component types; the magnetic gearbox's (pmg, drive) are checked on its own networks in
+# tests/mgbox, and the clock has guards only
+DCT_TYPES = [k for k in TYPES if k not in ("pmg", "drive", "clock")]
+
+
+@pytest.mark.parametrize("kind", DCT_TYPES)
 def test_component_jacobian_matches_central_differences(dct, kind):
     """Done-when: the Jacobian of every component (its partial derivatives, from the same code as its
     forces) agrees with central differences of its right-hand side, on random states in every mode."""

@@ -19,8 +19,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..jit import add_at, add_at2, jitable, pick, sel
-from ..mechanics.laws import (coulomb_viscous, deadzone, magic_formula, penalty_contact, regularised_friction, road_load,
-                              spring_damper, tanh_sech2)
+from ..mechanics.laws import (bilinear, coulomb_viscous, deadzone, magic_formula, motor_torque, penalty_contact, pid_law,
+                              pmg_sine, regularised_friction, road_load, shaped_ramp, spring_damper, tanh_sech2,
+                              throttle_weights)
 
 # synchroniser modes (z[off + 0])
 FREE, BLOCKED, INDEX, FLY, DOGCAM, DOG = 0, 1, 2, 3, 4, 5
@@ -370,10 +371,10 @@ def k_clutch(p, ix, nq, t, y, u, z, f, J, jac, rec):
     open 0; input: the recorded channel (open loop); ramp: C0 -> C1 over [t0, t1] (torque phase of the
     on-coming clutch, lock-up); hand-over: the off-going clutch keeps (1 + m) (|T_e| - C_on)+ so the
     engine torque is always carried while the on-coming ramp C_on takes it over; speed control: the
-    engine-speed controller of launch and inertia phase,
+    engine-speed controller of launch and inertia phase, the PI of :func:`laws.pid_law`,
         C = sg (T_e + J_e s0 / (t1 - t0) [t < t1] + Kp e + Ki I),  e = w_e - w_target,
         w_target = A + B w_disc + s0 (1 - ramp(t; t0, t1)),
-    clipped to [0, C_max] with back-calculation anti-windup dI/dt = e + (sg C - u) / (Ki T_aw)
+    clipped to [0, C_max] with back-calculation anti-windup dI/dt = e + (C - sg u) / (sg Ki T_aw)
     (sg = +1 when the engine must be held down or pulled down, -1 when the clutch must pull it up)."""
     dq, kq, eq, zo, si = ix[CI_D], ix[CI_K], ix[CI_E], ix[CI_Z], 2 * nq + ix[CI_S]
     ph = z[zo + ZC_PHASE]
@@ -383,43 +384,35 @@ def k_clutch(p, ix, nq, t, y, u, z, f, J, jac, rec):
     rr = ramp01(t, t0, t1)
     C_ramp = C0 + (C1 - C0) * rr
     C_hand = (1.0 + p[CL_MARGIN]) * np.maximum(np.abs(Te) - C_ramp, 0.0)
-    # speed control
+    # speed control: the PI of laws.pid_law, its gains signed by sg (the same law as the magnetic
+    # gearbox's speed controller)
     we, wk = y[nq + eq], y[nq + kq]
     Ii = y[si]
     e = we - (z[zo + ZC_A] + z[zo + ZC_B] * wk + s0 * (1.0 - rr))
     ff = sel(t < t1, p[CL_JE] * s0 / (t1 - t0), 0.0)
-    uu = Te + ff + p[CL_KP] * e + p[CL_KI] * Ii
-    Craw = sg * uu
-    Csp = np.minimum(np.maximum(Craw, 0.0), p[CL_CMAX])
-    sat = (Craw < 0.0) | (Craw > p[CL_CMAX])
+    Csp, rate_i, _, dCe, dCI, _, dRe, dRI, _, _, _ = pid_law(e, Ii, e, sg * p[CL_KP], sg * p[CL_KI], 0.0, 1.0,
+                                                            sg * (Te + ff), 0.0, p[CL_CMAX], p[CL_TAW])
     speed = ph == SPEED
     C = sel(ph == INPUT, u[ix[CI_U]], sel(ph == RAMP, C_ramp, sel(ph == HANDOVER, C_hand, sel(speed, Csp, 0.0))))
     slip = y[nq + dq] - wk
     T, dTs, dTC = regularised_friction(C, slip, p[CL_WTOL])
     add_at(f, nq + dq, -T)
     add_at(f, nq + kq, T)
-    aw = 1.0 / (p[CL_KI] * p[CL_TAW])
-    add_at(f, si, sel(speed, e + (sg * Csp - uu) * aw, 0.0))
+    m = sel(speed, 1.0, 0.0)
+    add_at(f, si, sel(speed, rate_i, 0.0))
     if jac:
         add_at2(J, nq + dq, nq + dq, -dTs)
         add_at2(J, nq + dq, nq + kq, dTs)
         add_at2(J, nq + kq, nq + dq, dTs)
         add_at2(J, nq + kq, nq + kq, -dTs)
-        # dC/d(w_e, w_disc, I) in speed control, not saturated
-        live = speed & np.logical_not(sat)
-        dCe = sel(live, sg * p[CL_KP], 0.0)
-        dCk = sel(live, -sg * p[CL_KP] * z[zo + ZC_B], 0.0)
-        dCI = sel(live, sg * p[CL_KI], 0.0)
-        for (col, dc) in ((nq + eq, dCe), (nq + kq, dCk), (si, dCI)):
+        # dC/d(w_e, w_disc, I) in speed control (de/dw_e = 1, de/dw_disc = -B)
+        B = z[zo + ZC_B]
+        for (col, dc) in ((nq + eq, m * dCe), (nq + kq, -m * dCe * B), (si, m * dCI)):
             add_at2(J, nq + dq, col, -dTC * dc)
             add_at2(J, nq + kq, col, dTC * dc)
-        # integrator: d/dy of e + (sg C_sat - u) aw
-        de_e, de_k = 1.0, -z[zo + ZC_B]
-        m = sel(speed, 1.0, 0.0)
-        fs = sel(sat, -aw, 0.0)            # saturated: d(sg C) = 0, -du/dy aw remains
-        add_at2(J, si, nq + eq, m * (de_e + fs * p[CL_KP]))
-        add_at2(J, si, nq + kq, m * (de_k - fs * p[CL_KP] * z[zo + ZC_B]))
-        add_at2(J, si, si, m * fs * p[CL_KI])
+        add_at2(J, si, nq + eq, m * dRe)
+        add_at2(J, si, nq + kq, -m * dRe * B)
+        add_at2(J, si, si, m * dRI)
     add_at(f, ix[CI_ACC], T * slip)
     rec[ix[CI_REC]] = T
     rec[ix[CI_RECC]] = C
@@ -437,3 +430,165 @@ def g_clutch(p, ix, nq, t, y, z, g):
     g[ix[CI_G] + 1] = sel(z[zo + ZC_PHASE] == SPEED, p[CL_WLOCK] - np.abs(slip),
                           sel((z[zo + ZC_PHASE] == RAMP) & (floor > 0.0), floor - y[nq + ix[CI_E]], -1.0))
 
+
+
+# --------------------------------------------------------------------------- magnetic gear coupling
+# P: n_s, n_r, T_max (N m), phase phi (rad), Rayleigh damping D, engagement c from c_a to c_b over
+#    [t0, t1] with ramp shape (0 linear, 1 tanh), map flag, map grid sizes n_s', n_r' (each one period
+#    longer than the map: the first row and column repeated), map periods, then the map itself
+#    (grid theta_s, grid theta_r, T_sun, T_ring flattened) when there is one
+(PM_NS, PM_NR, PM_TMAX, PM_PHI, PM_D, PM_CA, PM_CB, PM_T0, PM_T1, PM_SHAPE, PM_MAP, PM_NX, PM_NY, PM_PX,
+ PM_PY) = range(15)
+NP_PMG = 15
+# I: sun body, ring body, acc damping loss, acc field work, rec sun torque, rec ring torque, rec c,
+#    rec load angle, rec energy
+(MI_S, MI_R, MI_ACC, MI_ACCW, MI_RS, MI_RR, MI_RC, MI_PSI, MI_PE) = range(9)
+
+
+@jitable(inline=True)
+def k_pmg(p, ix, nq, t, y, f, J, jac, rec):
+    """Coaxial magnetic gear between a sun shaft and a ring shaft, carrier held (thesis Eq. 5.11-5.12,
+    :func:`laws.pmg_sine`), or a FEM torque map T_sun, T_ring(theta_s, theta_r) interpolated
+    bilinearly over one period in each angle. Its engagement c(t) follows the axially moving carrier
+    of §7.4 (:func:`laws.shaped_ramp` from c_a to c_b over [t0, t1]). The carrier's work on the
+    field, -c' U_max cos(psi) (the coupling energy changes at fixed angles), enters the energy
+    account as input; a map stores no energy, so all its work on the shafts is counted there."""
+    a, b = ix[MI_S], ix[MI_R]
+    ns, nr = p[PM_NS], p[PM_NR]
+    x, dx = shaped_ramp((t - p[PM_T0]) / (p[PM_T1] - p[PM_T0]), p[PM_SHAPE])
+    c = p[PM_CA] + (p[PM_CB] - p[PM_CA]) * x
+    dc = (p[PM_CB] - p[PM_CA]) * dx / (p[PM_T1] - p[PM_T0])
+    psi = ns * y[a] + nr * y[b] + p[PM_PHI]
+    psid = ns * y[nq + a] + nr * y[nq + b]
+    Ts, Tr, dT, dTd, Pd, U = pmg_sine(psi, psid, c, p[PM_TMAX], ns, nr, p[PM_D])
+    mapped = p[PM_MAP] > 0.5
+    Ms = Ts
+    Mr = Tr
+    dMs_a = dT * ns
+    dMs_b = dT * nr
+    dMr_a = dT * nr
+    dMr_b = dT * nr * nr / ns
+    if mapped:
+        nx, ny = int(p[PM_NX]), int(p[PM_NY])
+        o = NP_PMG
+        gx, gy = p[o:o + nx], p[o + nx:o + nx + ny]
+        o2 = o + nx + ny
+        Tsm, Trm = p[o2:o2 + nx * ny], p[o2 + nx * ny:o2 + 2 * nx * ny]
+        # the map's angles within its first period (its grid is one period long plus the repeat)
+        xs = gx[0] + np.mod(y[a] - gx[0], p[PM_PX])
+        xr = gy[0] + np.mod(y[b] - gy[0], p[PM_PY])
+        vs, vs_a, vs_b = bilinear(xs, xr, gx, gy, Tsm)
+        vr, vr_a, vr_b = bilinear(xs, xr, gx, gy, Trm)
+        dmp = c * p[PM_D] * psid
+        Ms = c * vs - ns * dmp
+        Mr = c * vr - nr * dmp
+        dMs_a, dMs_b, dMr_a, dMr_b = c * vs_a, c * vs_b, c * vr_a, c * vr_b
+        U = 0.0 * U
+    add_at(f, nq + a, Ms)
+    add_at(f, nq + b, Mr)
+    if jac:
+        add_at2(J, nq + a, a, dMs_a)
+        add_at2(J, nq + a, b, dMs_b)
+        add_at2(J, nq + b, a, dMr_a)
+        add_at2(J, nq + b, b, dMr_b)
+        add_at2(J, nq + a, nq + a, dTd * ns)
+        add_at2(J, nq + a, nq + b, dTd * nr)
+        add_at2(J, nq + b, nq + a, dTd * nr)
+        add_at2(J, nq + b, nq + b, dTd * nr * nr / ns)
+    add_at(f, ix[MI_ACC], Pd)
+    # the field's work: -c' U_max cos(psi) = (c' / c) U ... written without the division by c
+    add_at(f, ix[MI_ACCW], sel(mapped, Ms * y[nq + a] + Mr * y[nq + b] + Pd, -dc * p[PM_TMAX] / ns * np.cos(psi)))
+    rec[ix[MI_RS]] = Ms
+    rec[ix[MI_RR]] = Mr
+    rec[ix[MI_RC]] = c
+    rec[ix[MI_PSI]] = psi
+    rec[ix[MI_PE]] = U
+
+
+# --------------------------------------------------------------------------- drive with speed control
+# P: source (0 electric motor T = TVO (T_M0 - k_M w), 1 engine map), T_M0, k_M, synchronous ratio
+#    (target speed = ratio x output speed), Kp, Ki, Kd, derivative filter t_f, anti-windup T_aw,
+#    the gearshift phases (start of disengaging, neutral, control start, control end, engaging, done)
+#    and the blending shape (0 linear, 1 tanh), engine map sizes (speed points, TVO points), then the
+#    map (speed grid rad/s, TVO grid, torque flattened)
+(DR_KIND, DR_T0, DR_K, DR_RATIO, DR_KP, DR_KI, DR_KD, DR_TF, DR_TAW, DR_T1, DR_T2, DR_C0, DR_C1, DR_T4, DR_T5,
+ DR_SHAPE, DR_NW, DR_NV) = range(18)
+NP_DRIVE = 18
+# I: input body, output body, integral state, filtered-error state, driver TVO channel, acc input
+#    work, rec torque, rec TVO, rec driver TVO, rec controller output, rec speed error
+(DI_IN, DI_OUT, DI_I, DI_EF, DI_U, DI_ACC, DI_RT, DI_RTVO, DI_RD, DI_RU, DI_RE) = range(11)
+
+
+@jitable(inline=True)
+def k_drive(p, ix, nq, t, y, u, f, J, jac, rec):
+    """Torque source of a magnetic gearbox (Fig. 7.18) with its throttle: an electric motor
+    T = TVO (T_M0 - k_M w)+ (Eq. 7.5) or an engine map T(n, TVO) (Eq. 5.15, :func:`laws.bilinear`),
+    TVO = w_d d(t) + w_c clip(u / T_avail, 0, 1) blended by :func:`throttle_weights`: the driver's d
+    and the PID u (:func:`laws.pid_law`) on the speed error e = ratio w_out - w_in to the synchronous
+    speed of the on-coming gear (T_avail the full-throttle torque of a motor, 1 for an engine map).
+    Its work T w enters the energy account as input."""
+    qi, qo = ix[DI_IN], ix[DI_OUT]
+    si, sf = 2 * nq + ix[DI_I], 2 * nq + ix[DI_EF]
+    w = y[nq + qi]
+    e = p[DR_RATIO] * y[nq + qo] - w
+    uu, rate_i, rate_f, du_e, du_i, du_f, dr_e, dr_i, dr_f, df_e, df_f = pid_law(
+        e, y[si], y[sf], p[DR_KP], p[DR_KI], p[DR_KD], p[DR_TF], 0.0, -np.inf, np.inf, p[DR_TAW])
+    wd, wc, gate = throttle_weights(t, p[DR_T1], p[DR_T2], p[DR_C0], p[DR_C1], p[DR_T4], p[DR_T5], p[DR_SHAPE])
+    electric = p[DR_KIND] < 0.5
+    d = u[ix[DI_U]]
+    # the controller's throttle is its torque demand over the full-throttle torque (1 for a map)
+    _, _, _, av_el, dav_el = motor_torque(w, 1.0, p[DR_T0], p[DR_K])
+    avail = sel(electric, av_el, 1.0)
+    davail = sel(electric, dav_el, 0.0)
+    ok = avail > 0.0
+    q = uu / sel(ok, avail, 1.0)
+    qin = ok & (q > 0.0) & (q < 1.0)
+    ctrl = sel(ok, np.minimum(np.maximum(q, 0.0), 1.0), 0.0)
+    tvo = wd * d + wc * ctrl
+    T, dT_w, dT_v, _, _ = motor_torque(w, tvo, p[DR_T0], p[DR_K])
+    if not electric:
+        nw, nv = int(p[DR_NW]), int(p[DR_NV])
+        o = NP_DRIVE
+        T, dT_w, dT_v = bilinear(w, tvo, p[o:o + nw], p[o + nw:o + nw + nv], p[o + nw + nv:o + nw + nv + nw * nv])
+    add_at(f, nq + qi, T)
+    add_at(f, si, gate * rate_i)
+    add_at(f, sf, rate_f)
+    if jac:
+        # d tvo = w_c d ctrl, ctrl = u / avail inside (0, 1): d ctrl = du / avail - u davail dw / avail^2
+        inv = sel(qin, 1.0 / sel(ok, avail, 1.0), 0.0)
+        dq_w = inv * (-du_e - q * davail)            # de/dw_in = -1
+        dq_o = inv * du_e * p[DR_RATIO]
+        dq_i, dq_f = inv * du_i, inv * du_f
+        add_at2(J, nq + qi, nq + qi, dT_w + dT_v * wc * dq_w)
+        add_at2(J, nq + qi, nq + qo, dT_v * wc * dq_o)
+        add_at2(J, nq + qi, si, dT_v * wc * dq_i)
+        add_at2(J, nq + qi, sf, dT_v * wc * dq_f)
+        add_at2(J, si, nq + qi, -gate * dr_e)
+        add_at2(J, si, nq + qo, gate * dr_e * p[DR_RATIO])
+        add_at2(J, si, si, gate * dr_i)
+        add_at2(J, si, sf, gate * dr_f)
+        add_at2(J, sf, nq + qi, -df_e)
+        add_at2(J, sf, nq + qo, df_e * p[DR_RATIO])
+        add_at2(J, sf, sf, df_f)
+    add_at(f, ix[DI_ACC], T * w)
+    rec[ix[DI_RT]] = T
+    rec[ix[DI_RTVO]] = tvo
+    rec[ix[DI_RD]] = d
+    rec[ix[DI_RU]] = uu
+    rec[ix[DI_RE]] = e
+
+
+# --------------------------------------------------------------------------- clock and speed limit
+# P: speed limit (rad/s) ; I: z offset (next scheduled time), guard slot, then the bodies watched
+CK_WMAX = 0
+NP_CLOCK = 1
+(CKI_Z, CKI_G, CKI_A, CKI_B) = range(4)
+
+
+@jitable(inline=True)
+def g_clock(p, ix, nq, t, y, z, g):
+    """Guards of a schedule: its next time (the integrator restarts there: no kink of a time law is
+    stepped over), and the faster of two shafts passing the speed limit (a runaway behind a slipping
+    coupling stops the run)."""
+    g[ix[CKI_G]] = t - z[ix[CKI_Z]]
+    g[ix[CKI_G] + 1] = np.maximum(np.abs(y[nq + ix[CKI_A]]), np.abs(y[nq + ix[CKI_B]])) - p[CK_WMAX]

@@ -27,7 +27,7 @@ from ..errors import InputError
 from . import components as C
 from .control import ClutchUnit, ControlParams, clutch_z
 from .inputs import CHANNELS, ManoeuvreInputs
-from .network import Network
+from .network import M_REC, Network
 from .synchroniser import ANGLE_RAMP, FORK_RAMP, MESH_RAMP, SyncUnit, SynchroniserParams, sync_z
 
 GEARS = ("1", "2", "3", "4", "5", "6", "7", "R")
@@ -40,8 +40,6 @@ SLEEVE0 = 18                  # sleeves 18..21
 VEHICLE = 22
 BODY_NAMES = ("engine", "drum", "disc_K1", "disc_K2", "PS1", "PS2") + tuple(f"gear_{g}" for g in GEARS) + \
     ("SS", "SI", "differential", "wheels")
-ACC_NAMES = ("engine_work", "clutch_loss", "damper_loss", "bearing_loss", "sync_loss", "tyre_loss", "road_loss",
-             "brake_loss", "fork_work", "sleeve_loss")
 
 
 @dataclass
@@ -150,7 +148,7 @@ class DCT:
 
                 model = self._model
                 rhs(model, t, y, z, compiled=self.compiled)
-                cap = float(model[20][c.rec_capacity])
+                cap = float(model[M_REC][c.rec_capacity])
                 slip = float(y[self.net.nq + c.engine] - y[self.net.nq + c.disc])
                 return c.on_event(k - c.guard, t, y, z, cap, slip)
         raise IndexError(f"no state machine owns guard {k}")

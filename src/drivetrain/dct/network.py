@@ -25,16 +25,27 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import SolverError
-from ..jit import irow, jitable, njit, prow, rows, sel
+from ..jit import each, irow, jitable, njit, prow, rows, sel
 from ..mechanics import bdf
 from . import components as C
 
-TYPES = ("spring", "loss", "engine", "tyre", "road", "fork", "sync", "clutch")
-N_PCOLS = {"spring": 7, "loss": 4, "engine": 3, "tyre": 7, "road": 5, "fork": 4, "sync": C.NP_SYNC, "clutch": 8}
-N_ICOLS = {"spring": 6, "loss": 4, "engine": 4, "tyre": 5, "road": 3, "fork": 4, "sync": 13, "clutch": 11}
+TYPES = ("spring", "loss", "engine", "tyre", "road", "fork", "sync", "clutch", "pmg", "drive", "clock")
+N_PCOLS = {"spring": 7, "loss": 4, "engine": 3, "tyre": 7, "road": 5, "fork": 4, "sync": C.NP_SYNC, "clutch": 8,
+           "pmg": C.NP_PMG, "drive": C.NP_DRIVE, "clock": C.NP_CLOCK}
+N_ICOLS = {"spring": 6, "loss": 4, "engine": 4, "tyre": 5, "road": 3, "fork": 4, "sync": 13, "clutch": 11,
+           "pmg": 9, "drive": 11, "clock": 4}
+#: component types whose rows carry a table after their fixed columns (a torque map, an engine map):
+#: rows of one type are padded to the longest
+TABLE_TYPES = ("pmg", "drive")
 ACC_NAMES = ("engine_work", "clutch_loss", "damper_loss", "bearing_loss", "sync_loss", "tyre_loss", "road_loss",
-             "brake_loss", "fork_work", "sleeve_loss")
-INPUT_ACCS = ("engine_work", "fork_work")
+             "brake_loss", "fork_work", "sleeve_loss", "field_work")
+INPUT_ACCS = ("engine_work", "fork_work", "field_work")
+# slots of the model tuple (Network.model): nq, 1/inertia, input times, input table, then the
+# parameter and index table of every type in TYPES order, the output record
+# (numba indexes a tuple of mixed arrays only by a constant: a name, not an expression)
+(M_SPRING, M_SPRING_I, M_LOSS, M_LOSS_I, M_ENGINE, M_ENGINE_I, M_TYRE, M_TYRE_I, M_ROAD, M_ROAD_I, M_FORK, M_FORK_I,
+ M_SYNC, M_SYNC_I, M_CLUTCH, M_CLUTCH_I, M_PMG, M_PMG_I, M_DRIVE, M_DRIVE_I, M_CLOCK, M_CLOCK_I) = range(4, 4 + 2 * len(TYPES))
+M_REC = 4 + 2 * len(TYPES)
 
 
 @jitable
@@ -58,8 +69,11 @@ def network_eval(t, y, model, z, f, J, jac, rec, over_time=False):
     nq = model[0]
     minv = model[1]
     u, du = interp(t, model[2], model[3])
-    P_sp, I_sp, P_lo, I_lo, P_en, I_en, P_ty, I_ty = model[4], model[5], model[6], model[7], model[8], model[9], model[10], model[11]
-    P_ro, I_ro, P_fo, I_fo, P_sy, I_sy, P_cl, I_cl = model[12], model[13], model[14], model[15], model[16], model[17], model[18], model[19]
+    P_sp, I_sp, P_lo, I_lo = model[M_SPRING], model[M_SPRING_I], model[M_LOSS], model[M_LOSS_I]
+    P_en, I_en, P_ty, I_ty = model[M_ENGINE], model[M_ENGINE_I], model[M_TYRE], model[M_TYRE_I]
+    P_ro, I_ro, P_fo, I_fo = model[M_ROAD], model[M_ROAD_I], model[M_FORK], model[M_FORK_I]
+    P_sy, I_sy, P_cl, I_cl = model[M_SYNC], model[M_SYNC_I], model[M_CLUTCH], model[M_CLUTCH_I]
+    P_pm, I_pm, P_dr, I_dr = model[M_PMG], model[M_PMG_I], model[M_DRIVE], model[M_DRIVE_I]
     if not over_time:
         f[:] = 0.0
     if jac:
@@ -80,6 +94,10 @@ def network_eval(t, y, model, z, f, J, jac, rec, over_time=False):
         C.k_sync(prow(P_sy, r), irow(I_sy, r), nq, y, z, f, J, jac, rec)
     for r in rows(P_cl, over_time):
         C.k_clutch(prow(P_cl, r), irow(I_cl, r), nq, t, y, u, z, f, J, jac, rec)
+    for r in each(P_pm, over_time):
+        C.k_pmg(prow(P_pm, r), irow(I_pm, r), nq, t, y, f, J, jac, rec)
+    for r in each(P_dr, over_time):
+        C.k_drive(prow(P_dr, r), irow(I_dr, r), nq, t, y, u, f, J, jac, rec)
     if not over_time:
         # kinematics q' = v; forces divided by the inertias
         for i in range(nq):
@@ -93,18 +111,21 @@ def network_eval(t, y, model, z, f, J, jac, rec, over_time=False):
 
 @jitable(inline=True)
 def network_guards(t, y, model, z, g):
-    """Event functions of every synchroniser and clutch control (each fires crossing zero upwards)."""
+    """Event functions of every synchroniser, clutch control and clock (each fires crossing zero upwards)."""
     nq = model[0]
-    P_sy, I_sy, P_cl, I_cl = model[16], model[17], model[18], model[19]
+    P_sy, I_sy, P_cl, I_cl = model[M_SYNC], model[M_SYNC_I], model[M_CLUTCH], model[M_CLUTCH_I]
+    P_ck, I_ck = model[M_CLOCK], model[M_CLOCK_I]
     for r in rows(P_sy):
         C.g_sync(prow(P_sy, r), irow(I_sy, r), nq, y, z, g)
     for r in rows(P_cl):
         C.g_clutch(prow(P_cl, r), irow(I_cl, r), nq, t, y, z, g)
+    for r in rows(P_ck):
+        C.g_clock(prow(P_ck, r), irow(I_ck, r), nq, t, y, z, g)
 
 
 @njit
 def EVAL(t, y, model, z, f, J, jac):
-    network_eval(t, y, model, z, f, J, jac, model[20])
+    network_eval(t, y, model, z, f, J, jac, model[M_REC])
 
 
 @njit
@@ -119,7 +140,7 @@ def OUTPUTS(ts, Y, a, b, z, model, REC):
     n, nr = Y.shape[0], REC.shape[0]
     f = np.empty(n)
     J = np.empty((1, 1))
-    rec = model[20]
+    rec = model[M_REC]
     B = 256                        # blocks of samples transposed through the cache
     Yb = np.empty((B, n))
     Rb = np.empty((B, nr))
@@ -183,8 +204,10 @@ class Network:
         return off
 
     def add(self, kind: str, p, ix) -> None:
-        if len(p) != N_PCOLS[kind] or len(ix) != N_ICOLS[kind]:
-            raise ValueError(f"{kind}: expected {N_PCOLS[kind]} parameters and {N_ICOLS[kind]} indices")
+        n_p = len(p) if kind in TABLE_TYPES and len(p) >= N_PCOLS[kind] else N_PCOLS[kind]
+        if len(p) != n_p or len(ix) != N_ICOLS[kind]:
+            least = "at least " if kind in TABLE_TYPES else ""
+            raise ValueError(f"{kind}: expected {least}{N_PCOLS[kind]} parameters and {N_ICOLS[kind]} indices")
         self.tables[kind].append(([float(v) for v in p], [int(v) for v in ix]))
 
     def set_inputs(self, t: np.ndarray, table: np.ndarray, channels: tuple[str, ...]) -> None:
@@ -214,11 +237,14 @@ class Network:
         return 2 * self.nq + self.ns + ACC_NAMES.index(name)
 
     def model(self) -> tuple:
-        """The tuple of arrays the kernels read (fixed order: see network_eval)."""
+        """The tuple of arrays the kernels read (slots M_*: see network_eval)."""
         arrays = []
         for kind in TYPES:
             rows_ = self.tables[kind]
-            P = np.array([r[0] for r in rows_], float).reshape(len(rows_), N_PCOLS[kind])
+            width = max([N_PCOLS[kind]] + [len(r[0]) for r in rows_])
+            P = np.zeros((len(rows_), width))
+            for k, r in enumerate(rows_):
+                P[k, :len(r[0])] = r[0]
             I = np.array([r[1] for r in rows_], np.int64).reshape(len(rows_), N_ICOLS[kind])
             arrays += [np.ascontiguousarray(P), np.ascontiguousarray(I)]
         minv = 1.0 / np.array(self.inertia, float)
@@ -267,7 +293,7 @@ def rhs(net_model: tuple, t: float, y: np.ndarray, z: np.ndarray, jac: bool = Fa
         EVAL(float(t), np.ascontiguousarray(y, float), net_model, np.asarray(z, float), f, J, jac)
     else:
         with np.errstate(all="ignore"):
-            network_eval(float(t), np.asarray(y, float), net_model, np.asarray(z, float), f, J, jac, net_model[20])
+            network_eval(float(t), np.asarray(y, float), net_model, np.asarray(z, float), f, J, jac, net_model[M_REC])
     return (f, J) if jac else f
 
 
@@ -354,10 +380,10 @@ def simulate(net: Network, y0: np.ndarray, t_end: float, sample_times: np.ndarra
         """Apply the state machine; a contact that a new mode no longer has gives up its elastic
         energy (a sleeve that overran a chamfer): it is counted as dissipated, so the balance closes."""
         rhs(model, t, y, z, compiled=kernel == "compiled")
-        pe0 = float(model[20][pe_slots].sum())
+        pe0 = float(model[M_REC][pe_slots].sum())
         rec = on_event(k, t, y, z)
         rhs(model, t, y, z, compiled=kernel == "compiled")
-        drop = pe0 - float(model[20][pe_slots].sum())
+        drop = pe0 - float(model[M_REC][pe_slots].sum())
         y[acc_switch] += drop
         if rec is not None:
             rec["contact_energy_J"] = drop

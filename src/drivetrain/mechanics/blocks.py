@@ -6,13 +6,11 @@ account. Signs: a torque is positive when it drives its shaft in the positive di
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import RegularGridInterpolator
 
 from ..errors import InputError
 from ..units import si_factor
@@ -54,19 +52,14 @@ class EngineMap:
         object.__setattr__(self, "_table", self.table())   # built once, with the (frozen) map
 
     def __call__(self, omega, tvo):
-        """Torque (N m) at shaft speed omega (rad/s, clipped to the map) and throttle tvo in [0, 1]:
-        linear in speed along each throttle column, then linear across the throttle columns."""
-        table = self._table
-        n = np.clip(np.asarray(omega, float) / RPM, self.speed_rpm[0], self.speed_rpm[-1])
-        x = np.clip(np.asarray(tvo, float), 0.0, 1.0)
-        cols = np.stack([np.interp(n, self.speed_rpm, table[:, j]) for j in range(len(self.tvo))], -1)
-        g = np.asarray(self.tvo)
-        j = np.clip(np.searchsorted(g, x, side="right") - 1, 0, len(g) - 2)
-        w = (x - g[j]) / (g[j + 1] - g[j])
-        lo = np.take_along_axis(cols, np.asarray(j)[..., None], -1)[..., 0]
-        hi = np.take_along_axis(cols, np.asarray(j + 1)[..., None], -1)[..., 0]
-        out = lo + w * (hi - lo)
-        return float(out) if out.ndim == 0 else out
+        """Torque (N m) at shaft speed omega (rad/s) and throttle tvo in [0, 1], bilinear in the table and
+        held at its edges (:func:`laws.bilinear`, the law of the magnetic-gearbox drive component)."""
+        v = laws.bilinear(np.asarray(omega, float), np.asarray(tvo, float), *self.grids())[0]
+        return float(v) if np.ndim(v) == 0 else v
+
+    def grids(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(speed grid rad/s, TVO grid, torque table flattened row-major, N m)."""
+        return np.asarray(self.speed_rpm, float) * RPM, np.asarray(self.tvo, float), self._table.ravel()
 
 
 @dataclass(frozen=True)
@@ -79,14 +72,13 @@ class ElectricMotor:
 
     def available(self, omega):
         """Full-throttle torque T_M0 - k_M w (N m), floored at zero."""
-        if isinstance(omega, float):
-            return max(self.T0 - self.k * omega, 0.0)
-        return np.maximum(self.T0 - self.k * np.asarray(omega), 0.0)
+        v = laws.motor_torque(np.asarray(omega, float), 1.0, self.T0, self.k)[3]
+        return float(v) if np.ndim(v) == 0 else v
 
     def __call__(self, omega, tvo):
-        if isinstance(omega, float) and isinstance(tvo, float):
-            return min(max(tvo, 0.0), 1.0) * self.available(omega)
-        return np.clip(tvo, 0.0, 1.0) * self.available(omega)
+        """:func:`laws.motor_torque`, the law of the magnetic-gearbox drive component."""
+        v = laws.motor_torque(np.asarray(omega, float), np.asarray(tvo, float), self.T0, self.k)[0]
+        return float(v) if np.ndim(v) == 0 else v
 
 
 @dataclass(frozen=True)
@@ -166,22 +158,24 @@ class TorqueMap:
             axes.append(a)
         return cls(axes[0], axes[1], torques[0], torques[1], *periods)
 
-    def __post_init__(self):
-        # append the first row/column one period on, so that interpolation wraps around
+    def extended(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The grids with the first point repeated one period on, and the tables with their first row
+        and column repeated (flattened row-major): a bilinear interpolation over them wraps around."""
         gs = np.append(self.theta_s, self.theta_s[0] + self.period_s)
         gr = np.append(self.theta_r, self.theta_r[0] + self.period_r)
-        interps = tuple(RegularGridInterpolator((gs, gr), np.pad(T, ((0, 1), (0, 1)), mode="wrap"))
-                        for T in (self.torque_sun, self.torque_ring))
-        object.__setattr__(self, "_interps", interps)
+        Ts, Tr = (np.pad(np.asarray(T, float), ((0, 1), (0, 1)), mode="wrap").ravel()
+                  for T in (self.torque_sun, self.torque_ring))
+        return gs, gr, Ts, Tr
 
     def __call__(self, th_s, th_r):
-        s = self.theta_s[0] + np.mod(np.asarray(th_s) - self.theta_s[0], self.period_s)
-        r = self.theta_r[0] + np.mod(np.asarray(th_r) - self.theta_r[0], self.period_r)
+        """(T_sun, T_ring) (N m) at the angles (rad): :func:`laws.bilinear` within one period, the law
+        of the network's PMG component."""
+        gs, gr, Ts, Tr = self.extended()
+        s = gs[0] + np.mod(np.asarray(th_s, float) - gs[0], self.period_s)
+        r = gr[0] + np.mod(np.asarray(th_r, float) - gr[0], self.period_r)
         s, r = np.broadcast_arrays(s, r)
-        pts = np.stack([s.ravel(), r.ravel()], -1)
-        shape = s.shape
-        out = tuple(f(pts).reshape(shape) for f in self._interps)
-        return tuple(float(o) if o.ndim == 0 else o for o in out)
+        out = tuple(laws.bilinear(s, r, gs, gr, T)[0] for T in (Ts, Tr))
+        return tuple(float(o) if np.ndim(o) == 0 else o for o in out)
 
 
 @dataclass(frozen=True)
@@ -214,19 +208,16 @@ class PMGCoupling:
         return self.n_s * th_s + self.n_r * th_r - self.q * th_c + self.phi
 
     def torques(self, th_s, th_c, th_r, w_s, w_c, w_r, c=1.0):
-        """(T_sun, T_carrier, T_ring, dissipated power) acting on the three rotors."""
+        """(T_sun, T_carrier, T_ring, dissipated power) acting on the three rotors: :func:`laws.pmg_sine`
+        (the law of the network's PMG component) in the angles relative to the carrier."""
         psi_dot = self.n_s * w_s + self.n_r * w_r - self.q * w_c
-        if self.map is None:
-            psi = self.psi(th_s, th_c, th_r)
-            s = c * self.T_max * (math.sin(psi) if isinstance(psi, float) else np.sin(psi))
-            T_s, T_r = -s, -(self.n_r / self.n_s) * s
-        else:
+        T_s, T_r, _, _, P_d, _ = laws.pmg_sine(self.psi(th_s, th_c, th_r), psi_dot, c, self.T_max, self.n_s, self.n_r,
+                                               self.damping)
+        if self.map is not None:
             ms, mr = self.map(th_s - th_c, th_r - th_c)
-            T_s, T_r = c * ms, c * mr
-        d = c * self.damping * psi_dot
-        T_s, T_r = T_s - self.n_s * d, T_r - self.n_r * d
-        T_c = -(T_s + T_r)
-        return T_s, T_c, T_r, c * self.damping * psi_dot ** 2
+            d = c * self.damping * psi_dot
+            T_s, T_r = c * ms - self.n_s * d, c * mr - self.n_r * d
+        return T_s, -(T_s + T_r), T_r, P_d
 
     def potential(self, th_s, th_c, th_r, c=1.0):
         """U = -c E cos(psi) (J), the stored coupling energy of the sine law."""

@@ -106,3 +106,113 @@ def magic_formula(kappa, B, C, D, E):
     dphi = B - E * (B - B / (1.0 + Bk * Bk))
     Ca = C * np.arctan(phi)
     return D * np.sin(Ca), D * np.cos(Ca) * C / (1.0 + phi * phi) * dphi
+
+
+#: steepness of the tanh S-curve of :func:`shaped_ramp`: 99.5 % of the change within the ramp
+TANH_A = 3.0
+
+
+@jitable
+def shaped_ramp(x, shape):
+    """0 -> 1 as x goes 0 -> 1, held outside: linear (``shape`` 0) or the hyperbolic-tangent S-curve of
+    §7.4.3 (``shape`` 1), 0.5 (1 + tanh(a (2x - 1)) / tanh(a)), a = :data:`TANH_A`, normalised to end
+    exactly at 0 and 1; and its derivative with respect to x. The carrier travel and the throttle
+    blending of a magnetic-gearbox gearshift (Fig. 7.22, 7.30)."""
+    xc = np.minimum(np.maximum(x, 0.0), 1.0)
+    th = np.tanh(TANH_A * (2.0 * xc - 1.0))
+    s = 0.5 * (1.0 + th / np.tanh(TANH_A))
+    ds = TANH_A * (1.0 - th * th) / np.tanh(TANH_A)
+    tanh = shape > 0.5
+    inside = (x > 0.0) & (x < 1.0)
+    return sel(tanh, s, xc), sel(inside, sel(tanh, ds, 1.0), 0.0)
+
+
+@jitable
+def pid_law(e, integral, e_filt, kp, ki, kd, tf, offset, lo, hi, t_aw):
+    """PID controller with output limits and back-calculation anti-windup (Eq. 7.14, §7.3; the
+    clutch speed control of §3.4): the raw output
+        r = offset + Kp e + Ki I + Kd (e - e_f) / t_f
+    (the derivative of the error filtered by e_f' = (e - e_f) / t_f), clipped to u = [lo, hi], and the
+    integral I' = e + (u - r) / (Ki T_aw): while the output is saturated the integral is pulled back
+    so that it tracks the limit over T_aw (without Ki, no integral: the back-calculation term is 0).
+    Returns u, I', e_f' and the partial derivatives (du/de, du/dI, du/de_f, dI'/de, dI'/dI, dI'/de_f,
+    de_f'/de, de_f'/de_f). A negative gain set (sign flipped) drives a plant of opposite sign."""
+    kdf = kd / tf
+    raw = offset + kp * e + ki * integral + kdf * (e - e_filt)
+    u = np.minimum(np.maximum(raw, lo), hi)
+    live = sel((raw >= lo) & (raw <= hi), 1.0, 0.0)
+    kt = ki * t_aw
+    aw = sel(kt != 0.0, 1.0 / (kt + sel(kt == 0.0, 1.0, 0.0)), 0.0)
+    rate_i = e + (u - raw) * aw
+    # d(u - raw) = (live - 1) d(raw)
+    da = (live - 1.0) * aw
+    return (u, rate_i, (e - e_filt) / tf,
+            live * (kp + kdf), live * ki, -live * kdf,
+            1.0 + da * (kp + kdf), da * ki, -da * kdf,
+            1.0 / tf, -1.0 / tf)
+
+
+@jitable
+def bilinear(x, y, gx, gy, T):
+    """Bilinear interpolation of the table T (flattened row-major, T[i * n_y + j] at (gx[i], gy[j]))
+    at (x, y), held at the grid's edges; and its partial derivatives (0 outside the grid). The
+    engine map T(n, TVO) of Eq. 5.15 and, on a grid extended by one period, a PMG torque map."""
+    nx, ny = gx.size, gy.size
+    i = np.minimum(np.maximum(np.searchsorted(gx, x, side="right") - 1, 0), nx - 2)
+    j = np.minimum(np.maximum(np.searchsorted(gy, y, side="right") - 1, 0), ny - 2)
+    hx, hy = gx[i + 1] - gx[i], gy[j + 1] - gy[j]
+    wx = (np.minimum(np.maximum(x, gx[0]), gx[nx - 1]) - gx[i]) / hx
+    wy = (np.minimum(np.maximum(y, gy[0]), gy[ny - 1]) - gy[j]) / hy
+    t00, t01 = T[i * ny + j], T[i * ny + j + 1]
+    t10, t11 = T[(i + 1) * ny + j], T[(i + 1) * ny + j + 1]
+    v = (1.0 - wx) * ((1.0 - wy) * t00 + wy * t01) + wx * ((1.0 - wy) * t10 + wy * t11)
+    in_x = sel((x >= gx[0]) & (x <= gx[nx - 1]), 1.0, 0.0)
+    in_y = sel((y >= gy[0]) & (y <= gy[ny - 1]), 1.0, 0.0)
+    dx = ((1.0 - wy) * (t10 - t00) + wy * (t11 - t01)) / hx * in_x
+    dy = ((1.0 - wx) * (t01 - t00) + wx * (t11 - t10)) / hy * in_y
+    return v, dx, dy
+
+
+@jitable
+def pmg_sine(psi, psi_dot, c, T_max, n_s, n_r, D):
+    """Coupling of a coaxial PMG with the carrier held (Eq. 5.11-5.12): load angle psi = n_s th_s +
+    n_r th_r + phi, coupling energy U = -c (T_max / n_s) cos(psi), Rayleigh damping D psi'^2 / 2:
+        T_sun  = -c T_max sin(psi) - n_s c D psi',   T_ring = (n_r / n_s) (-c T_max sin(psi)) - n_r c D psi'
+    (c in [0, 1] the engagement of an axially moving carrier, Fig. 7.22). Returns T_sun, T_ring,
+    dT_sun/dpsi, dT_sun/dpsi', the dissipated power c D psi'^2 and U (J); the ring's derivatives are
+    those of the sun times n_r / n_s."""
+    s = c * T_max * np.sin(psi)
+    d = c * D * psi_dot
+    return (-s - n_s * d, -(n_r / n_s) * s - n_r * d, -c * T_max * np.cos(psi), -n_s * c * D,
+            d * psi_dot, -c * T_max / n_s * np.cos(psi))
+
+
+@jitable
+def motor_torque(w, tvo, T0, k):
+    """Electric motor characteristic scaled by the throttle (Eq. 7.5): the full-throttle torque
+    T_avail = (T_M0 - k_M w)+ (never braking) and T = clip(TVO, 0, 1) T_avail; returns T, dT/dw,
+    dT/dTVO, T_avail and dT_avail/dw."""
+    raw = T0 - k * w
+    pos = raw > 0.0
+    avail = sel(pos, raw, 0.0)
+    davail = sel(pos, -k, 0.0)
+    tc = np.minimum(np.maximum(tvo, 0.0), 1.0)
+    return tc * avail, tc * davail, sel((tvo > 0.0) & (tvo < 1.0), avail, 0.0), avail, davail
+
+
+@jitable
+def throttle_weights(t, t1, t2, c0, c1, t4, t5, shape):
+    """Throttle blending of a magnetic-gearbox upshift (§7.4): (weight of the driver's TVO, weight of
+    the controller's, 1 while the controller integrates) at time t. In gear (t < t1, t >= t5) the
+    driver; disengaging [t1, t2) the driver's TVO fades out; control [c0, c1) the controller alone;
+    engaging [t4, t5) controller -> driver; the rest of the neutral a closed throttle."""
+    x1, _ = shaped_ramp((t - t1) / (t2 - t1), shape)
+    x4, _ = shaped_ramp((t - t4) / (t5 - t4), shape)
+    gear = (t < t1) | (t >= t5)
+    dis = (t >= t1) & (t < t2)
+    eng = (t >= t4) & (t < t5)
+    ctl = (t >= c0) & (t < c1)
+    wd = sel(gear, 1.0, sel(dis, 1.0 - x1, sel(eng, x4, 0.0)))
+    wc = sel(gear | dis, 0.0, sel(eng, 1.0 - x4, sel(ctl, 1.0, 0.0)))
+    gate = sel(gear | dis, 0.0, sel(eng | ctl, 1.0, 0.0))
+    return wd, wc, gate
