@@ -2,8 +2,12 @@
 
     python bench/bench_mgbox.py
 
-Reports wall time, simulated time, real-time factor (wall / simulated) and right-hand-side calls of
-the gearshift tests #1-#3 (one controller each) and of a §5.3 PMG driveline run.
+The gearshift tests #1-#3 with each of their controllers and the §5.3 PMG driveline runs, each run
+twice in this process: "cold" is the first run (it loads the compiled network from numba's disk
+cache, or compiles it when the cache is empty: run once with an empty ``$DRIVETRAIN_NUMBA_CACHE`` to
+time a first install), "warm" the second. Reports the simulated time, both wall times, the warm
+real-time factor (wall / simulated; issue target <= 0.05), the BDF's steps and right-hand-side calls
+and the energy balance error.
 """
 from __future__ import annotations
 
@@ -14,27 +18,31 @@ from rich.console import Console
 from rich.table import Table
 
 from drivetrain import variants
-from drivetrain.mgbox.simulate import simulate
+from drivetrain.mgbox.simulate import energy_balance_error, simulate
 from drivetrain.mgbox.study import MgboxStudy, build, controller
 
 EX = Path(__file__).resolve().parents[1] / "examples"
+CASES = ("mgbox_test1", "mgbox_test2", "mgbox_test3", "pmg_driveline_generic", "pmg_driveline_full_throttle",
+         "pmg_driveline_tvo_decreasing")
 
 
 def main() -> None:
-    t = Table(title="drivetrain mgbox benchmarks")
-    for col in ("case", "controller", "simulated [s]", "wall [s]", "real-time factor", "RHS calls"):
+    t = Table(title="drivetrain mgbox benchmarks (compiled network + BDF)")
+    for col in ("case", "controller", "simulated [s]", "cold [s]", "warm [s]", "real-time factor", "steps",
+                "RHS calls", "energy error [%]"):
         t.add_column(col, justify="left" if col in ("case", "controller") else "right")
-    for name in ("mgbox_test1", "mgbox_test2", "mgbox_test3", "pmg_driveline_generic"):
-        name_cfg = variants.load(EX / f"{name}.toml", MgboxStudy)[0]        # the first variant (P)
-        label, cfg = name_cfg if name_cfg[0] != "nominal" else ("-", name_cfg[1])
-        pid = controller(cfg)[0] if cfg.case == "gearshift" else None
-        model = build(cfg, pid)
-        t0 = time.perf_counter()
-        run = simulate(model, cfg.simulation.t_end, cfg.simulation.initial_motor_speed,
-                       dt_out=cfg.simulation.dt_out, rtol=cfg.simulation.rtol)
-        wall = time.perf_counter() - t0
-        t.add_row(name, label, f"{cfg.simulation.t_end:.1f}", f"{wall:.2f}", f"{wall / cfg.simulation.t_end:.3f}",
-                  str(run.nfev))
+    for name in CASES:
+        for label, cfg in variants.load(EX / f"{name}.toml", MgboxStudy):
+            model = build(cfg, controller(cfg)[0] if cfg.case == "gearshift" else None)
+            sim = cfg.simulation
+            walls = []
+            for _ in range(2):
+                t0 = time.perf_counter()
+                run = simulate(model, sim.t_end, sim.initial_motor_speed, dt_out=sim.dt_out, rtol=sim.rtol)
+                walls.append(time.perf_counter() - t0)
+            t.add_row(name, label if label != "nominal" else "-", f"{sim.t_end:.1f}", f"{walls[0]:.2f}",
+                      f"{walls[1]:.2f}", f"{walls[1] / sim.t_end:.4f}", str(run.stats["steps"]), str(run.nfev),
+                      f"{energy_balance_error(run):.1e}")
     Console().print(t)
 
 

@@ -158,7 +158,6 @@ def test_absurd_frf_values_are_refused_before_the_forces(tmp_path):
 
 # ------------------------------------------------------------------ 6. no hangs
 @pytest.mark.parametrize("name, edits, field", [
-    ("mgbox_test1.toml", {"load.inertia": 1e-6}, "load.inertia"),
     ("dct_sedan.toml", {"synchroniser.detent_mu": 2.0}, "synchroniser.detent_mu"),
     ("dct_sedan.toml", {"stiffness.mesh": 1e15}, "stiffness.mesh"),
     ("dct_sedan.toml", {"stiffness.final_drive": 1e15}, "stiffness.final_drive"),
@@ -167,9 +166,8 @@ def test_absurd_frf_values_are_refused_before_the_forces(tmp_path):
 ])
 def test_inputs_that_hung_are_refused_at_load(name, edits, field):
     """Each of these ran for over 180 s (or, for the 1 g vehicle, gave 11 054 rpm): now a one-line
-    refusal naming the field, within seconds. The mgbox coupling mode of load.inertia = 1e-6 is
-    sqrt((T_max/n_s)(n_s^2/J_M + n_r^2/J_R)) = sqrt(80 (25/0.025 + 169/1e-6)) = 1.16e5 rad/s, i.e.
-    RK45 needs >= 6 * 20 s * 1.16e5 / 3 = 4.7e6 evaluations (limit 2e6)."""
+    refusal naming the field, within seconds. (A magnetic gearbox with a stiff coupling, once refused
+    here, now runs on the implicit BDF: tests/mgbox/test_mgbox.py.)"""
     d = example(name, **edits)
     Model = studies.study_of(d).load()[0]
     t0 = time.perf_counter()
@@ -177,8 +175,6 @@ def test_inputs_that_hung_are_refused_at_load(name, edits, field):
         validate(Model, d, base_dir=EXAMPLES)
     assert exc.value.field.startswith(field), exc.value
     assert time.perf_counter() - t0 < 20
-    if name == "mgbox_test1.toml":
-        assert "1.85e+04 Hz" in str(exc.value)          # 1.16e5 rad/s / 2 pi
 
 
 def test_a_runaway_and_a_coarse_map_end_quickly(tmp_path):

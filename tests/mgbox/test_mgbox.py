@@ -13,7 +13,7 @@ from drivetrain.errors import InputError
 from drivetrain.mechanics.blocks import EngineMap, PMGCoupling, TorqueMap
 from drivetrain.mgbox import upshift
 from drivetrain.mgbox.control import PID, ShiftSchedule, pid_poles_eq_7_22, pid_transfer_eq_7_22, ramp
-from drivetrain.mgbox.simulate import E_IN, W_IN, energy_balance_error, simulate
+from drivetrain.mgbox.simulate import W_IN, energy_balance_error, simulate
 from drivetrain.mgbox.study import MgboxStudy, build, run_mgbox, run_mgbox_variants, summary_mgbox
 from drivetrain.runner import Runner
 
@@ -121,7 +121,7 @@ def test_loss_free_run_conserves_energy():
     err = np.max(np.abs(stored - w_in)) / np.max(np.abs(w_in)) * 100
     assert err < 0.1
     assert energy_balance_error(run) < 0.1
-    assert np.allclose(run.y[E_IN], w_in, rtol=1e-3, atol=1e-3 * np.max(w_in))
+    assert np.allclose(run.work_in, w_in, rtol=1e-3, atol=1e-3 * np.max(w_in))
 
 
 def test_gearshift_energy_balance_with_losses_and_moving_carrier():
@@ -142,7 +142,7 @@ def test_pid_closed_loop_matches_eq_7_22():
     def rhs(_t, s):
         x, v, I, ef = s
         e = 1.0 - x
-        u, _, _ = pid.output(e, I, ef)
+        u = pid.output(e, I, ef)
         dI, def_ = pid.state_derivatives(e, I, ef)
         return [v, (u - c * v - k * x) / m, dI, def_]
 
@@ -230,15 +230,120 @@ def test_summary_keys_and_three_tests():
         assert s["steady_speed_gear2_rad_s"] < s["steady_speed_gear1_rad_s"]       # upshift
 
 
-def test_a_stiff_model_ends_in_a_solver_error_within_its_budget():
-    """No hangs: a pull-out torque of 1e5 N m makes the coupling mode so fast that the explicit
-    integrator crawls; with a 2 s budget the run stops with a SolverError naming the time reached."""
+def test_a_stiff_coupling_runs_and_a_budget_stops_a_run():
+    """The implicit integrator takes a stiff coupling in its stride: a pull-out torque of 1e5 N m (a
+    coupling mode at 1.8 kHz, which the explicit RK45 of earlier versions could not finish) runs the
+    20 s of test #1 within 60 s of wall time and stays synchronous (the load angle moves < pi); and a
+    budget of 1 ms stops a run with a SolverError naming the time reached."""
     import time
 
     from drivetrain.errors import SolverError
 
-    cfg = cfg_of("mgbox_test1.toml", **{"gears.0.T_max": 1e5, "gears.1.T_max": 1e5, "simulation.max_wall_s": 2.0})
+    stiff = {"gears.0.T_max": 1e5, "gears.1.T_max": 1e5}
+    cfg = cfg_of("mgbox_test1.toml", **stiff)
     t0 = time.perf_counter()
+    ds = run_mgbox(cfg, Runner(workers=1, progress=False)).isel(variant=0)
+    assert time.perf_counter() - t0 < 60
+    assert not bool(ds.pole_slip)
+    assert np.ptp(ds.load_angle.sel(gear=1).values[ds.time.values < 15.0]) < np.pi
     with pytest.raises(SolverError, match="budget"):
-        run_mgbox(cfg, Runner(workers=1, progress=False))
-    assert time.perf_counter() - t0 < 15
+        run_mgbox(cfg_of("mgbox_test1.toml", **stiff, **{"simulation.max_wall_s": 1e-3}),
+                  Runner(workers=1, progress=False))
+
+
+def network_of(name, **edits):
+    cfg = cfg_of(name, **edits)
+    from drivetrain.mgbox.study import controller
+
+    model = build(cfg, controller(cfg)[0] if cfg.case == "gearshift" else None)
+    return model, *model.network(cfg.simulation.t_end, 5000.0)
+
+
+@pytest.mark.parametrize("name, edits", [("mgbox_test1.toml", {}),
+                                         ("mgbox_test3.toml", {"controller.gains": [5.0, 2.0, 0.1],
+                                                               "shift.carrier_profile": "tanh",
+                                                               "shift.tvo_modulation": "tanh"}),
+                                         ("pmg_driveline_generic.toml", {})])
+def test_pmg_and_drive_jacobians_match_central_differences_at_every_point(name, edits):
+    """The partial derivatives of the PMG coupling, the drive (motor or engine map, throttle blending,
+    PID) and the losses agree with central differences of their right-hand side at every one of 40
+    random states and times through the gearshift, none skipped, by both kernels."""
+    from drivetrain.dct.network import rhs
+
+    model, net, slots = network_of(name, **edits)
+    m = net.model()
+    rng = np.random.default_rng(3)
+    nq, n = net.nq, net.n
+    T = model.schedule.times if model.schedule is not None else {"disengage": 0.0, "done": 10.0}
+    h = np.array([1e-7, 1e-7, 1e-6, 1e-6, 1e-7, 1e-7] + [1.0] * (n - 6))
+    cols = np.arange(2 * nq + net.ns)
+    for trial in range(40):
+        t = rng.uniform(T["disengage"] - 0.2, T["done"] + 0.2)
+        y = np.zeros(n)
+        y[:2] = rng.uniform(-3, 3, 2)
+        y[2] = rng.uniform(50, 450)
+        y[3] = -y[2] * rng.uniform(0.3, 0.5)
+        y[4:6] = rng.normal(0, 20, 2)
+        for compiled in (True, False):
+            f, J = rhs(m, t, y, [1e30], jac=True, compiled=compiled)
+            Jfd = np.zeros_like(J)
+            for j in cols:
+                e = np.zeros(n)
+                e[j] = h[j]
+                Jfd[:, j] = (rhs(m, t, y + e, [1e30], compiled=compiled)
+                             - rhs(m, t, y - e, [1e30], compiled=compiled)) / (2 * h[j])
+            A, B = J[nq:2 * nq + net.ns][:, cols], Jfd[nq:2 * nq + net.ns][:, cols]
+            scale = np.max(np.abs(A), axis=1, keepdims=True) + 1e-9
+            assert np.all(np.abs(A - B) <= 1e-5 * scale + 1e-6 * np.abs(A)), (trial, compiled, np.abs(A - B).max())
+
+
+def test_free_coupling_oscillates_at_its_small_signal_frequency():
+    """Loss-free, no drive torque: a load angle of 0.05 rad released from rest oscillates at
+    w^2 = (T_max / n_s)(n_s^2 / J_in + n_r^2 / J_out) (the linearised Eq. 5.11); the period from the
+    zero crossings of the simulated psi within 0.1 %."""
+    from drivetrain.mgbox.simulate import coupling_mode_rad_s
+
+    cfg = cfg_of("pmg_driveline_generic.toml", **{"load.f0": 0.0, "load.f2": 0.0, "load.bearing_torque": 0.0,
+                                                  "motor.bearing_torque": 0.0, "gears.0.damping_ratio": 0.0,
+                                                  "motor.kind": "electric", "motor.T0": 1e-9, "motor.k": 0.0})
+    model = build(cfg)
+    g = model.gears[0]
+    net, slots = model.network(1.0, 5000.0)
+    from drivetrain.dct.network import simulate as integrate
+
+    y0 = np.zeros(net.n)
+    y0[1] = 0.05 / g.n_r
+    out = integrate(net, y0, 1.0, np.linspace(0, 1.0, 20001), lambda *a: None, rtol=1e-9, max_step=1e-3)
+    psi = g.n_s * out.y[0] + g.n_r * out.y[1]
+    k = np.flatnonzero(np.diff(np.sign(psi)) != 0)
+    tz = out.t[k] - psi[k] * (out.t[k + 1] - out.t[k]) / (psi[k + 1] - psi[k])
+    period = 2 * np.mean(np.diff(tz))
+    w = coupling_mode_rad_s(g, model.J_in, model.J_out)
+    # amplitude 0.05 rad: the pendulum's period is longer by psi0^2 / 16 = 1.6e-4
+    assert period == pytest.approx(2 * np.pi / w * (1 + 0.05 ** 2 / 16), rel=1e-3)
+
+
+def test_network_run_up_follows_the_analytic_upshift_in_the_stiff_limit():
+    """The analytic upshift of §7.2 (Eq. 7.7: a rigid gear, on the same block laws) is the network's
+    stiff-coupling limit: test #1's driveline (Table 7.1, the defaults of UpshiftParameters) on gear 1
+    alone, full throttle from 100 rad/s, against phase 1 of upshift() with eta = 1 (the network's PMG
+    dissipates only in relative motion, none in a rigid run-up). The gap is the coupling's compliance:
+    measured 3e-5 of the speed at the example's 400 N m pull-out torque and 7e-7 at 1e4 N m; it must
+    shrink with the stiffness (eta = 0.97, the example's, would put the reference 1.6 % off)."""
+    d = data_of("mgbox_test1.toml", **{"case": "pmg_driveline", "simulation.t_end": 14.0,
+                                       "simulation.initial_motor_speed": 100.0})
+    d["gears"] = d["gears"][:1]
+    for k in ("shift", "controller", "variants"):
+        d.pop(k)
+    r = upshift.upshift(upshift.UpshiftParameters(eta=1.0, omega0=100.0))
+    k = r["phase"] == 1
+    assert r["t"][k][-1] > 14.0                      # still accelerating in gear 1 at the end of the run
+    gap = {}
+    for T_max in (400.0, 1e4):
+        d["gears"][0]["T_max"] = T_max
+        run = simulate(build(validate(MgboxStudy, d)), 14.0, 100.0)
+        w_ref = np.interp(run.t, r["t"][k], r["omega_motor"][k])
+        gap[T_max] = np.max(np.abs(run.y[W_IN] - w_ref)) / w_ref.max()
+        assert run.y[W_IN][-1] > 2.0 * 100.0         # it did accelerate (the comparison is not trivial)
+    assert gap[1e4] < 5e-6 and gap[400.0] < 1e-4
+    assert gap[1e4] < 0.1 * gap[400.0]

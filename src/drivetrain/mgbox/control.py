@@ -1,7 +1,6 @@
 """PID control (thesis §7.3, Eq. 7.13-7.23) and the gearshift schedule of §7.4 (Tables 7.3-7.6)."""
 from __future__ import annotations
 
-import math
 import warnings
 from dataclasses import dataclass
 from functools import cached_property
@@ -9,13 +8,16 @@ from functools import cached_property
 import numpy as np
 
 from ..errors import InputError
+from ..mechanics import laws
 
 
 # ------------------------------------------------------------------ PID
 @dataclass(frozen=True)
 class PID:
-    """u = Kp e + Ki int e + Kd de/dt (Eq. 7.14) with output limits, clamping anti-windup and a
-    first-order filter on the derivative (time constant ``tf`` s).
+    """u = Kp e + Ki int e + Kd de/dt (Eq. 7.14) with output limits, back-calculation anti-windup
+    (tracking time ``t_aw`` s) and a first-order filter on the derivative (time constant ``tf`` s):
+    :func:`drivetrain.mechanics.laws.pid_law`, the law of the network's drive component and of the
+    DCT clutch control.
 
     The controller is written as ODE states so that it integrates with the plant: the integral I and
     the filtered error e_f (de/dt ~ (e - e_f)/tf). Table 7.2: P (Ki = Kd = 0), PI, PD, PID."""
@@ -26,6 +28,7 @@ class PID:
     u_min: float = -np.inf
     u_max: float = np.inf
     tf: float = 0.01
+    t_aw: float = 0.1
 
     @classmethod
     def from_time_constants(cls, kp: float, ti: float = np.inf, td: float = 0.0, **kw) -> "PID":
@@ -36,17 +39,19 @@ class PID:
     def kind(self) -> str:
         return "P" + ("I" if self.ki else "") + ("D" if self.kd else "")
 
-    def output(self, e: float, integral: float, e_filt: float) -> tuple[float, float, bool]:
-        """(saturated u, unsaturated u, saturated?)"""
-        raw = self.kp * e + self.ki * integral + (self.kd * (e - e_filt) / self.tf if self.kd else 0.0)
-        u = min(max(raw, self.u_min), self.u_max)
-        return u, raw, u != raw
+    def law(self, e, integral, e_filt) -> tuple:
+        """All of :func:`laws.pid_law` at (e, I, e_f)."""
+        return laws.pid_law(e, integral, e_filt, self.kp, self.ki, self.kd, self.tf, 0.0, self.u_min, self.u_max,
+                            self.t_aw)
+
+    def output(self, e: float, integral: float, e_filt: float) -> float:
+        """The (limited) controller output u."""
+        return float(self.law(e, integral, e_filt)[0])
 
     def state_derivatives(self, e: float, integral: float, e_filt: float) -> tuple[float, float]:
-        """dI/dt (stopped while saturated in the direction of e: anti-windup) and de_f/dt."""
-        u, raw, sat = self.output(e, integral, e_filt)
-        dI = 0.0 if (sat and np.sign(raw - u) == np.sign(e)) else e
-        return dI, (e - e_filt) / self.tf
+        """dI/dt (with the back-calculation of a saturated output) and de_f/dt."""
+        r = self.law(e, integral, e_filt)
+        return float(r[1]), float(r[2])
 
 
 def pid_poles_eq_7_22(m: float, c: float, k: float, pid: PID) -> np.ndarray:
@@ -74,22 +79,16 @@ def warn_if_unstable(poles: np.ndarray, what: str) -> bool:
 
 
 # ------------------------------------------------------------------ gearshift schedule
-_TANH_A = 3.0  # steepness of the tanh S-curve: 99.5 % of the change within the ramp time
+SHAPES = ("linear", "tanh")
+
+
 def ramp(x, shape: str = "linear"):
     """0 -> 1 as x goes 0 -> 1: linear, or a hyperbolic-tangent S-curve (§7.4.3) normalised to end
-    exactly at 0 and 1."""
-    if isinstance(x, float):  # scalar fast path: this runs inside the ODE right-hand side
-        x = 0.0 if x < 0.0 else (1.0 if x > 1.0 else x)
-        if shape == "linear":
-            return x
-        if shape == "tanh":
-            return 0.5 * (1 + math.tanh(_TANH_A * (2 * x - 1)) / math.tanh(_TANH_A))
-    x = np.clip(x, 0.0, 1.0)
-    if shape == "linear":
-        return x
-    if shape == "tanh":
-        return 0.5 * (1 + np.tanh(_TANH_A * (2 * x - 1)) / np.tanh(_TANH_A))
-    raise InputError("shift.modulation", f"expected 'linear' or 'tanh', got '{shape}'")
+    exactly at 0 and 1 (:func:`drivetrain.mechanics.laws.shaped_ramp`)."""
+    if shape not in SHAPES:
+        raise InputError("shift.modulation", f"expected 'linear' or 'tanh', got '{shape}'")
+    v = laws.shaped_ramp(np.asarray(x, float), SHAPES.index(shape))[0]
+    return float(v) if np.ndim(v) == 0 else v
 
 
 @dataclass(frozen=True)
@@ -158,19 +157,13 @@ class ShiftSchedule:
         return c1 - c2
 
     def throttle_weights(self, t: float) -> tuple[float, float]:
-        """(weight of the driver's TVO, weight of the controller's TVO); the rest is a closed throttle.
+        """(weight of the driver's TVO, weight of the controller's TVO); the rest is a closed throttle:
+        :func:`drivetrain.mechanics.laws.throttle_weights`, the law of the network's drive component."""
+        wd, wc, _ = laws.throttle_weights(float(t), *self.phase_times, SHAPES.index(self.modulation))
+        return float(wd), float(wc)
 
-        Disengaging: the driver's TVO fades out; neutral outside the control phase: closed; control:
-        controller; engaging: controller -> driver; gears: driver."""
+    @property
+    def phase_times(self) -> tuple[float, ...]:
+        """(disengage, neutral, control, control_end, engage, done) s: the times the laws read."""
         T = self.times
-        ph = self.phase(t)
-        if ph == "gear1" or ph == "gear2":
-            return 1.0, 0.0
-        if ph == "disengaging":
-            return float(1.0 - ramp(float(t - T["disengage"]) / self.disengage, self.modulation)), 0.0
-        if ph == "control":
-            return 0.0, 1.0
-        if ph == "engaging":
-            w = float(ramp(float(t - T["engage"]) / self.engage, self.modulation))
-            return w, 1.0 - w
-        return 0.0, 0.0
+        return tuple(float(T[k]) for k in ("disengage", "neutral", "control", "control_end", "engage", "done"))

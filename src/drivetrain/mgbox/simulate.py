@@ -1,26 +1,29 @@
 """Block-oriented driveline with one or two PMGs: motor/engine -> sun shaft, ring shaft -> vehicle
-(thesis Fig. 5.26 and 7.18), integrated with scipy ``solve_ivp`` phase by phase.
+(thesis Fig. 5.26 and 7.18), built as a network of components (:mod:`drivetrain.dct.network`) and
+integrated by the compiled BDF of the DCT: the same engine, laws and energy account.
 
-States: sun-shaft angle and speed (input), ring-shaft angle and speed (output), the PID integral and
-filtered error, and three energy accumulators (input work, dissipated work, work done by the moving
-carrier on the coupling field), so that every run carries its own energy balance. The carrier does
-not rotate (§7.1.5: it only translates axially); its reaction torque is reported.
+Bodies: the sun (input) shaft and the ring (output) shaft; first-order states: the PID integral and
+filtered error; accumulators: the input work, the bearing, road and coupling-damping losses, and the
+work the moving carrier does on the coupling field. The carrier does not rotate (§7.1.5: it only
+translates axially); its reaction torque is reported.
 """
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
+from ..dct.network import Network, outputs_over_time
+from ..dct.network import simulate as integrate
 from ..errors import InputError, SolverError
-from ..mechanics.blocks import BearingLoss, PMGCoupling, VehicleLoad
-from .control import PID, ShiftSchedule
+from ..mechanics.blocks import BearingLoss, ElectricMotor, EngineMap, PMGCoupling, VehicleLoad
+from .control import PID, SHAPES, ShiftSchedule
 
-N_STATES = 9
-(TH_IN, TH_OUT, W_IN, W_OUT, PID_I, PID_EF, E_IN, E_LOSS, E_MOD) = range(N_STATES)
+#: rows of the state: sun and ring angle and speed, PID integral and filtered error
+(TH_IN, TH_OUT, W_IN, W_OUT, PID_I, PID_EF) = range(6)
+LOSSES = ("bearing_loss", "road_loss", "damper_loss")
+NO_TIME = 1e30          # a schedule phase that never comes
 
 
 @dataclass
@@ -29,11 +32,11 @@ class Driveline:
 
     J_in: float
     J_out: float
-    source: Callable            # T(omega_in, tvo), N m (ElectricMotor or EngineMap)
+    source: ElectricMotor | EngineMap      # T(omega_in, tvo), N m
     bearing_in: BearingLoss
     load: VehicleLoad
     gears: list[PMGCoupling]
-    driver_tvo: Callable        # t -> TVO in [0, 1]
+    driver_tvo: tuple[np.ndarray, np.ndarray]   # (times s, TVO in [0, 1]), linear in between, held outside
     schedule: ShiftSchedule | None = None
     pid: PID | None = None
     wheel_radius: float = 0.3   # m, for vehicle speed and jerk
@@ -46,93 +49,82 @@ class Driveline:
         if not self.gears:
             raise InputError("gears", "at least one PMG is required")
 
-    # -------------------------------------------------------------- algebraic part
-    def coefficients(self, t: float) -> tuple[float, ...]:
-        if self.schedule is None:
-            return (1.0,) * len(self.gears)
-        return self.schedule.coefficients(t)
+    def driver(self, t):
+        """The driver's TVO at t (s)."""
+        return np.interp(t, *self.driver_tvo)
 
-    def sync_speed(self, w_out: float, gear: int) -> float:
+    def sync_speed(self, w_out, gear: int):
         """Input speed synchronous with the output on ``gear`` (Eq. 4.6, carrier fixed)."""
         g = self.gears[gear]
         return -(g.n_r / g.n_s) * w_out
 
-    def signals(self, t: float, y: np.ndarray) -> dict[str, float]:
-        th_in, th_out, w_in, w_out, I, ef = y[:6].tolist()
-        t = float(t)
-        c = self.coefficients(t)
-        d = float(self.driver_tvo(t))
-        tvo, u, e = d, 0.0, 0.0
-        if self.schedule is not None:
-            wd, wc = self.schedule.throttle_weights(t)
-            ctrl = 0.0
-            if self.pid is not None:
-                e = self.sync_speed(w_out, 1) - w_in
-                u, _, _ = self.pid.output(e, I, ef)
-                avail = float(getattr(self.source, "available", lambda w: 1.0)(w_in))
-                ctrl = min(max(u / avail, 0.0), 1.0) if avail > 0 else 0.0
-            tvo = wd * d + wc * ctrl
-        T_src = float(self.source(w_in, tvo))
-        T_b = float(self.bearing_in(w_in))
-        T_load = float(self.load(w_out))
-        T_s = T_c = T_r = P_d = 0.0
-        T_ring_gear = []
-        for g, ci in zip(self.gears, c):
-            if ci <= 0.0:
-                T_ring_gear.append(0.0)
-                continue
-            s, cc, r, pd = g.torques(th_in, 0.0, th_out, w_in, 0.0, w_out, ci)
-            T_s, T_c, T_r, P_d = T_s + float(s), T_c + float(cc), T_r + float(r), P_d + float(pd)
-            T_ring_gear.append(float(r))
-        return dict(tvo=tvo, tvo_driver=d, u=u, error=e, T_source=T_src, T_bearing=T_b, T_load=T_load,
-                    T_mag_sun=T_s, T_mag_carrier=T_c, T_mag_ring=T_r, P_damping=P_d,
-                    c1=c[0], c2=c[1] if len(c) > 1 else 0.0,
-                    alpha_in=(T_src + T_b + T_s) / self.J_in, alpha_out=(T_load + T_r) / self.J_out)
-
-    def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
-        sg = self.signals(t, y)
-        w_in, w_out = y[W_IN], y[W_OUT]
-        dy = np.zeros(N_STATES)
-        dy[TH_IN], dy[TH_OUT] = w_in, w_out
-        dy[W_IN], dy[W_OUT] = sg["alpha_in"], sg["alpha_out"]
-        if self.pid is not None and self.schedule is not None:
-            ph = self.schedule.phase(t)
-            dI, def_ = self.pid.state_derivatives(sg["error"], y[PID_I], y[PID_EF])
-            dy[PID_I] = dI if ph in ("control", "engaging") else 0.0
-            dy[PID_EF] = def_
-        dy[E_IN] = sg["T_source"] * w_in
-        dy[E_LOSS] = -sg["T_bearing"] * w_in - sg["T_load"] * w_out + sg["P_damping"]
-        dy[E_MOD] = self._modulation_power(t, y)
-        return dy
-
-    def _modulation_power(self, t: float, y: np.ndarray) -> float:
-        """dU/dt at fixed angles: -c_i' E_i cos(psi_i), the work of the axially moving carrier."""
-        if self.schedule is None:
-            return 0.0
-        h = 1e-6
-        ca, cb = self.schedule.coefficients(t - h), self.schedule.coefficients(t + h)
-        p = 0.0
-        for g, a, b in zip(self.gears, ca, cb):
-            if a != b:
-                p += -(b - a) / (2 * h) * g.energy * math.cos(g.psi(y[TH_IN], 0.0, y[TH_OUT]))
-        return p
-
-    def energy(self, t: float, y: np.ndarray) -> tuple[float, float]:
-        """Kinetic energy and coupling (potential) energy (J)."""
-        ke = 0.5 * self.J_in * y[W_IN] ** 2 + 0.5 * self.J_out * y[W_OUT] ** 2
-        c = self.coefficients(t)
-        pe = sum(float(g.potential(y[TH_IN], 0.0, y[TH_OUT], ci)) for g, ci in zip(self.gears, c)
-                 if g.map is None)
-        return ke, pe
+    # -------------------------------------------------------------- the network
+    def network(self, t_end: float, max_speed: float) -> tuple[Network, dict]:
+        """The components: the drive (source, throttle, PID) on the sun shaft, its bearing loss, the
+        PMGs between sun and ring, the road load on the ring, and a clock at the schedule's phase
+        boundaries with the speed limit ``max_speed`` (rad/s); returns the network and its slots."""
+        net = Network()
+        a = net.body("sun", self.J_in)
+        b = net.body("ring", self.J_out)
+        si, sf = net.state("pid_integral"), net.state("pid_filter")
+        tt, dd = self.driver_tvo
+        if tt.size == 1:
+            tt, dd = np.array([0.0, max(t_end, 1.0)]), np.repeat(dd, 2)
+        net.set_inputs(tt, dd[None, :], ("driver_tvo",))
+        acc = net.acc
+        sch, pid = self.schedule, self.pid
+        times = sch.phase_times if sch is not None else (NO_TIME, 2 * NO_TIME, NO_TIME, NO_TIME, NO_TIME, 2 * NO_TIME)
+        mod = SHAPES.index(sch.modulation) if sch is not None else 0
+        gains = (pid.kp, pid.ki, pid.kd, pid.tf, pid.t_aw) if pid is not None and sch is not None else (0, 0, 0, 1, 1)
+        ratio = -self.gears[1].n_r / self.gears[1].n_s if sch is not None else 0.0
+        if isinstance(self.source, ElectricMotor):
+            src, table = [0.0, self.source.T0, self.source.k], []
+            sizes = [0.0, 0.0]
+        else:
+            gw, gv, T = self.source.grids()
+            src, table, sizes = [1.0, 0.0, 0.0], [*gw, *gv, *T], [gw.size, gv.size]
+        slots = {"drive": [net.out(n) for n in ("T_source", "tvo", "tvo_driver", "u", "error")]}
+        net.add("drive", [*src, ratio, *gains, *times, mod, *sizes, *table],
+                [a, b, si, sf, net.channel("driver_tvo"), acc("engine_work"), *slots["drive"]])
+        slots["bearing"] = net.out("T_bearing")
+        bl = self.bearing_in
+        net.add("loss", [bl.coulomb, bl.viscous, bl.w_eps, 0.0], [a, -1, acc("bearing_loss"), slots["bearing"]])
+        slots["load"] = net.out("T_load")
+        ld = self.load
+        net.add("road", [0.0, ld.f0 + ld.bearing, 0.0, ld.f2, ld.w_eps], [b, acc("road_loss"), slots["load"]])
+        slots["gears"] = []
+        carrier = SHAPES.index(sch.carrier_profile) if sch is not None else 0
+        for k, g in enumerate(self.gears):
+            T = sch.times if sch is not None else None
+            if T is None:
+                ramp_ = [1.0, 1.0, NO_TIME, 2 * NO_TIME]
+            elif k == 0:
+                ramp_ = [1.0, 0.0, T["disengage"], T["neutral"]]
+            else:
+                ramp_ = [0.0, 1.0, T["engage"], T["done"]]
+            pm = [g.n_s, g.n_r, g.T_max, g.phi, g.damping, *ramp_, carrier]
+            if g.map is None:
+                pm += [0.0, 0.0, 0.0, 0.0, 0.0]
+            else:
+                gs, gr, Ts, Tr = g.map.extended()
+                pm += [1.0, gs.size, gr.size, g.map.period_s, g.map.period_r, *gs, *gr, *Ts, *Tr]
+            names = [net.out(f"pmg{k + 1}_{n}") for n in ("sun", "ring", "c", "psi")] + [net.out(f"pe_pmg{k + 1}")]
+            net.add("pmg", pm, [a, b, acc("damper_loss"), acc("field_work"), *names])
+            slots["gears"].append(names)
+        zo = net.zslots([NO_TIME])
+        go = net.guards("schedule", "speed limit")
+        net.add("clock", [max_speed], [zo, go, a, b])
+        slots.update(z=zo, guard=go)
+        return net, slots
 
     # -------------------------------------------------------------- initial state
-    def initial_state(self, w_in0: float) -> np.ndarray:
+    def initial_state(self, w_in0: float, n: int) -> np.ndarray:
         """Sun speed w_in0 on gear 1 with the ring synchronous and the load angle that carries the
-        quasi-static torque, so the run starts without an artificial transient."""
-        y = np.zeros(N_STATES)
+        quasi-static torque, so the run starts without an artificial transient (``n`` states)."""
+        y = np.zeros(n)
         g = self.gears[0]
         w_out = -(g.n_s / g.n_r) * w_in0
-        d = float(self.driver_tvo(0.0))
+        d = float(self.driver(0.0))
         T_in = float(self.source(w_in0, d)) + float(self.bearing_in(w_in0))
         T_load = float(self.load(w_out))
         # rigid quasi-static motion: J_in a = T_in - T_c, J_out (-(n_s/n_r) a) = T_load - (n_r/n_s) T_c
@@ -148,20 +140,38 @@ class Driveline:
 @dataclass
 class Run:
     t: np.ndarray
-    y: np.ndarray                       # (N_STATES, T)
+    y: np.ndarray                       # (n, T): the network's states (rows TH_IN ... PID_EF, accumulators)
     signals: dict[str, np.ndarray]
     model: Driveline
-    nfev: int = 0
+    net: Network
+    stats: dict = field(default_factory=dict)
     breaks: list[float] = field(default_factory=list)
     stride: int = 1                     # every stride-th sample is an output sample (dt_out)
+
+    @property
+    def nfev(self) -> int:
+        return int(self.stats.get("nfev", 0))
+
+    def acc(self, name: str) -> np.ndarray:
+        """An energy accumulator (J) over time."""
+        return self.y[self.net.acc(name)]
+
+    @property
+    def work_in(self) -> np.ndarray:
+        return self.acc("engine_work")
+
+    @property
+    def work_lost(self) -> np.ndarray:
+        return sum(self.acc(k) for k in LOSSES)
+
+    @property
+    def work_carrier(self) -> np.ndarray:
+        return self.acc("field_work")
 
 
 #: metrics (jerk, speed oscillation, pole slips) are taken from states sampled at most this far apart
 #: (s), whatever the output step: a coarse dt_out thins the stored output, never the metrics
 METRIC_DT = 2e-3
-#: the explicit integrator is refused when it would need more right-hand sides than this (each one a
-#: Python evaluation of the driveline: bench/bench_mgbox.py prints their count and the wall time)
-MAX_EXPLICIT_EVALS = 2e6
 
 
 def coupling_mode_rad_s(g: PMGCoupling, J_in: float, J_out: float) -> float:
@@ -171,44 +181,29 @@ def coupling_mode_rad_s(g: PMGCoupling, J_in: float, J_out: float) -> float:
     return math.sqrt(g.T_max / g.n_s * (g.n_s ** 2 / J_in + g.n_r ** 2 / J_out))
 
 
-def explicit_evals_estimate(w_max: float, t_end: float) -> float:
-    """Lower bound of the right-hand sides RK45 needs for t_end seconds of a mode at w_max rad/s: its
-    stability region reaches |h w| ~ 3 on the imaginary axis, six evaluations a step."""
-    return 6.0 * t_end * w_max / 3.0
+def sample_grid(breaks: list[float], dt_out: float) -> tuple[np.ndarray, int]:
+    """Sample times through every break (phase boundary) at dt_out / stride, the stride the whole
+    number that keeps the step at most :data:`METRIC_DT`."""
+    stride = max(1, math.ceil(dt_out / METRIC_DT - 1e-9))
+    ts = []
+    for a, b in zip(breaks[:-1], breaks[1:]):
+        n = max(2, int(round((b - a) / dt_out)) + 1)
+        ts.append(np.linspace(a, b, (n - 1) * stride + 1)[:-1])
+    ts.append(np.array([breaks[-1]]))
+    return np.concatenate(ts), stride
 
 
 def simulate(model: Driveline, t_end: float, w_in0: float, *, dt_out: float = 2e-3, rtol: float = 1e-6,
-             atol: float = 1e-8, max_step: float = 1e-2, method: str = "RK45", max_fev: int = 20_000_000,
-             max_wall_s: float = 120.0, max_speed: float = 5000.0) -> Run:
-    """Integrate from 0 to t_end, restarting at every phase boundary of the schedule (kinks in the
-    inputs are never stepped over), and sample the states and signals every ``dt_out`` s, or a whole
-    fraction of it no coarser than :data:`METRIC_DT` (``Run.stride``: every stride-th sample is an
-    output sample).
+             max_step: float = 1e-2, max_wall_s: float = 120.0, max_speed: float = 5000.0,
+             kernel: str = "compiled") -> Run:
+    """Integrate from 0 to t_end with the compiled BDF, restarting at every phase boundary of the
+    schedule (kinks in the inputs are never stepped over), and sample the states and signals every
+    ``dt_out`` s, or a whole fraction of it no coarser than :data:`METRIC_DT` (``Run.stride``: every
+    stride-th sample is an output sample).
 
-    Budgets: at most ``max_fev`` right-hand-side evaluations and ``max_wall_s`` seconds, and shaft
-    speeds below ``max_speed`` rad/s (a coupling that slips poles under a torque it cannot carry lets
-    its shaft run away, and the integrator follows the ever faster slip); past any of them a
-    :class:`SolverError` names where the integration was."""
-    import time
-
-    wall0 = time.perf_counter()
-    calls = [0]
-
-    def rhs(t, y):
-        calls[0] += 1
-        if calls[0] % 500 == 0:
-            if calls[0] > max_fev:
-                raise SolverError("simulation", f"more than {max_fev} evaluations by t = {t:.4f} s: the model is too "
-                                  "stiff for the explicit integrator (a very large T_max or gain?)")
-            if time.perf_counter() - wall0 > max_wall_s:
-                raise SolverError("simulation.max_wall_s", f"over the {max_wall_s:g} s budget at t = {t:.4f} s of "
-                                  f"{t_end:g} s (raise it for a long run)")
-            w = max(abs(y[W_IN]), abs(y[W_OUT]))
-            if w > max_speed:
-                raise SolverError("simulation.max_speed_rad_s", f"a shaft reached {w:.0f} rad/s at t = {t:.4f} s: "
-                                  "the PMG slips poles under a torque it cannot carry (motor torque above T_max?)")
-        return model.rhs(t, y)
-
+    Budgets: at most ``max_wall_s`` seconds of integration, and shaft speeds below ``max_speed``
+    rad/s (a coupling that slips poles under a torque it cannot carry lets its shaft run away); past
+    either a :class:`SolverError` names where the integration was."""
     if not (t_end > 0):
         raise InputError("simulation.t_end", f"must be > 0 s, got {t_end}")
     breaks = [0.0, t_end]
@@ -218,37 +213,49 @@ def simulate(model: Driveline, t_end: float, w_in0: float, *, dt_out: float = 2e
             raise InputError("simulation.t_end", f"the gearshift ends at {T['done']:.3f} s, after t_end = {t_end} s")
         breaks += [v for v in T.values() if 0 < v < t_end]
     breaks = sorted(set(breaks))
-    y = model.initial_state(w_in0)
-    ts, ys, nfev = [], [], 0
-    stride = max(1, math.ceil(dt_out / METRIC_DT - 1e-9))
-    for a, b in zip(breaks[:-1], breaks[1:]):
-        n = max(2, int(round((b - a) / dt_out)) + 1)
-        te = np.linspace(a, b, (n - 1) * stride + 1)
-        sol = solve_ivp(rhs, (a, b), y, method=method, t_eval=te, rtol=rtol, atol=atol, max_step=max_step)
-        if not sol.success:
-            raise SolverError("simulation", f"integration failed at t = {sol.t[-1]:.4f} s: {sol.message}")
-        nfev += sol.nfev
-        ts.append(sol.t[:-1]), ys.append(sol.y[:, :-1])
-        y = sol.y[:, -1]
-    ts.append(np.array([breaks[-1]])), ys.append(y[:, None])
-    t = np.concatenate(ts)
-    Y = np.concatenate(ys, axis=1)
-    sig = [model.signals(ti, Y[:, i]) for i, ti in enumerate(t)]
-    signals = {k: np.array([s[k] for s in sig]) for k in sig[0]}
-    ke_pe = np.array([model.energy(ti, Y[:, i]) for i, ti in enumerate(t)])
-    signals["kinetic_energy"], signals["coupling_energy"] = ke_pe[:, 0], ke_pe[:, 1]
-    for i, g in enumerate(model.gears, 1):
-        signals[f"psi{i}"] = g.psi(Y[TH_IN], 0.0, Y[TH_OUT])
-    return Run(t, Y, signals, model, nfev, breaks, stride)
+    net, slots = model.network(t_end, max_speed)
+    inner = [b for b in breaks if 0 < b < t_end]
+    net.z0[slots["z"]] = inner[0] if inner else NO_TIME
+    ts, stride = sample_grid(breaks, dt_out)
+    y0 = model.initial_state(w_in0, net.n)
+
+    def on_event(k, t, y, z):
+        if k == slots["guard"] + 1:
+            w = max(abs(y[W_IN]), abs(y[W_OUT]))
+            raise SolverError("simulation.max_speed_rad_s", f"a shaft reached {w:.0f} rad/s at t = {t:.4f} s: "
+                              "the PMG slips poles under a torque it cannot carry (motor torque above T_max?)")
+        later = [b for b in inner if b > t + 1e-12]
+        z[slots["z"]] = later[0] if later else NO_TIME
+        return None
+
+    run = integrate(net, y0, t_end, ts, on_event, rtol=rtol, max_step=max_step, kernel=kernel, max_wall_s=max_wall_s)
+    rec = outputs_over_time(net, net.model(), run.t, run.y, run.z_log, compiled=kernel == "compiled")
+    out = {n: rec[i] for i, n in enumerate(net.rec_names)}
+    Y = run.y
+    n_g = len(model.gears)
+    sig = dict(tvo=out["tvo"], tvo_driver=out["tvo_driver"], u=out["u"], error=out["error"],
+               T_source=out["T_source"], T_bearing=out["T_bearing"], T_load=out["T_load"])
+    sig["T_mag_sun"] = sum(out[f"pmg{k + 1}_sun"] for k in range(n_g))
+    sig["T_mag_ring"] = sum(out[f"pmg{k + 1}_ring"] for k in range(n_g))
+    sig["T_mag_carrier"] = -(sig["T_mag_sun"] + sig["T_mag_ring"])
+    sig["c1"] = out["pmg1_c"]
+    sig["c2"] = out["pmg2_c"] if n_g > 1 else np.zeros_like(run.t)
+    sig["alpha_in"] = (sig["T_source"] + sig["T_bearing"] + sig["T_mag_sun"]) / model.J_in
+    sig["alpha_out"] = (sig["T_load"] + sig["T_mag_ring"]) / model.J_out
+    sig["kinetic_energy"] = 0.5 * model.J_in * Y[W_IN] ** 2 + 0.5 * model.J_out * Y[W_OUT] ** 2
+    sig["coupling_energy"] = sum(out[f"pe_pmg{k + 1}"] for k in range(n_g))
+    for k in range(n_g):
+        sig[f"psi{k + 1}"] = out[f"pmg{k + 1}_psi"]
+    return Run(run.t, Y, sig, model, net, run.stats, breaks, stride)
 
 
 # ------------------------------------------------------------------ metrics
 def energy_balance_error(run: Run) -> float:
     """|dKE + dU - (W_in - W_loss + W_carrier)| as a percentage of the largest energy involved."""
-    s, Y = run.signals, run.y
+    s = run.signals
     lhs = (s["kinetic_energy"] + s["coupling_energy"]) - (s["kinetic_energy"][0] + s["coupling_energy"][0])
-    rhs = Y[E_IN] - Y[E_LOSS] + Y[E_MOD]
-    scale = max(np.max(np.abs(Y[E_IN])), np.max(np.abs(lhs)), np.max(np.abs(Y[E_LOSS])), 1e-12)
+    rhs = run.work_in - run.work_lost + run.work_carrier
+    scale = max(np.max(np.abs(run.work_in)), np.max(np.abs(lhs)), np.max(np.abs(run.work_lost)), 1e-12)
     return float(np.max(np.abs(lhs - rhs)) / scale * 100.0)
 
 

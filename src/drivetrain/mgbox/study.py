@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from typing import Annotated, Literal
 
 import numpy as np
@@ -23,8 +22,7 @@ from ..errors import InputError
 from ..mechanics.blocks import BearingLoss, ElectricMotor, EngineMap, PMGCoupling, TorqueMap, VehicleLoad
 from . import upshift
 from .control import PID, ShiftSchedule, speed_loop_poles, warn_if_unstable
-from .simulate import (MAX_EXPLICIT_EVALS, SHIFT_METRIC_UNITS, E_IN, E_LOSS, E_MOD, W_IN, W_OUT, Driveline,
-                       coupling_mode_rad_s, energy_balance_error, explicit_evals_estimate, shift_metrics, simulate)
+from .simulate import SHIFT_METRIC_UNITS, W_IN, W_OUT, Driveline, energy_balance_error, shift_metrics, simulate
 
 
 # ------------------------------------------------------------------ configuration
@@ -82,12 +80,9 @@ class DriverConfig(StrictModel):
                 raise ValueError(f"TVO {x} at t = {tt} s is outside [0, 1]")
         return v
 
-    def profile(self):
-        t = np.array([p[0] for p in self.tvo])
-        x = np.array([p[1] for p in self.tvo])
-        if len(t) == 1:
-            return lambda _t: float(x[0])
-        return lambda _t: float(np.interp(_t, t, x))
+    def profile(self) -> tuple[np.ndarray, np.ndarray]:
+        """(times s, TVO): linear in between, held outside."""
+        return np.array([p[0] for p in self.tvo], float), np.array([p[1] for p in self.tvo], float)
 
 
 class ShiftConfig(StrictModel):
@@ -164,26 +159,8 @@ class MgboxStudy(StrictModel):
         if self.case == "pmg_driveline" and len(self.gears) != 1:
             raise InputError("gears", "a PMG driveline simulation takes exactly one gear")
         if self.case != "analytic_upshift":
-            self._integrable()
+            build(self)        # torque maps too coarse to interpolate are refused when loading
         return self
-
-    def _integrable(self):
-        """Refuse what the explicit integrator cannot finish: a coupling mode so fast that RK45 needs
-        more than MAX_EXPLICIT_EVALS evaluations (inertias far below a driveline's), and torque maps
-        too coarse to interpolate (loaded and checked by :func:`build`). A gear that cannot carry its
-        torque is a valid study (a slipping torque limiter); its runaway is stopped at
-        simulation.max_speed_rad_s."""
-        J_in, J_out, t_end = self.motor.inertia, self.load.inertia, self.simulation.t_end
-        for i, g in enumerate(self.gears):
-            w = coupling_mode_rad_s(g, J_in, J_out)
-            evals = explicit_evals_estimate(w, t_end)
-            if evals > MAX_EXPLICIT_EVALS:
-                field = "load.inertia" if g.n_r ** 2 / J_out > g.n_s ** 2 / J_in else "motor.inertia"
-                raise InputError(field, f"with motor.inertia = {J_in:g} and load.inertia = {J_out:g} kg m^2 the "
-                                 f"coupling mode of gears[{i}] is at {w / (2 * math.pi):.3g} Hz: over {evals:.2g} "
-                                 f"solver evaluations for {t_end:g} s (at most {MAX_EXPLICIT_EVALS:.0e}); "
-                                 "give driveline inertias or a lower T_max")
-        build(self)
 
 
 # ------------------------------------------------------------------ building the model
@@ -201,8 +178,8 @@ def coupling(g: GearConfig, J_sun: float) -> PMGCoupling:
     if tmap is not None:
         tmap = dataclasses.replace(tmap, torque_sun=k * tmap.torque_sun, torque_ring=k * tmap.torque_ring)
         # bilinear interpolation of a sine sampled n times a period errs by up to (2 pi / n)^2 / 8 of
-        # its amplitude (3.4 % at n = 12), and a coarser map has gradients far steeper than the gear's
-        # own stiffness n_s T_max: the explicit integrator then crawls over its kinks
+        # its amplitude (3.4 % at n = 12), and a coarser map has kinks far sharper than the gear's
+        # own stiffness n_s T_max, which the integrator must step through
         for ax, n_pole, per in (("theta_s", g.n_s, tmap.period_s), ("theta_r", g.n_r, tmap.period_r)):
             n = getattr(tmap, ax).size * (2 * math.pi / n_pole) / per
             if n < MAP_POINTS_PER_PERIOD:
@@ -253,13 +230,12 @@ def _run_variant(task: dict) -> dict:
     pid = task["pid"]
     model = build(cfg, pid)
     sim = cfg.simulation
-    t0 = time.perf_counter()
     run = simulate(model, sim.t_end, sim.initial_motor_speed, dt_out=sim.dt_out, rtol=sim.rtol,
                    max_wall_s=sim.max_wall_s, max_speed=sim.max_speed_rad_s)
-    wall = time.perf_counter() - t0
+    wall = run.stats["wall_s"]
     k = slice(None, None, run.stride)
     out = dict(t=run.t[k], omega_in=run.y[W_IN, k], omega_out=run.y[W_OUT, k],
-               energy=np.stack([run.y[E_IN, k], run.y[E_LOSS, k], run.y[E_MOD, k], run.signals["kinetic_energy"][k],
+               energy=np.stack([run.work_in[k], run.work_lost[k], run.work_carrier[k], run.signals["kinetic_energy"][k],
                                 run.signals["coupling_energy"][k]]),
                signals={name: run.signals[name][k] for name in _SIGNALS},
                psi=np.stack([run.signals[f"psi{i + 1}"][k] for i in range(len(model.gears))]),

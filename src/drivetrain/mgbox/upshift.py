@@ -17,6 +17,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from ..errors import InputError, SolverError
+from ..mechanics.blocks import BearingLoss, ElectricMotor, VehicleLoad
 
 
 @dataclass(frozen=True)
@@ -57,30 +58,42 @@ class UpshiftParameters:
         """J_M + J_R/(eta tau^2) (Eq. 7.4)."""
         return self.J_M + self.J_R / (self.eta * tau ** 2)
 
+    # the block laws of the network's components (mechanics/blocks.py), in magnitudes: w >= 0
     def motor_torque(self, w: float) -> float:
-        """T_M0 - k_M w (Eq. 7.5 without the bearing term)."""
-        return self.T_M0 - self.k_M * w
+        """T_M0 - k_M w (Eq. 7.5 without the bearing term): :class:`ElectricMotor` at full throttle."""
+        return ElectricMotor(self.T_M0, self.k_M)(w, 1.0)
+
+    def motor_bearing(self, w: float) -> float:
+        """T_BM (Eq. 7.5), opposing motion: :class:`BearingLoss` (a Coulomb torque, sign regularised)."""
+        return -BearingLoss(self.T_BM)(w)
+
+    def road_torque(self, w_ring: float) -> float:
+        """T_R = f0 + f2 w_R^2 + T_BR at the ring (Eq. 7.6): :class:`VehicleLoad`."""
+        return -VehicleLoad(self.f0, self.f2, self.T_BR)(w_ring)
 
     def resistive_torque(self, w: float, tau: float) -> float:
-        """T_R' at the motor: f0/(tau eta) + f2 w^2/(tau^3 eta) + T_BR/(tau eta) (Eq. 7.7)."""
-        return (self.f0 + self.T_BR) / (tau * self.eta) + self.f2 * w ** 2 / (tau ** 3 * self.eta)
+        """T_R' at the motor: T_R(w / tau) / (tau eta) = f0/(tau eta) + f2 w^2/(tau^3 eta) + T_BR/(tau eta)
+        (Eq. 7.7)."""
+        return self.road_torque(w / tau) / (tau * self.eta)
 
     def acceleration(self, w: float, tau: float, scale: float = 1.0) -> float:
         """dw_M/dt of Eq. 7.7/7.9/7.11/7.12 with the motor characteristic scaled by ``scale``."""
-        return (self.motor_torque(w) * scale - self.T_BM - self.resistive_torque(w, tau)) / self.J_eq(tau)
+        return (self.motor_torque(w) * scale - self.motor_bearing(w) - self.resistive_torque(w, tau)) / self.J_eq(tau)
 
 
 def steady_speed(p: UpshiftParameters, tau: float) -> float:
     """Intersection T_M - T_BM = T_R' of Fig. 7.8 (root of the net torque), rad/s at the motor."""
-    f = lambda w: p.motor_torque(w) - p.T_BM - p.resistive_torque(w, tau)  # noqa: E731
-    if f(0.0) <= 0:
+    f = lambda w: p.motor_torque(w) - p.motor_bearing(w) - p.resistive_torque(w, tau)  # noqa: E731
+    # "at rest": just past the regularisation of the Coulomb terms (tanh(40) = 1 in double precision)
+    lo = 40.0 * max(BearingLoss().w_eps, VehicleLoad().w_eps) * max(tau, 1.0)
+    if f(lo) <= 0:
         raise InputError("analytic.T_M0", "the motor cannot overcome the resistive torque at rest")
     hi = speed_bound(p)
     while f(hi) > 0:                  # the motor still wins at the bound (k_M small, f2 large): widen
         hi *= 2
         if hi > 1e6:
             raise InputError("analytic.k_M", "no steady speed below 1e6 rad/s: nothing limits the speed")
-    return brentq(f, 0.0, hi, xtol=1e-12)
+    return brentq(f, lo, hi, xtol=1e-12)
 
 
 def speed_bound(p: UpshiftParameters) -> float:
@@ -133,7 +146,7 @@ def upshift(p: UpshiftParameters, t_max_phase: float = 400.0, dt_out: float = 0.
     sync = lambda t, y: y[0] - p.tau2 * y[1]  # noqa: E731
     sync.terminal, sync.direction = True, 0
     current_tau[0] = None
-    t3, y, sol = run(lambda t, y: [-p.T_BM / p.J_M, -(p.f0 + p.f2 * y[1] ** 2 + p.T_BR) / p.J_R],
+    t3, y, sol = run(lambda t, y: [-p.motor_bearing(y[0]) / p.J_M, -p.road_torque(y[1]) / p.J_R],
                      t2, [y[0], wR], t2 + 60.0, [sync], 3, lambda t: 0.0)
     if sol.status != 1:
         raise SolverError("analytic", "neutral phase: the motor never reached the gear-2 speed")
