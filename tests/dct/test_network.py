@@ -104,8 +104,8 @@ def single_type(model: tuple, kind: str) -> tuple:
 
 
 # the DCT's component types; the magnetic gearbox's (pmg, drive) are checked on its own networks in
-# tests/mgbox, and the clock has guards only
-DCT_TYPES = [k for k in TYPES if k not in ("pmg", "drive", "clock")]
+# tests/mgbox
+DCT_TYPES = [k for k in TYPES if k not in ("pmg", "drive")]
 
 
 @pytest.mark.parametrize("kind", DCT_TYPES)

@@ -256,7 +256,7 @@ def network_of(name, **edits):
     from drivetrain.mgbox.study import controller
 
     model = build(cfg, controller(cfg)[0] if cfg.case == "gearshift" else None)
-    return model, *model.network(cfg.simulation.t_end, 5000.0)
+    return model, *model.network(cfg.simulation.t_end)
 
 
 @pytest.mark.parametrize("name, edits", [("mgbox_test1.toml", {}),
@@ -285,13 +285,13 @@ def test_pmg_and_drive_jacobians_match_central_differences_at_every_point(name, 
         y[3] = -y[2] * rng.uniform(0.3, 0.5)
         y[4:6] = rng.normal(0, 20, 2)
         for compiled in (True, False):
-            f, J = rhs(m, t, y, [1e30], jac=True, compiled=compiled)
+            f, J = rhs(m, t, y, net.z0, jac=True, compiled=compiled)
             Jfd = np.zeros_like(J)
             for j in cols:
                 e = np.zeros(n)
                 e[j] = h[j]
-                Jfd[:, j] = (rhs(m, t, y + e, [1e30], compiled=compiled)
-                             - rhs(m, t, y - e, [1e30], compiled=compiled)) / (2 * h[j])
+                Jfd[:, j] = (rhs(m, t, y + e, net.z0, compiled=compiled)
+                             - rhs(m, t, y - e, net.z0, compiled=compiled)) / (2 * h[j])
             A, B = J[nq:2 * nq + net.ns][:, cols], Jfd[nq:2 * nq + net.ns][:, cols]
             scale = np.max(np.abs(A), axis=1, keepdims=True) + 1e-9
             assert np.all(np.abs(A - B) <= 1e-5 * scale + 1e-6 * np.abs(A)), (trial, compiled, np.abs(A - B).max())
@@ -308,7 +308,7 @@ def test_free_coupling_oscillates_at_its_small_signal_frequency():
                                                   "motor.kind": "electric", "motor.T0": 1e-9, "motor.k": 0.0})
     model = build(cfg)
     g = model.gears[0]
-    net, slots = model.network(1.0, 5000.0)
+    net, _ = model.network(1.0)
     from drivetrain.dct.network import simulate as integrate
 
     y0 = np.zeros(net.n)

@@ -576,19 +576,3 @@ def k_drive(p, ix, nq, t, y, u, f, J, jac, rec):
     rec[ix[DI_RD]] = d
     rec[ix[DI_RU]] = uu
     rec[ix[DI_RE]] = e
-
-
-# --------------------------------------------------------------------------- clock and speed limit
-# P: speed limit (rad/s) ; I: z offset (next scheduled time), guard slot, then the bodies watched
-CK_WMAX = 0
-NP_CLOCK = 1
-(CKI_Z, CKI_G, CKI_A, CKI_B) = range(4)
-
-
-@jitable(inline=True)
-def g_clock(p, ix, nq, t, y, z, g):
-    """Guards of a schedule: its next time (the integrator restarts there: no kink of a time law is
-    stepped over), and the faster of two shafts passing the speed limit (a runaway behind a slipping
-    coupling stops the run)."""
-    g[ix[CKI_G]] = t - z[ix[CKI_Z]]
-    g[ix[CKI_G] + 1] = np.maximum(np.abs(y[nq + ix[CKI_A]]), np.abs(y[nq + ix[CKI_B]])) - p[CK_WMAX]

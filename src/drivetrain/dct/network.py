@@ -29,22 +29,25 @@ from ..jit import each, irow, jitable, njit, prow, rows, sel
 from ..mechanics import bdf
 from . import components as C
 
-TYPES = ("spring", "loss", "engine", "tyre", "road", "fork", "sync", "clutch", "pmg", "drive", "clock")
+TYPES = ("spring", "loss", "engine", "tyre", "road", "fork", "sync", "clutch", "pmg", "drive")
 N_PCOLS = {"spring": 7, "loss": 4, "engine": 3, "tyre": 7, "road": 5, "fork": 4, "sync": C.NP_SYNC, "clutch": 8,
-           "pmg": C.NP_PMG, "drive": C.NP_DRIVE, "clock": C.NP_CLOCK}
+           "pmg": C.NP_PMG, "drive": C.NP_DRIVE}
 N_ICOLS = {"spring": 6, "loss": 4, "engine": 4, "tyre": 5, "road": 3, "fork": 4, "sync": 13, "clutch": 11,
-           "pmg": 9, "drive": 11, "clock": 4}
+           "pmg": 9, "drive": 11}
 #: component types whose rows carry a table after their fixed columns (a torque map, an engine map):
 #: rows of one type are padded to the longest
 TABLE_TYPES = ("pmg", "drive")
+#: the DCT's energy accumulators (a network declares its own: Network.acc_names)
 ACC_NAMES = ("engine_work", "clutch_loss", "damper_loss", "bearing_loss", "sync_loss", "tyre_loss", "road_loss",
-             "brake_loss", "fork_work", "sleeve_loss", "field_work")
+             "brake_loss", "fork_work", "sleeve_loss")
+#: accumulators of work put in (the others count losses): the engine's, the shift forks', the work a
+#: moving carrier does on a magnetic coupling's field
 INPUT_ACCS = ("engine_work", "fork_work", "field_work")
 # slots of the model tuple (Network.model): nq, 1/inertia, input times, input table, then the
 # parameter and index table of every type in TYPES order, the output record
 # (numba indexes a tuple of mixed arrays only by a constant: a name, not an expression)
 (M_SPRING, M_SPRING_I, M_LOSS, M_LOSS_I, M_ENGINE, M_ENGINE_I, M_TYRE, M_TYRE_I, M_ROAD, M_ROAD_I, M_FORK, M_FORK_I,
- M_SYNC, M_SYNC_I, M_CLUTCH, M_CLUTCH_I, M_PMG, M_PMG_I, M_DRIVE, M_DRIVE_I, M_CLOCK, M_CLOCK_I) = range(4, 4 + 2 * len(TYPES))
+ M_SYNC, M_SYNC_I, M_CLUTCH, M_CLUTCH_I, M_PMG, M_PMG_I, M_DRIVE, M_DRIVE_I) = range(4, 4 + 2 * len(TYPES))
 M_REC = 4 + 2 * len(TYPES)
 
 
@@ -111,16 +114,13 @@ def network_eval(t, y, model, z, f, J, jac, rec, over_time=False):
 
 @jitable(inline=True)
 def network_guards(t, y, model, z, g):
-    """Event functions of every synchroniser, clutch control and clock (each fires crossing zero upwards)."""
+    """Event functions of every synchroniser and clutch control (each fires crossing zero upwards)."""
     nq = model[0]
     P_sy, I_sy, P_cl, I_cl = model[M_SYNC], model[M_SYNC_I], model[M_CLUTCH], model[M_CLUTCH_I]
-    P_ck, I_ck = model[M_CLOCK], model[M_CLOCK_I]
     for r in rows(P_sy):
         C.g_sync(prow(P_sy, r), irow(I_sy, r), nq, y, z, g)
     for r in rows(P_cl):
         C.g_clutch(prow(P_cl, r), irow(I_cl, r), nq, t, y, z, g)
-    for r in rows(P_ck):
-        C.g_clock(prow(P_ck, r), irow(I_ck, r), nq, t, y, z, g)
 
 
 @njit
@@ -176,6 +176,8 @@ class Network:
     tab: np.ndarray | None = None
     channels: tuple[str, ...] = ()
     position_atol: dict = field(default_factory=dict)   # body -> absolute tolerance of its position (default 1e-6)
+    # its energy accumulators, after the bodies and states in y (each is a state: the error norm sees them)
+    acc_names: tuple[str, ...] = ACC_NAMES
 
     # ---- building
     def body(self, name: str, inertia: float) -> int:
@@ -230,11 +232,11 @@ class Network:
 
     @property
     def n(self) -> int:
-        return 2 * self.nq + self.ns + len(ACC_NAMES)
+        return 2 * self.nq + self.ns + len(self.acc_names)
 
     def acc(self, name: str) -> int:
         """y index of an energy accumulator (valid once every body and state is declared)."""
-        return 2 * self.nq + self.ns + ACC_NAMES.index(name)
+        return 2 * self.nq + self.ns + self.acc_names.index(name)
 
     def model(self) -> tuple:
         """The tuple of arrays the kernels read (slots M_*: see network_eval)."""
@@ -363,18 +365,22 @@ def _reference_bdf():
 
 def simulate(net: Network, y0: np.ndarray, t_end: float, sample_times: np.ndarray, on_event, *, rtol: float = 1e-4,
              max_step: float = 2e-3, kernel: str = "compiled", progress=None, max_steps: int = 5_000_000,
-             max_events: int = 5000, max_wall_s: float = 120.0) -> Run:
+             max_events: int = 5000, max_wall_s: float = 120.0, stops=(), monitor=None) -> Run:
     """Integrate the network from t = 0 to ``t_end`` and sample it at ``sample_times`` (sorted, within
     [0, t_end]). ``on_event(k, t, y, z)`` is the state machine: it switches z (and may reset y) for
-    guard k and returns the event record (or None). ``progress(t)`` is called now and then.
-    Past ``max_steps`` steps or ``max_wall_s`` seconds a :class:`SolverError` says where it was."""
+    guard k and returns the event record (or None). ``stops``: times in (0, t_end) where the
+    integrator stops and restarts (the kinks of time laws, a schedule's phase boundaries: never
+    stepped over, and no guard to find them). ``progress(t)`` and ``monitor(t, y)`` (which may raise
+    to end the run, e.g. at a speed limit) are called now and then: at every event and stop, and at
+    least every 20 000 steps. Past ``max_steps`` steps or ``max_wall_s`` seconds a
+    :class:`SolverError` says where it was."""
     model = net.model()
     z = np.array(net.z0, float)
     y = np.array(y0, float)
     n, ng = net.n, len(net.guard_names)
     rtols, atol = net.tolerances(rtol)
     pe_slots = np.array([i for i, r in enumerate(net.rec_names) if r.startswith("pe_")], int)
-    acc_switch = net.acc("sync_loss")
+    acc_switch = net.acc("sync_loss") if "sync_loss" in net.acc_names else None
 
     def switch(k, t, y, z):
         """Apply the state machine; a contact that a new mode no longer has gives up its elastic
@@ -384,7 +390,8 @@ def simulate(net: Network, y0: np.ndarray, t_end: float, sample_times: np.ndarra
         rec = on_event(k, t, y, z)
         rhs(model, t, y, z, compiled=kernel == "compiled")
         drop = pe0 - float(model[M_REC][pe_slots].sum())
-        y[acc_switch] += drop
+        if acc_switch is not None:
+            y[acc_switch] += drop
         if rec is not None:
             rec["contact_energy_J"] = drop
         return rec
@@ -399,6 +406,17 @@ def simulate(net: Network, y0: np.ndarray, t_end: float, sample_times: np.ndarra
     z_log = [(0.0, z.copy())]
     stats = dict(nfev=0, njev=0, nlu=0, steps=0, rejected=0, restarts=0)
     t = 0.0
+    stops = sorted(float(b) for b in stops if 0.0 < b < t_end)
+
+    def bound(t_now):
+        """The end of the segment the integration is in: the next stop, or t_end."""
+        return next((b for b in stops if b > t_now), t_end)
+
+    def report(t_now, y_now):
+        if progress is not None:
+            progress(t_now)
+        if monitor is not None:
+            monitor(t_now, y_now)
     wall0 = time.perf_counter()
     budget0 = [wall0]          # the budget counts integration, not the first compilation of the kernels
 
@@ -414,15 +432,15 @@ def simulate(net: Network, y0: np.ndarray, t_end: float, sample_times: np.ndarra
         ev = np.zeros(2)
         dirs = np.ones(ng, np.int64)
         cold = not getattr(bdf_advance, "signatures", ())   # compiled (or loaded from numba's disk cache) by the first call
-        bdf_start(t, y, D, J, R, piv, sf, si, model, z, rtol, rtols, atol, max_step, t_end, f, g_old)
+        t_b = bound(t)
+        bdf_start(t, y, D, J, R, piv, sf, si, model, z, rtol, rtols, atol, max_step, t_b, f, g_old)
         while True:
-            status = bdf_advance(t_end, y, D, J, R, piv, sf, si, model, z, rtol, rtols, atol, max_step, 20_000, ts,
+            status = bdf_advance(t_b, y, D, J, R, piv, sf, si, model, z, rtol, rtols, atol, max_step, 20_000, ts,
                                  Y, g_old, dirs, ev)
             if cold:                            # a cold compile (~100 s on a slow machine) is not the run's
                 budget0[0], cold = time.perf_counter(), False
             t = float(sf[bdf.T_])
-            if progress is not None:
-                progress(t)
+            report(t, y)
             over_budget(t)
             if status == bdf.PAUSE:
                 if si[bdf.NSTEP_] > max_steps:
@@ -433,11 +451,14 @@ def simulate(net: Network, y0: np.ndarray, t_end: float, sample_times: np.ndarra
                 raise SolverError("solver", f"step size too small at t = {t:.6f} s: the driveline equations "
                                   "cannot be integrated further (check the parameters near this time)")
             if status == bdf.DONE:
-                break
-            rec = switch(int(ev[0]), t, y, z)
-            _log_event(rec, events, z_log, t, z, max_events)
+                if t_b >= t_end:
+                    break
+            else:
+                rec = switch(int(ev[0]), t, y, z)
+                _log_event(rec, events, z_log, t, z, max_events)
             stats["restarts"] += 1
-            bdf_start(t, y, D, J, R, piv, sf, si, model, z, rtol, rtols, atol, max_step, t_end, f, g_old)
+            t_b = bound(t)
+            bdf_start(t, y, D, J, R, piv, sf, si, model, z, rtol, rtols, atol, max_step, t_b, f, g_old)
         stats.update(nfev=int(si[bdf.NFEV_]), njev=int(si[bdf.NJEV_]), nlu=int(si[bdf.NLU_]), steps=int(si[bdf.NSTEP_]),
                      rejected=int(si[bdf.NFAIL_]))
     elif kernel == "reference":
@@ -475,21 +496,31 @@ def simulate(net: Network, y0: np.ndarray, t_end: float, sample_times: np.ndarra
                     return all_guards(tt, yy)[k]
                 e.terminal, e.direction = True, 1
                 evs.append(e)
-            sol = solve_ivp(fun, (t, t_end), y, method=_ReferenceBDF, jac=jac, rtol=rtol, atol=atol, rtols=rtols,
-                            max_step=max_step, events=evs, t_eval=ts[k_out:], dense_output=False)
+            t_b = bound(t)
+            te = ts[k_out:][ts[k_out:] <= t_b]
+            # the segment's end joins the evaluation times (its state starts the next segment)
+            end_extra = t_b < t_end and (te.size == 0 or te[-1] < t_b)
+            sol = solve_ivp(fun, (t, t_b), y, method=_ReferenceBDF, jac=jac, rtol=rtol, atol=atol, rtols=rtols,
+                            max_step=max_step, events=evs, t_eval=np.append(te, t_b) if end_extra else te,
+                            dense_output=False)
             if sol.status < 0:
                 raise SolverError("solver", f"integration failed at t = {sol.t[-1] if sol.t.size else t:.6f} s: {sol.message}")
             sol_t = np.asarray(sol.t, float)
-            m = sol_t.size
-            Y[:, k_out:k_out + m] = np.asarray(sol.y, float).reshape(n, m)
+            sol_y = np.asarray(sol.y, float).reshape(n, sol_t.size)
+            m = sol_t.size - (1 if end_extra and sol.status == 0 else 0)
+            Y[:, k_out:k_out + m] = sol_y[:, :m]
             k_out += m
             stats["nfev"] += sol.nfev
             stats["njev"] += sol.njev
             stats["nlu"] += sol.nlu
-            if progress is not None:
-                progress(float(sol_t[-1]) if m else t)
             if sol.status == 0:
-                break
+                report(t_b, sol_y[:, -1] if sol_t.size else y)
+                if t_b >= t_end:
+                    break
+                t, y = t_b, sol_y[:, -1].copy()
+                stats["restarts"] += 1
+                continue
+            report(float(sol_t[-1]) if sol_t.size else t, sol_y[:, -1] if sol_t.size else y)
             k = next(i for i, te in enumerate(sol.t_events) if te.size)
             t = float(sol.t_events[k][0])
             y = np.array(sol.y_events[k][0], float)

@@ -472,9 +472,8 @@ def outputs(cfg: DCTStudy, dct, run) -> dict:
     kinetic = 0.5 * np.sum(m[:, None] * w ** 2, axis=0)
     pe = sum(R[k] for k in net.rec_names if k.startswith("pe_"))
     E_st = kinetic + pe
-    names = list(ACC_NAMES)
-    W_in = sum(acc[names.index(k)] for k in INPUT_ACCS)
-    losses = sum(acc[i] for i, k in enumerate(names) if k not in INPUT_ACCS)
+    W_in = sum(acc[i] for i, k in enumerate(net.acc_names) if k in INPUT_ACCS)
+    losses = sum(acc[i] for i, k in enumerate(net.acc_names) if k not in INPUT_ACCS)
     err = (E_st[-1] - E_st[0]) - (W_in[-1] - losses[-1])
     T_cl = np.stack([R["T_K1"], R["T_K2"]])
     C_cl = np.stack([R["C_K1"], R["C_K2"]])

@@ -23,6 +23,8 @@ from .control import PID, SHAPES, ShiftSchedule
 #: rows of the state: sun and ring angle and speed, PID integral and filtered error
 (TH_IN, TH_OUT, W_IN, W_OUT, PID_I, PID_EF) = range(6)
 LOSSES = ("bearing_loss", "road_loss", "damper_loss")
+#: the energy accounts: the drive's work, the losses, the carrier's work on the coupling field
+ACCS = ("engine_work", *LOSSES, "field_work")
 NO_TIME = 1e30          # a schedule phase that never comes
 
 
@@ -59,11 +61,11 @@ class Driveline:
         return -(g.n_r / g.n_s) * w_out
 
     # -------------------------------------------------------------- the network
-    def network(self, t_end: float, max_speed: float) -> tuple[Network, dict]:
+    def network(self, t_end: float) -> tuple[Network, dict]:
         """The components: the drive (source, throttle, PID) on the sun shaft, its bearing loss, the
-        PMGs between sun and ring, the road load on the ring, and a clock at the schedule's phase
-        boundaries with the speed limit ``max_speed`` (rad/s); returns the network and its slots."""
-        net = Network()
+        PMGs between sun and ring and the road load on the ring; returns the network and its output
+        slots. ``t_end`` (s): the driver's table is held to it."""
+        net = Network(acc_names=ACCS)
         a = net.body("sun", self.J_in)
         b = net.body("ring", self.J_out)
         si, sf = net.state("pid_integral"), net.state("pid_filter")
@@ -111,10 +113,6 @@ class Driveline:
             names = [net.out(f"pmg{k + 1}_{n}") for n in ("sun", "ring", "c", "psi")] + [net.out(f"pe_pmg{k + 1}")]
             net.add("pmg", pm, [a, b, acc("damper_loss"), acc("field_work"), *names])
             slots["gears"].append(names)
-        zo = net.zslots([NO_TIME])
-        go = net.guards("schedule", "speed limit")
-        net.add("clock", [max_speed], [zo, go, a, b])
-        slots.update(z=zo, guard=go)
         return net, slots
 
     # -------------------------------------------------------------- initial state
@@ -213,22 +211,18 @@ def simulate(model: Driveline, t_end: float, w_in0: float, *, dt_out: float = 2e
             raise InputError("simulation.t_end", f"the gearshift ends at {T['done']:.3f} s, after t_end = {t_end} s")
         breaks += [v for v in T.values() if 0 < v < t_end]
     breaks = sorted(set(breaks))
-    net, slots = model.network(t_end, max_speed)
-    inner = [b for b in breaks if 0 < b < t_end]
-    net.z0[slots["z"]] = inner[0] if inner else NO_TIME
+    net, _ = model.network(t_end)
     ts, stride = sample_grid(breaks, dt_out)
     y0 = model.initial_state(w_in0, net.n)
 
-    def on_event(k, t, y, z):
-        if k == slots["guard"] + 1:
-            w = max(abs(y[W_IN]), abs(y[W_OUT]))
-            raise SolverError("simulation.max_speed_rad_s", f"a shaft reached {w:.0f} rad/s at t = {t:.4f} s: "
+    def speed_limit(t, y):
+        w = max(abs(y[W_IN]), abs(y[W_OUT]))
+        if w > max_speed:
+            raise SolverError("simulation.max_speed_rad_s", f"a shaft reached {w:.0f} rad/s by t = {t:.4f} s: "
                               "the PMG slips poles under a torque it cannot carry (motor torque above T_max?)")
-        later = [b for b in inner if b > t + 1e-12]
-        z[slots["z"]] = later[0] if later else NO_TIME
-        return None
 
-    run = integrate(net, y0, t_end, ts, on_event, rtol=rtol, max_step=max_step, kernel=kernel, max_wall_s=max_wall_s)
+    run = integrate(net, y0, t_end, ts, lambda *_: None, rtol=rtol, max_step=max_step, kernel=kernel,
+                    max_wall_s=max_wall_s, stops=breaks[1:-1], monitor=speed_limit)
     rec = outputs_over_time(net, net.model(), run.t, run.y, run.z_log, compiled=kernel == "compiled")
     out = {n: rec[i] for i, n in enumerate(net.rec_names)}
     Y = run.y
