@@ -14,6 +14,7 @@ Python and a scalar meaning under numba (``numba.extending.overload``):
     rows(P, vt)           one vectorised pass     |  range(P.shape[0])
     each(P, vt)           a pass per instance     |  range(P.shape[0])
     prow(P, r) / irow(I, r)  P.T (P.T[..., None] over time) | P[r]
+    entry(T, i, j)        T[i.astype(int), j]     |  T[int(i), j]
 
 Compiled functions are cached on disk (``cache=True``) so a machine compiles once; the cache lives
 in ``$DRIVETRAIN_NUMBA_CACHE`` (default ``~/.cache/drivetrain/numba``) under a hash of every module
@@ -242,6 +243,18 @@ def ival(x):
 def _ival(x):
     def impl(x):
         return np.int64(x)
+    return impl
+
+
+def entry(T, i, j):
+    """T[i, j] of a constant integer table for a row index held as a float (a discrete state in z)."""
+    return T[np.asarray(i).astype(np.int64), j]
+
+
+@overload(entry)
+def _entry(T, i, j):
+    def impl(T, i, j):
+        return T[int(i), j]
     return impl
 
 

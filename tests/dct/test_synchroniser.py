@@ -108,3 +108,52 @@ def test_bad_parameters_and_short_stroke():
         engage(P, hold, J_gear=-1.0, J_hub=1.0, omega_gear0=1.0, omega_hub0=0.0)
     with pytest.raises(SolverError, match="not engaged"):
         engage(P, lambda t: 5e-3, J_gear=0.01, J_hub=1.0, omega_gear0=200.0, omega_hub0=150.0, t_end=0.1)
+
+
+def test_the_guards_are_the_quantities_the_transition_table_names():
+    """The one table (components.SYNC_TABLE) drives both sides: for every mode the compiled and the
+    NumPy guards of a synchroniser equal the two quantities the table names, computed here by hand
+    from the sleeve position, speeds and references; and each transition, fired from that mode,
+    lands in one of the modes the table lists for it (on_event checks that on every event)."""
+    from drivetrain.dct import components as C
+    from drivetrain.dct.network import guards
+    from drivetrain.dct.synchroniser import SyncUnit, tiny_network
+
+    p = SynchroniserParams()
+    net, y0, _ = tiny_network(p)
+    m = net.model()
+    rng = np.random.default_rng(5)
+    zo = 0
+    seen = set()
+    for mode in range(len(C.SYNC_MODES)):
+        for trial in range(5):
+            y = y0.copy()
+            y[:3] = rng.uniform(-0.3, 0.3, 3) * np.array([1, 1, 0.03])    # gear, hub angles (rad), sleeve (m)
+            y[3:6] = rng.uniform(-50, 50, 3) * np.array([1, 1, 0.001])
+            z = np.array(net.z0, float)
+            z[zo + C.Z_MODE], z[zo + C.Z_SIDE] = mode, rng.choice([-1.0, 1.0])
+            z[zo + C.Z_SLIP], z[zo + C.Z_SIGMA] = rng.choice([-1.0, 1.0]), rng.choice([-1.0, 1.0])
+            z[zo + C.Z_PHIREF], z[zo + C.Z_TRAVEL] = rng.uniform(-1, 1), rng.uniform(0, 0.1)
+            z[zo + C.Z_BT], z[zo + C.Z_ENGAGED] = rng.integers(0, 2), rng.integers(0, 2)
+            z[zo + C.Z_XBASE] = rng.uniform(0, 0.01)
+            side, x = z[zo + C.Z_SIDE], y[2]
+            sx = side * x
+            slip = y[3] - y[4]                            # the tiny network's gear sits on both sides
+            turned = z[zo + C.Z_SIGMA] * (y[0] - y[1] - z[zo + C.Z_PHIREF]) - z[zo + C.Z_TRAVEL]
+            by_hand = {C.Q_NEVER: -1.0, C.Q_RING: abs(x) - p.x_ring, C.Q_SYNC: -z[zo + C.Z_SLIP] * slip,
+                       C.Q_RING_CAM: (sx - z[zo + C.Z_XBASE] - p.ring_index_travel) if z[zo + C.Z_BT] else turned,
+                       C.Q_DOGS: sx - p.x_dog, C.Q_DOG_CAM: turned,
+                       C.Q_END: -1.0 if z[zo + C.Z_ENGAGED] else sx - p.x_end,
+                       C.Q_BACK_RING: p.x_ring - p.ring_hysteresis - sx, C.Q_BACK_DOG: p.x_dog - p.dog_hysteresis - sx}
+            want = [by_hand[C.SYNC_TABLE[mode][k][0]] for k in range(2)]
+            for compiled in (True, False):
+                g = guards(m, len(net.guard_names), 0.0, y, z, compiled=compiled)
+                np.testing.assert_allclose(g[:2], want, rtol=1e-12, atol=1e-15)
+            unit = SyncUnit("sync 1", 1, p, 2, 1, 0, 0, zo, 0, net.nq, ("", "gear"))
+            for k in range(2):
+                if C.SYNC_TABLE[mode][k][1]:
+                    zz = z.copy()
+                    rec = unit.on_event(k, 0.0, y, zz)
+                    assert C.SYNC_MODES.index(rec["mode"]) in C.SYNC_TABLE[mode][k][2]
+                    seen.add((mode, k))
+    assert len(seen) == 11                                # every transition of the table fired

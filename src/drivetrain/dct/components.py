@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..jit import add_at, add_at2, jitable, pick, sel
+from ..jit import add_at, add_at2, entry, jitable, pick, sel
 from ..mechanics.laws import (bilinear, coulomb_viscous, deadzone, magic_formula, motor_torque, penalty_contact, pid_law,
                               pmg_sine, regularised_friction, road_load, shaped_ramp, spring_damper, tanh_sech2,
                               throttle_weights)
@@ -318,12 +318,38 @@ def k_sync(p, ix, nq, y, z, f, J, jac, rec):
     rec[ix[YI_PE]] = pe_c + pe_d
 
 
-@jitable(inline=True)
+# The synchroniser's state machine, written once: for each mode its two guards, each the quantity
+# that fires crossing zero upwards (g_sync computes them), the transition it fires (a method of
+# dct.synchroniser.SyncUnit that sets the new mode and the references its contacts need) and the modes
+# that transition may lead to. Hysteresis (h_ring, h_dog) keeps a bouncing sleeve from switching back.
+(Q_NEVER, Q_RING, Q_SYNC, Q_RING_CAM, Q_DOGS, Q_DOG_CAM, Q_END, Q_BACK_RING, Q_BACK_DOG) = range(9)
+GUARD_QUANTITIES = {
+    Q_NEVER: "never fires",
+    Q_RING: "|x| - x_ring: the chamfers reach the blocker ring",
+    Q_SYNC: "-sign(slip0) slip: the cone brought the gear to the hub speed",
+    Q_RING_CAM: "the gear turned through the ring play (block-through: the sleeve passed the chamfers)",
+    Q_DOGS: "side x - x_dog: the sleeve teeth reach the gear dogs",
+    Q_DOG_CAM: "the gear turned to the edge of a dog gap",
+    Q_END: "side x - x_end: the sleeve on its end stop (once)",
+    Q_BACK_RING: "x_ring - h_ring - side x: pulled back behind the ring",
+    Q_BACK_DOG: "x_dog - h_dog - side x: pulled back behind the dogs",
+}
+#: mode: ((guard 0 quantity, transition, its target modes), (guard 1 ...))
+SYNC_TABLE = {
+    FREE: ((Q_RING, "reach_ring", (BLOCKED, INDEX)), (Q_NEVER, "", ())),
+    BLOCKED: ((Q_SYNC, "synchronised", (INDEX,)), (Q_BACK_RING, "retract", (FREE,))),
+    INDEX: ((Q_RING_CAM, "ring_passed", (FLY,)), (Q_BACK_RING, "retract", (FREE,))),
+    FLY: ((Q_DOGS, "reach_dogs", (DOG, DOGCAM)), (Q_BACK_RING, "released", (FREE,))),
+    DOGCAM: ((Q_DOG_CAM, "dogs_indexed", (DOG,)), (Q_BACK_DOG, "dogs_rejected", (FLY,))),
+    DOG: ((Q_END, "end_stop", (DOG,)), (Q_BACK_DOG, "dogs_released", (FLY,))),
+}
+#: (mode, guard) -> quantity: the table as the compiled guards read it
+SYNC_GUARDS = np.array([[SYNC_TABLE[m][k][0] for k in range(2)] for m in range(len(SYNC_MODES))], np.int64)
+
+
+@jitable
 def g_sync(p, ix, nq, y, z, g):
-    """Guards of one synchroniser (fire when they cross zero upwards), by mode:
-    free: ring contact; blocked: synchronism, retract; ring_index: ring passed, retract; free_fly:
-    dog contact, released; dog_index: dogs in, pushed back; engaged: end stop (once), dogs released.
-    Hysteresis (h_ring, h_dog) keeps a bouncing sleeve from switching back and forth."""
+    """Guards of one synchroniser: the two quantities :data:`SYNC_TABLE` names for its mode."""
     zo = ix[YI_Z]
     mode = z[zo + Z_MODE]
     side = z[zo + Z_SIDE]
@@ -331,22 +357,20 @@ def g_sync(p, ix, nq, y, z, g):
     x = y[ix[YI_X]]
     sx = side * x
     slip = pick(y, nq + gq) - y[nq + ix[YI_HUB]]
-    back_ring = p[SY_XRING] - p[SY_HRING] - sx
-    back_dog = p[SY_XDOG] - p[SY_HDOG] - sx
     # the cams end when the gear has turned through the angle they must turn it (Z_TRAVEL, rad): the
     # ring aligned with the sleeve teeth, the dogs at the edge of a gap; a block-through passes the
     # ring by the axial travel of its chamfers
     turned = z[zo + Z_SIGMA] * (pick(y, gq) - y[ix[YI_HUB]] - z[zo + Z_PHIREF]) - z[zo + Z_TRAVEL]
     passed = sx - z[zo + Z_XBASE] - p[SY_TRAVEL]
-    g0 = sel(mode == FREE, np.abs(x) - p[SY_XRING],
-             sel(mode == BLOCKED, -z[zo + Z_SLIP] * slip,
-                 sel(mode == INDEX, sel(z[zo + Z_BT] > 0.0, passed, turned),
-                     sel(mode == FLY, sx - p[SY_XDOG],
-                         sel(mode == DOGCAM, turned,
-                             sel(z[zo + Z_ENGAGED] > 0.0, -1.0, sx - p[SY_XEND]))))))
-    g1 = sel(mode == FREE, -1.0, sel((mode == BLOCKED) | (mode == INDEX) | (mode == FLY), back_ring, back_dog))
-    g[ix[YI_G]] = g0
-    g[ix[YI_G] + 1] = g1
+    ring, sync = np.abs(x) - p[SY_XRING], -z[zo + Z_SLIP] * slip
+    ring_cam, dogs = sel(z[zo + Z_BT] > 0.0, passed, turned), sx - p[SY_XDOG]
+    end = sel(z[zo + Z_ENGAGED] > 0.0, -1.0, sx - p[SY_XEND])
+    back_ring, back_dog = p[SY_XRING] - p[SY_HRING] - sx, p[SY_XDOG] - p[SY_HDOG] - sx
+    for k in range(2):
+        q = entry(SYNC_GUARDS, mode, k)
+        g[ix[YI_G] + k] = sel(q == Q_RING, ring, sel(q == Q_SYNC, sync, sel(q == Q_RING_CAM, ring_cam, sel(
+            q == Q_DOGS, dogs, sel(q == Q_DOG_CAM, turned, sel(q == Q_END, end, sel(
+                q == Q_BACK_RING, back_ring, sel(q == Q_BACK_DOG, back_dog, -1.0))))))))
 
 
 # --------------------------------------------------------------------------- clutch with its control

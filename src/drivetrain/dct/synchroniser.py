@@ -8,24 +8,24 @@ a guard crossing into the next mode, with the geometry references the new contac
 component and the same state machine run inside the DCT driveline and in :func:`engage`, which
 builds a three-body network (idle gear, hub, sleeve) around one synchroniser.
 
-Phases (``SYNC_MODES``) and their events:
+Phases (``SYNC_MODES``):
 
-free        presync: the fork pushes the sleeve out of the detent groove; at x_ring the chamfers
-            meet the blocker ring ("ring_contact", first bump) -> blocked, or -> ring_index when the
-            gear already turns with the hub, or when the cone cannot block ("block_through": the
-            index torque of the chamfers exceeds the cone torque, T_i > T_s for every force);
-blocked     the cone torque of Eq. 3.4 brings the idle gear to the hub speed; slip = 0
-            ("synchronised") -> ring_index; fork pulled back ("retract") -> free;
+free        presync: the fork pushes the sleeve out of the detent groove towards the blocker ring;
+            where the cone cannot block (the index torque of the chamfers exceeds the cone torque,
+            T_i > T_s for every force) the sleeve passes it ("block_through");
+blocked     the cone torque of Eq. 3.4 brings the idle gear to the hub speed;
 ring_index  the chamfer cam turns ring and gear back through the ring play psi_r over the sleeve
-            travel r_c psi_r / tan(theta) ("ring_passed") -> free_fly;
-free_fly    the sleeve travels to the dogs; the gear drifts under its drag; at x_dog the sleeve teeth
-            meet the dogs at the angular offset left by the drift: inside the dog backlash they pass
-            ("dog_pass") -> engaged, else the dog chamfers ("dog_contact", second bump) -> dog_index;
-dog_index   the cam turns the gear to the nearest gap over r_c (|offset| - backlash/2) / tan(theta)
-            ("dogs_indexed") -> engaged;
-engaged     dogs in, torsional dog backlash (the "index" of Fig. 3.13); the end stop at x_end
-            ("end_stop": lock-up complete); pulled back past the dogs ("dogs_released") -> free_fly,
-            and past the ring ("released") -> free.
+            travel r_c psi_r / tan(theta);
+free_fly    the sleeve travels to the dogs; the gear drifts under its drag and meets them at the
+            angular offset the drift left: inside the dog backlash the teeth pass, else the dog
+            chamfers meet (the second bump);
+dog_index   the cam turns the gear to the nearest gap over r_c (|offset| - backlash/2) / tan(theta);
+engaged     dogs in, torsional dog backlash (the "index" of Fig. 3.13) up to the end stop at x_end
+            (lock-up complete).
+
+The transitions, from the one table :data:`drivetrain.dct.components.SYNC_TABLE` (which the compiled
+guards read too):
+
 """
 from __future__ import annotations
 
@@ -44,6 +44,21 @@ from .network import EVAL, GUARDS, OUTPUTS, Network, bdf_advance, bdf_start, out
 from .components import BLOCKED, DOG, DOGCAM, FLY, FREE, INDEX, SYNC_MODES
 
 PHASES = SYNC_MODES
+
+
+def transition_table() -> str:
+    """:data:`components.SYNC_TABLE` as text: mode, guard (what crosses zero), transition, target modes."""
+    lines = []
+    for mode, guards in C.SYNC_TABLE.items():
+        for q, transition, targets in guards:
+            if transition:
+                lines.append(f"    {SYNC_MODES[mode]:<11} {C.GUARD_QUANTITIES[q]}\n"
+                             f"    {'':<11}   -> {transition} -> {' / '.join(SYNC_MODES[m] for m in targets)}")
+    return "\n".join(lines) + "\n"
+
+
+if __doc__ is not None:          # python -OO strips docstrings
+    __doc__ += transition_table()
 MESH_RAMP = 1e-7          # m: contact damping of the gear meshes fades in over 0.1 um of deflection
 ANGLE_RAMP = 1e-5         # rad: the same for splines and dogs (contact deflections are ~1e-3 rad)
 FORK_RAMP = 1e-5          # m: and for the shift finger in the fork gate
@@ -241,79 +256,96 @@ class SyncUnit:
         return self.gear_plus if side > 0 else self.gear_minus
 
     def on_event(self, kind: int, t: float, y: np.ndarray, z: np.ndarray) -> dict:
-        """Switch the mode for guard ``kind`` (0 or 1) at (t, y); returns the event record."""
-        p, zo, nq = self.p, self.zo, self.nq
-        mode = int(z[zo + C.Z_MODE])
-        side = float(z[zo + C.Z_SIDE])
-        x = float(y[self.sleeve])
+        """Fire the transition :data:`components.SYNC_TABLE` names for guard ``kind`` (0 or 1) of the
+        current mode at (t, y); returns the event record."""
+        mode = int(z[self.zo + C.Z_MODE])
+        _, transition, targets = C.SYNC_TABLE[mode][kind]
+        side = float(z[self.zo + C.Z_SIDE])
         extra: dict = {}
-
-        def rel(side_):
-            g = self.gear(side_)
-            return float(y[g] - y[self.hub]), float(y[nq + g] - y[nq + self.hub])
-
-        def set_(m, **kw):
-            z[zo + C.Z_MODE] = m
-            for k, v in kw.items():
-                z[zo + getattr(C, k)] = v
-
-        if mode == FREE:
-            side = 1.0 if x > 0 else -1.0
-            phi, slip = rel(side)
-            set_(FREE, Z_SIDE=side, Z_ENGAGED=0.0, Z_BT=0.0, Z_XBASE=p.x_ring, Z_TRAVEL=math.radians(p.ring_play_deg))
-            if not p.blocks:
-                set_(INDEX, Z_BT=1.0, Z_PHIREF=phi, Z_SIGMA=1.0)
-                name = "block_through"
-            elif abs(slip) <= SYNC_W_TOL:
-                set_(INDEX, Z_PHIREF=phi, Z_SIGMA=-math.copysign(1.0, slip) if slip else 1.0)
-                name = "ring_index"
-            else:
-                set_(BLOCKED, Z_SLIP=math.copysign(1.0, slip))
-                name = "ring_contact"
-            extra["slip_rad_s"] = slip
-        elif mode == BLOCKED and kind == 0:
-            phi, _ = rel(side)
-            set_(INDEX, Z_PHIREF=phi, Z_SIGMA=-z[zo + C.Z_SLIP], Z_XBASE=p.x_ring, Z_TRAVEL=math.radians(p.ring_play_deg))
-            name = "synchronised"
-        elif mode in (BLOCKED, INDEX) and kind == 1:
-            set_(FREE, Z_SIDE=0.0)
-            name = "retract"
-        elif mode == INDEX:
-            set_(FLY)
-            name = "ring_passed"
-        elif mode == FLY and kind == 0:
-            phi, _ = rel(side)
-            off = wrap_to_pitch(phi, p.pitch)
-            extra["offset"] = off
-            if abs(off) <= p.dog_half:
-                set_(DOG, Z_GAP=phi - off, Z_ENGAGED=0.0, Z_XBASE=p.x_end)
-                name = "dog_pass"
-            else:
-                set_(DOGCAM, Z_PHIREF=phi, Z_SIGMA=-math.copysign(1.0, off), Z_XBASE=p.x_dog,
-                     Z_TRAVEL=abs(off) - p.dog_half)
-                name = "dog_contact"
-        elif mode == FLY:
-            set_(FREE, Z_SIDE=0.0)
-            name = "released"
-        elif mode == DOGCAM and kind == 0:
-            phi, _ = rel(side)
-            off = wrap_to_pitch(phi, p.pitch)
-            extra["offset"] = off
-            # the gear reached the edge of the gap: the teeth enter, gap centre at phi - off
-            set_(DOG, Z_GAP=phi - off, Z_ENGAGED=0.0, Z_XBASE=p.x_end)
-            name = "dogs_indexed"
-        elif mode == DOGCAM:
-            set_(FLY)
-            name = "dogs_rejected"
-        elif mode == DOG and kind == 0:
-            set_(DOG, Z_ENGAGED=1.0)
-            name = "end_stop"
-        else:
-            set_(FLY, Z_ENGAGED=0.0)
-            name = "dogs_released"
-        side_now = float(z[zo + C.Z_SIDE]) or side
-        return dict(t=t, kind="sync", unit=self.number, name=name, mode=SYNC_MODES[int(z[zo + C.Z_MODE])],
+        name = getattr(self, "_" + transition)(side, y, z, extra)
+        new = int(z[self.zo + C.Z_MODE])
+        if new not in targets:        # the table and the transitions disagree: a defect, never user input
+            raise AssertionError(f"{transition} led from {SYNC_MODES[mode]} to {SYNC_MODES[new]}")
+        side_now = float(z[self.zo + C.Z_SIDE]) or side
+        return dict(t=t, kind="sync", unit=self.number, name=name, mode=SYNC_MODES[new],
                     side=int(side_now), gear=self.gear_names[1 if side_now > 0 else 0], **extra)
+
+    # the transitions of SYNC_TABLE: each sets the new mode with the references its contacts need and
+    # returns the event's name
+    def _rel(self, side: float, y: np.ndarray) -> tuple[float, float]:
+        """Angle and speed of the gear on ``side`` relative to the hub (rad, rad/s)."""
+        g = self.gear(side)
+        return float(y[g] - y[self.hub]), float(y[self.nq + g] - y[self.nq + self.hub])
+
+    def _set(self, z: np.ndarray, mode: int, **kw) -> None:
+        z[self.zo + C.Z_MODE] = mode
+        for k, v in kw.items():
+            z[self.zo + getattr(C, k)] = v
+
+    def _reach_ring(self, side, y, z, extra):
+        p = self.p
+        side = 1.0 if y[self.sleeve] > 0 else -1.0
+        phi, slip = self._rel(side, y)
+        self._set(z, FREE, Z_SIDE=side, Z_ENGAGED=0.0, Z_BT=0.0, Z_XBASE=p.x_ring, Z_TRAVEL=math.radians(p.ring_play_deg))
+        extra["slip_rad_s"] = slip
+        if not p.blocks:
+            self._set(z, INDEX, Z_BT=1.0, Z_PHIREF=phi, Z_SIGMA=1.0)
+            return "block_through"
+        if abs(slip) <= SYNC_W_TOL:
+            self._set(z, INDEX, Z_PHIREF=phi, Z_SIGMA=-math.copysign(1.0, slip) if slip else 1.0)
+            return "ring_index"
+        self._set(z, BLOCKED, Z_SLIP=math.copysign(1.0, slip))
+        return "ring_contact"
+
+    def _synchronised(self, side, y, z, extra):
+        phi, _ = self._rel(side, y)
+        self._set(z, INDEX, Z_PHIREF=phi, Z_SIGMA=-z[self.zo + C.Z_SLIP], Z_XBASE=self.p.x_ring,
+                  Z_TRAVEL=math.radians(self.p.ring_play_deg))
+        return "synchronised"
+
+    def _retract(self, side, y, z, extra):
+        self._set(z, FREE, Z_SIDE=0.0)
+        return "retract"
+
+    def _ring_passed(self, side, y, z, extra):
+        self._set(z, FLY)
+        return "ring_passed"
+
+    def _reach_dogs(self, side, y, z, extra):
+        p = self.p
+        phi, _ = self._rel(side, y)
+        off = wrap_to_pitch(phi, p.pitch)
+        extra["offset"] = off
+        if abs(off) <= p.dog_half:
+            self._set(z, DOG, Z_GAP=phi - off, Z_ENGAGED=0.0, Z_XBASE=p.x_end)
+            return "dog_pass"
+        self._set(z, DOGCAM, Z_PHIREF=phi, Z_SIGMA=-math.copysign(1.0, off), Z_XBASE=p.x_dog,
+                  Z_TRAVEL=abs(off) - p.dog_half)
+        return "dog_contact"
+
+    def _released(self, side, y, z, extra):
+        self._set(z, FREE, Z_SIDE=0.0)
+        return "released"
+
+    def _dogs_indexed(self, side, y, z, extra):
+        phi, _ = self._rel(side, y)
+        off = wrap_to_pitch(phi, self.p.pitch)
+        extra["offset"] = off
+        # the gear reached the edge of the gap: the teeth enter, gap centre at phi - off
+        self._set(z, DOG, Z_GAP=phi - off, Z_ENGAGED=0.0, Z_XBASE=self.p.x_end)
+        return "dogs_indexed"
+
+    def _dogs_rejected(self, side, y, z, extra):
+        self._set(z, FLY)
+        return "dogs_rejected"
+
+    def _end_stop(self, side, y, z, extra):
+        self._set(z, DOG, Z_ENGAGED=1.0)
+        return "end_stop"
+
+    def _dogs_released(self, side, y, z, extra):
+        self._set(z, FLY, Z_ENGAGED=0.0)
+        return "dogs_released"
 
 
 # --------------------------------------------------------------------------- standalone engagement
