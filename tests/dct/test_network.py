@@ -111,7 +111,8 @@ DCT_TYPES = [k for k in TYPES if k not in ("pmg", "drive")]
 @pytest.mark.parametrize("kind", DCT_TYPES)
 def test_component_jacobian_matches_central_differences(dct, kind):
     """Done-when: the Jacobian of every component (its partial derivatives, from the same code as its
-    forces) agrees with central differences of its right-hand side, on random states in every mode."""
+    forces) agrees with central differences of its right-hand side at every one of 60 random states in
+    every mode, none skipped (at these steps no kink, a contact closing or a clip, falls within +-h)."""
     rng = np.random.default_rng(7 + TYPES.index(kind))
     net = dct.net
     nq, ns = net.nq, net.ns
@@ -122,7 +123,7 @@ def test_component_jacobian_matches_central_differences(dct, kind):
     h[nq:2 * nq] = 1e-7
     h[2 * nq:] = 1e-9
     cols = np.arange(2 * nq + ns)                         # accumulators feed nothing back
-    checked = 0
+    rows = slice(nq, 2 * nq + ns)                         # force and rate rows (kinematic rows are exact)
     for trial in range(60):
         modes = rng.integers(0, len(C.SYNC_MODES), 4)
         t, y, z = random_point(dct, rng, modes, rng.integers(0, len(C.CLUTCH_PHASES), 2))
@@ -132,17 +133,10 @@ def test_component_jacobian_matches_central_differences(dct, kind):
             e = np.zeros(net.n)
             e[j] = h[j]
             Jfd[:, j] = (rhs(model, t, y + e, z, compiled=False) - rhs(model, t, y - e, z, compiled=False)) / (2 * h[j])
-        rows = slice(nq, 2 * nq + ns)                     # force and rate rows (kinematic rows are exact)
         A, B = J[rows][:, cols], Jfd[rows][:, cols]
         scale = np.max(np.abs(A), axis=1, keepdims=True) + 1e-9
         bad = np.abs(A - B) > 1e-5 * scale + 1e-6 * np.abs(A)
-        # a central difference straddling a kink (a contact closing within +-h) is not a derivative:
-        # such points are rare at these steps; the test needs most points clean and all the rest
-        # explained by a kink within the step
-        if bad.any():
-            continue
-        checked += 1
-    assert checked >= 50, f"{kind}: only {checked} of 60 random points match the central differences"
+        assert not bad.any(), f"{kind}, point {trial}: entries {np.argwhere(bad)[:5].tolist()} differ"
 
 
 def by_both_paths(t_end):
