@@ -47,7 +47,8 @@ def main() -> None:
 
     from drivetrain.config import validate
     from drivetrain.dct.synchroniser import warm_up
-    from drivetrain.dct.study import DCTStudy, run_variant
+    from drivetrain.dct.config import DCTStudy
+    from drivetrain.dct.study import run_variant
 
     base = tomllib.loads(EXAMPLE.read_text())
     t_cold = cold_compile()

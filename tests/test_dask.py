@@ -56,7 +56,8 @@ def test_dask_dct_batch_equals_local_pool(cluster):
     import tomllib
 
     from conftest import EXAMPLES
-    from drivetrain.dct.study import DCTStudy, run_dct_variants
+    from drivetrain.dct.config import DCTStudy
+    from drivetrain.dct.study import run_dct_variants
     from drivetrain.variants import expand
     d = tomllib.loads((EXAMPLES / "dct_sedan.toml").read_text())
     d["manoeuvre"]["t_end"] = 1.5

@@ -139,7 +139,7 @@ def test_a_full_disk_ends_in_one_line_and_keeps_the_previous_results(tmp_path, m
 def test_too_few_samples_and_non_finite_headlines_are_one_line():
     """dct t_end = 0.5 s with sample_ms = 1000 (one sample: a real-time factor of inf went into the
     JSON as a traceback) is refused at load; a non-finite headline is a one-line SolverError."""
-    from drivetrain.dct.study import DCTStudy
+    from drivetrain.dct.config import DCTStudy
 
     with pytest.raises(InputError, match="solver.sample_ms"):
         validate(DCTStudy, example("dct_sedan.toml", **{"manoeuvre.t_end": 0.5, "solver.sample_ms": 1000.0}))
@@ -299,7 +299,7 @@ def test_every_numeric_field_has_both_bounds_and_the_list_is_current():
 def test_bounds_of_the_dataclass_tables_are_enforced_at_load():
     """The synchroniser's UPPER table reaches the config model: 1e15 N/m of contact stiffness (which
     would need millions of steps per second) is refused when the config is loaded."""
-    from drivetrain.dct.study import DCTStudy
+    from drivetrain.dct.config import DCTStudy
 
     with pytest.raises(InputError, match="synchroniser.contact_stiffness"):
         validate(DCTStudy, example("dct_sedan.toml", **{"synchroniser.contact_stiffness": 1e15}))

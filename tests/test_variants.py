@@ -27,7 +27,7 @@ def two_dof(**top):
 def test_overrides_reach_the_config_defaults_included():
     """scale multiplies, set replaces, at any dotted path, including array indices and fields the TOML
     leaves at their default; the variants are the table's entries in order."""
-    from drivetrain.dct.study import DCTStudy, InertiaConfig
+    from drivetrain.dct.config import DCTStudy, InertiaConfig
 
     d = read_toml(EXAMPLES / "dct_sedan.toml")
     d.pop("inertia", None)                                      # the default inertias only
@@ -145,7 +145,7 @@ def test_nvh_variants_reach_its_dct_run_and_only_one_table_is_allowed(tmp_path):
     """The nvh example's variants scale forces.dct.inertia.gear_2: the DCT config each variant runs has
     the example's 2nd idle gear inertia x 0.93 .. 1.07 (-7 .. +7 %, Fig. 3.18); a DCT file that has
     its own [variants] is refused (one variants table per study)."""
-    from drivetrain.dct.study import DCTStudy
+    from drivetrain.dct.config import DCTStudy
     from drivetrain.nvh.study import NVHStudy, dct_config
 
     named = variants.load(EXAMPLES / "nvh_sedan.toml", NVHStudy)

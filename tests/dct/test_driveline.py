@@ -8,12 +8,14 @@ import tomllib
 
 import numpy as np
 import pytest
-
 from conftest import EXAMPLES
+
 from drivetrain.config import validate
 from drivetrain.dct import study as S
-from drivetrain.dct.driveline import D, E, GEARS, WHEEL, build, initial_state
+from drivetrain.dct.config import DCTStudy
+from drivetrain.dct.driveline import GEARS, WHEEL, D, E, build, initial_state
 from drivetrain.dct.inputs import ManoeuvreInputs, ShiftPlan
+from drivetrain.dct.model import build_params
 from drivetrain.dct.network import simulate
 from drivetrain.errors import InputError
 from drivetrain.runner import Runner
@@ -26,7 +28,7 @@ def cfg(**sections):
     d = copy.deepcopy(BASE)
     for sec, vals in sections.items():
         d.setdefault(sec, {}).update(vals)
-    return validate(S.DCTStudy, d)
+    return validate(DCTStudy, d)
 
 
 def constant_inputs(gear: str, t_end: float, engine=40.0, plan=None):
@@ -45,7 +47,7 @@ def test_locked_clutch_and_gear_give_the_gear_ratio(gear):
     """Done-when: the clutch locked, one gear engaged: engine/wheel speed = the overall ratio
     (the turned angles over the last second, so the elastic deflections cancel to their drift)."""
     c = cfg()
-    p = S.build_params(c)
+    p = build_params(c)
     dct = build(p, constant_inputs(gear, 2.0))            # recorded inputs: the clutches open loop
     V0 = 8.0 if gear != "R" else -3.0
     y0 = initial_state(dct, gear, vehicle_speed=V0)
@@ -160,16 +162,16 @@ def test_ratio_table_must_match_the_layout():
     d = copy.deepcopy(BASE)
     d["layout"]["gears"]["3"]["ratio"] = 1.6
     with pytest.raises(InputError, match="does not match") as exc:
-        validate(S.DCTStudy, d)
+        validate(DCTStudy, d)
     assert exc.value.field == "layout.gears.3.ratio"
     d = copy.deepcopy(BASE)
     d["layout"]["gears"]["6"]["sync"] = 2        # 6 would share synchroniser 2's left side with 7
     with pytest.raises(InputError, match="already engages"):
-        validate(S.DCTStudy, d)
+        validate(DCTStudy, d)
     d = copy.deepcopy(BASE)
     del d["layout"]["gears"]["R"]
     with pytest.raises(InputError, match="missing R"):
-        validate(S.DCTStudy, d)
+        validate(DCTStudy, d)
 
 
 def test_inputs_from_a_csv_file_relative_to_the_config(tmp_path):

@@ -3,17 +3,20 @@ compiled against the NumPy reference kernels in every synchroniser phase combina
 component's Jacobian against central differences, the default manoeuvre by both paths, the energy
 balance at 25.6 kHz output, output windows, batches."""
 import copy
-import json
 import itertools
+import json
 import tomllib
 
 import numpy as np
 import pytest
-
 from conftest import EXAMPLES
+
 from drivetrain.config import validate
 from drivetrain.dct import components as C
 from drivetrain.dct import study as S
+from drivetrain.dct.config import DCTStudy
+from drivetrain.dct.driveline import build, initial_state
+from drivetrain.dct.model import build_params, manoeuvre_of
 from drivetrain.dct.network import M_SPRING, TYPES, rhs
 from drivetrain.errors import InputError
 from drivetrain.runner import Runner
@@ -25,16 +28,16 @@ def cfg(**sections):
     d = copy.deepcopy(BASE)
     for sec, vals in sections.items():
         d.setdefault(sec, {}).update(vals)
-    return validate(S.DCTStudy, d)
+    return validate(DCTStudy, d)
 
 
 @pytest.fixture(scope="module")
 def dct():
     c = cfg()
-    p = S.build_params(c)
-    inputs, actions, c_lock, _ = S.manoeuvre_of(c, p)
-    d = S.build(p, inputs, actions, c_lock)
-    S.initial_state(d)
+    p = build_params(c)
+    inputs, actions, c_lock, _ = manoeuvre_of(c, p)
+    d = build(p, inputs, actions, c_lock)
+    initial_state(d)
     return d
 
 
@@ -43,7 +46,7 @@ def random_point(dct, rng, modes, clutch_phases):
     of the given synchroniser modes and clutch phases, with random references and flags."""
     net, p = dct.net, dct.params
     nq = net.nq
-    y0 = S.initial_state(dct)
+    y0 = initial_state(dct)
     y = y0.copy()
     y[:nq] += rng.normal(0, 2e-3, nq)                    # angles around the drag-preloaded flanks
     y[nq:2 * nq] = rng.normal(150.0, 30.0, nq)
@@ -251,7 +254,7 @@ def test_variants_of_inertia():
     d["manoeuvre"] = {**d.get("manoeuvre", {}), "t_end": 3.5}
     d["variants"] = {"light": {"scale": {"inertia.gear_2": 0.93}}, "nominal": {},
                      "heavy": {"scale": {"inertia.gear_2": 1.07}}}
-    named = expand(S.DCTStudy, d)
+    named = expand(DCTStudy, d)
     ds = S.run_dct_variants(named, Runner(workers=2, progress=False))
     assert list(ds.variant.values) == ["light", "nominal", "heavy"]
     durations = []
@@ -270,5 +273,5 @@ def test_variants_of_inertia():
     # a variant that changes the time grid is refused before anything runs
     d["variants"]["long"] = {"set": {"manoeuvre.t_end": 4.0}}
     with pytest.raises(InputError, match="time grid") as exc:
-        S.run_dct_variants(expand(S.DCTStudy, d), Runner(workers=1, progress=False))
+        S.run_dct_variants(expand(DCTStudy, d), Runner(workers=1, progress=False))
     assert exc.value.field == "variants.long"

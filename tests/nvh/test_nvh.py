@@ -217,7 +217,8 @@ def test_planted_engagement_in_a_force_history_is_found(tmp_path):
 @pytest.fixture(scope="module")
 def dct_windows():
     """The default manoeuvre's first upshift and the first downshift at 25.6 kHz."""
-    from drivetrain.dct.study import DCTStudy, run_dct
+    from drivetrain.dct.config import DCTStudy
+    from drivetrain.dct.study import run_dct
     d = tomllib.loads((EXAMPLES / "dct_sedan.toml").read_text())
     d["solver"]["sample_ms"] = 1 / 25.6
     d["output"] = {"windows": [[2.95, 3.30], [3.95, 4.70], [17.45, 17.80], [18.45, 19.20]]}

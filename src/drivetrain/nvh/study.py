@@ -55,7 +55,7 @@ class ForcesConfig(StrictModel):
         and kept complete, every default filled in."""
         if not isinstance(v, dict):
             return v
-        from ..dct.study import DCTStudy
+        from ..dct.config import DCTStudy
 
         if v.get("study", "dct") != "dct":
             raise InputError("dct.study", f"the table is a '{v.get('study')}' config, not a dct one")
@@ -175,7 +175,7 @@ class NVHStudy(StrictModel):
 def dct_config(cfg: NVHStudy):
     """The dct study config of ``[forces] dct`` (a file or a table) with this study's windows, rate and
     end time."""
-    from ..dct.study import DCTStudy
+    from ..dct.config import DCTStudy
 
     f = cfg.forces
     if isinstance(f.dct, dict):
@@ -235,7 +235,7 @@ def load_forces(cfg: NVHStudy, runner: Runner, named: list[tuple[str, NVHStudy]]
 
 
 def _x_end(ds) -> float:
-    from ..dct.study import SynchroniserConfig
+    from ..dct.config import SynchroniserConfig
 
     sync = results.inputs_of(ds).get("synchroniser", {})
     return validate(SynchroniserConfig, sync).build().x_end
@@ -251,7 +251,8 @@ def build_frf(cfg: NVHStudy, ds, out_dir: str | None = None) -> FRFSet:
     kw = dict(seed=H.seed, n_modes=H.n_modes, n_below_1k=H.n_below_1k, f_first_Hz=H.f_first_Hz, f_top_Hz=H.f_top_Hz,
               zeta_range=tuple(H.zeta_range), mass_kg=H.mass_kg, modal_mass_kg=tuple(H.modal_mass_kg))
     if ds is not None:
-        from ..dct.study import DCTStudy, bearing_geometry
+        from ..dct.config import DCTStudy
+        from ..dct.model import bearing_geometry
 
         dcfg = validate(DCTStudy, results.inputs_of(ds))
         kw["nodes"] = node_positions(bearing_geometry(dcfg.layout))
