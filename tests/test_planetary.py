@@ -3,6 +3,7 @@ import math
 import pytest
 
 from drivetrain import planetary as pl
+from drivetrain.config import validate
 from drivetrain.errors import InputError
 
 
@@ -99,3 +100,30 @@ def test_gearbox_layouts():
                             stage2=[dict(n_s=3, n_r=9, q=12), dict(n_s=5, n_r=7, q=12), dict(n_s=4, n_r=8, q=12)])
     assert len(two) == 9                                                  # n_MG^n_stage = 3^2
     assert two[0]["ratio"] == pytest.approx((-13 / 5) * (-9 / 3)) and two[0]["direction"] == "same"
+
+
+def test_every_gear_config_takes_its_pole_counts_from_one_schema():
+    """pmg, optimize, mgbox and rig name a gear's poles through planetary.PoleCounts: the same bounds
+    everywhere, and q != n_s + n_r (Eq. 4.5) refused at load by the studies that need the coupling
+    (optimisation, gearbox, rig) while a field solve only warns."""
+    import warnings
+
+    from drivetrain.magnetics.study import DesignConfig
+    from drivetrain.mgbox.study import GearConfig as MgboxGear
+    from drivetrain.optimize.config import FixedConfig
+    from drivetrain.planetary import PoleCounts
+    from drivetrain.testrig.config import GearConfig as RigGear
+
+    ref = {k: PoleCounts.model_fields[k].metadata for k in ("n_s", "n_r", "q")}
+    for cls in (DesignConfig, FixedConfig, MgboxGear, RigGear):
+        assert issubclass(cls, PoleCounts)
+        assert {k: cls.model_fields[k].metadata for k in ref} == ref, cls
+    bad = dict(n_s=5, n_r=13, q=17)
+    for cls, extra in ((FixedConfig, {}), (MgboxGear, {"T_max": 10.0}), (RigGear, {})):
+        with pytest.raises(InputError, match="Eq. 4.5"):
+            validate(cls, {**bad, **extra})
+    dims = dict(th_yoke_s_mm=5, th_pm_s_mm=5, th_poles_mm=5, th_pm_r_mm=5, th_yoke_r_mm=5, R_ext_mm=60, L_mm=10)
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        validate(DesignConfig, {**bad, **dims})
+    assert any("Eq. 4.5" in str(x.message) for x in w)

@@ -9,8 +9,11 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
-from typing import Literal
+from typing import ClassVar, Literal
 
+from pydantic import Field, model_validator
+
+from .config import StrictModel
 from .errors import InputError
 
 Member = Literal["sun", "carrier", "ring"]
@@ -100,6 +103,25 @@ def check_poles(n_s: int, n_r: int, q: int, field: str = "poles", strict: bool =
         if strict:
             raise InputError(at("q"), msg)
         warnings.warn(f"{field}: {msg}" if field else msg, stacklevel=3)
+
+
+class PoleCounts(StrictModel):
+    """The pole counts of a magnetic gear, one schema for every config that names a gear (pmg design,
+    optimisation, gearbox, rig): sun and ring pole pairs and carrier steel poles, checked by
+    :func:`check_poles` (strictly unless the class says ``POLES_STRICT = False``: a field solve of a
+    gear that does not couple is allowed, with a warning)."""
+
+    POLES_STRICT: ClassVar[bool] = True
+
+    n_s: int = Field(5, ge=1, le=200, description="sun pole pairs")
+    n_r: int = Field(13, ge=1, le=400, description="ring pole pairs")
+    q: int = Field(18, ge=2, le=600, description="carrier steel poles (q = n_s + n_r, Eq. 4.5)")
+
+    @model_validator(mode="after")
+    def _poles(self):
+        if self.POLES_STRICT:
+            check_poles(self.n_s, self.n_r, self.q, field="")
+        return self
 
 
 def magnetic_ratio(n_s: int, n_r: int, q: int) -> float:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from typing import Annotated, Literal
+from typing import Annotated, ClassVar, Literal
 
 import numpy as np
 import xarray as xr
@@ -23,6 +23,7 @@ from ..errors import InputError
 from ..parallel import progress_bar
 from ..runner import Runner, default_runner
 from ..config import StrictModel
+from ..planetary import PoleCounts
 from . import end_effects
 from .fem import Sweep, system_for
 from .linalg import SPDFactor
@@ -30,7 +31,13 @@ from .geometry import PMGDesign, design_from_mm
 from .materials import Steel
 
 
-class DesignConfig(StrictModel):
+class DesignConfig(PoleCounts):
+    """A coaxial magnetic gear's geometry and magnets (lengths mm, Br T)."""
+
+    # pole counts from planetary.PoleCounts; a gear whose q is not n_s + n_r is solved, with a warning
+    # (PMGDesign checks)
+    POLES_STRICT: ClassVar[bool] = False
+
     th_yoke_s_mm: float = Field(gt=0, le=1000)
     th_pm_s_mm: float = Field(gt=0, le=1000)
     gap_inner_mm: float = Field(1.5, gt=0, le=100)
@@ -40,9 +47,6 @@ class DesignConfig(StrictModel):
     th_yoke_r_mm: float = Field(gt=0, le=1000)
     R_ext_mm: float = Field(gt=0, le=5000)
     L_mm: float = Field(gt=0, le=10000)
-    n_s: int = Field(ge=1, le=100, description="sun pole pairs")
-    n_r: int = Field(ge=1, le=200, description="ring pole pairs")
-    q: int = Field(ge=2, le=300, description="carrier steel poles")
     pole_arc_ratio: float = Field(0.5, gt=0, lt=1)
     variant: Literal["standard", "gap", "split_gap", "split_nogap"] = "standard"
     magnet_gap_mm: float = Field(1.0, ge=0, le=100)

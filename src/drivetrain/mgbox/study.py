@@ -15,9 +15,10 @@ import numpy as np
 import xarray as xr
 from pydantic import Field, field_validator, model_validator
 
-from .. import planetary, results
+from .. import results
 from ..runner import Runner, default_runner
 from ..config import InputPath, StrictModel, dataclass_model
+from ..planetary import PoleCounts
 from ..errors import InputError
 from ..mechanics.blocks import BearingLoss, ElectricMotor, EngineMap, PMGCoupling, TorqueMap, VehicleLoad
 from . import upshift
@@ -42,10 +43,9 @@ class LoadConfig(StrictModel):
     wheel_radius: float = Field(0.3, ge=0.01, le=5, description="m, for vehicle speed and jerk")
 
 
-class GearConfig(StrictModel):
-    n_s: int = Field(ge=1, le=100)
-    n_r: int = Field(ge=1, le=200)
-    q: int = Field(ge=2, le=300)
+class GearConfig(PoleCounts):
+    """One PMG of the gearbox (pole counts from planetary.PoleCounts)."""
+
     T_max: float = Field(ge=0.01, le=1e5, description="sun pull-out torque, N m (finite: a rigid coupling "
                          "would make the coupling mode infinitely fast)")
     end_effect_factor: float = Field(1.0, gt=0, le=1, description="T_max and the map times this factor: the 3D "
@@ -56,8 +56,7 @@ class GearConfig(StrictModel):
     map: InputPath | None = Field(None, description="NetCDF torque map torque_sun/ring(theta_s, theta_r)")
 
     @model_validator(mode="after")
-    def _poles(self):
-        planetary.check_poles(self.n_s, self.n_r, self.q, field="")
+    def _map(self):
         if self.map:
             TorqueMap.from_netcdf(self.map, "map")       # the map file is checked when loading
         return self

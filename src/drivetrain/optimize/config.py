@@ -10,6 +10,7 @@ import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from ..config import StrictModel
+from ..planetary import PoleCounts
 from ..errors import InputError
 from ..tolerance.config import MagnetsConfig, ParameterConfig
 from .objectives import VARIABLES
@@ -18,16 +19,13 @@ from .search import Space
 ALGORITHMS = ("slsqp", "pattern")
 
 
-class FixedConfig(StrictModel):
+class FixedConfig(PoleCounts):
     """Dimensions kept fixed (Table 5.1; R_ext: docs/architecture.md, the interpretations taken)."""
 
     R_ext_mm: float = Field(62.5, gt=0, le=5000)
     L_mm: float = Field(200.0, gt=0, le=10000)
     gap_inner_mm: float = Field(1.5, gt=0, le=100)
     gap_outer_mm: float = Field(1.5, gt=0, le=100)
-    n_s: int = Field(5, ge=1, le=200)
-    n_r: int = Field(13, ge=1, le=200)
-    q: int = Field(18, ge=2, le=400)
     pole_arc_ratio: float = Field(0.5, gt=0, lt=1)
     Br: float = Field(1.28, gt=0, le=2.0, description="T")
     mu_r_pm: float = Field(1.05, ge=1, le=10)

@@ -13,8 +13,8 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from .. import planetary
 from ..config import ConfigPath, InputPath, StrictModel
+from ..planetary import PoleCounts
 from ..errors import InputError
 from ..magnetics.study import DesignConfig
 
@@ -43,10 +43,9 @@ class EncodersConfig(StrictModel):
         return ("in", self.in_) if self.in_.rotor == rotor else ("out", self.out)
 
 
-class GearConfig(StrictModel):
-    n_s: int = Field(5, ge=1, le=200)
-    n_r: int = Field(13, ge=1, le=400)
-    q: int = Field(18, ge=2, le=600)
+class GearConfig(PoleCounts):
+    """The rig's gear and its pole coils (pole counts from planetary.PoleCounts; Table 7.7 by default)."""
+
     L_mm: float = Field(10.0, gt=0, le=2000)
     pole_width_mm: float = Field(7.5, gt=0, le=1000, description="radial coil area = pole_width x L")
     pole_thickness_mm: float = Field(8.25, gt=0, le=1000, description="tangential coil area = pole_thickness x L")
@@ -61,7 +60,6 @@ class GearConfig(StrictModel):
 
     @model_validator(mode="after")
     def _check(self):
-        planetary.check_poles(self.n_s, self.n_r, self.q, field="")
         for p in self.coil_poles:
             if not 1 <= p <= self.q:
                 raise InputError("coil_poles", f"poles are numbered 1..{self.q}, got {p}")
