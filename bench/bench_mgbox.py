@@ -43,7 +43,7 @@ def main() -> None:
             t.add_row(name, label if label != "nominal" else "-", f"{sim.t_end:.1f}", f"{walls[0]:.2f}",
                       f"{walls[1]:.2f}", f"{walls[1] / sim.t_end:.4f}", str(run.stats["steps"]), str(run.nfev),
                       f"{energy_balance_error(run):.1e}")
-    Console().print(t)
+    Console(width=150).print(t)
 
 
 if __name__ == "__main__":
