@@ -183,6 +183,16 @@ def test_schedule_tables_7_3_and_7_6():
     assert ramp(0.0, "tanh") == pytest.approx(0.0) and ramp(1.0, "tanh") == pytest.approx(1.0)
     s = ShiftSchedule(15.0, 0.5, 0.2, 0.8, 0.5)
     assert s.coefficients(15.25) == pytest.approx((0.5, 0.0)) and s.coefficients(16.75) == pytest.approx((0.0, 0.5))
+    # the network's PMGs engage by the same schedule (tanh carrier: the ramp is not its own inverse)
+    from drivetrain.dct.network import M_REC, rhs
+
+    model, net, _ = network_of("mgbox_test3.toml", **{"shift.carrier_profile": "tanh"})
+    m = net.model()
+    sch = model.schedule
+    for t in np.linspace(sch.times["disengage"] - 0.1, sch.times["done"] + 0.1, 41):
+        rhs(m, t, model.initial_state(300.0, net.n), net.z0)
+        c = [m[M_REC][net.rec_names.index(f"pmg{k}_c")] for k in (1, 2)]
+        assert c == pytest.approx(sch.coefficients(t), abs=1e-12)
 
 
 def test_coupling_torques_balance_and_ratio():

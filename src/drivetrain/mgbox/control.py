@@ -130,37 +130,12 @@ class ShiftSchedule:
         t5 = t4 + self.engage                         # gearshift completed
         return dict(disengage=t1, neutral=t2, neutral_end=t3, control=c0, control_end=c1, engage=t4, done=t5)
 
-    def phase(self, t: float) -> str:
-        T = self.times
-        if t < T["disengage"]:
-            return "gear1"
-        if t < T["neutral"]:
-            return "disengaging"
-        if t >= T["done"]:
-            return "gear2"
-        if t >= T["engage"]:
-            return "engaging"
-        if T["control"] <= t < T["control_end"]:
-            return "control"
-        return "neutral"
-
     def coefficients(self, t: float) -> tuple[float, float]:
         """Torque modulation coefficients (c1, c2) of the two PMGs at time t (Fig. 7.22, 7.30)."""
         T = self.times
         c1 = 1.0 - ramp(float(t - T["disengage"]) / self.disengage, self.carrier_profile)
         c2 = ramp(float(t - T["engage"]) / self.engage, self.carrier_profile)
         return float(c1), float(c2)
-
-    def carrier_position(self, t: float) -> float:
-        """Axial carrier position: +1 on gear 1, 0 in neutral, -1 on gear 2 (Fig. 7.27)."""
-        c1, c2 = self.coefficients(t)
-        return c1 - c2
-
-    def throttle_weights(self, t: float) -> tuple[float, float]:
-        """(weight of the driver's TVO, weight of the controller's TVO); the rest is a closed throttle:
-        :func:`drivetrain.mechanics.laws.throttle_weights`, the law of the network's drive component."""
-        wd, wc, _ = laws.throttle_weights(float(t), *self.phase_times, SHAPES.index(self.modulation))
-        return float(wd), float(wc)
 
     @property
     def phase_times(self) -> tuple[float, ...]:

@@ -242,7 +242,8 @@ def _run_variant(task: dict) -> dict:
     if model.schedule is not None:
         out["metrics"] = shift_metrics(run)
         out["sync2"] = model.sync_speed(run.y[W_OUT, k], 1)
-        out["carrier_position"] = np.array([model.schedule.carrier_position(t) for t in out["t"]])
+        # +1 on gear 1, 0 in neutral, -1 on gear 2 (Fig. 7.27): the engagements the network recorded
+        out["carrier_position"] = run.signals["c1"][k] - run.signals["c2"][k]
     out["sync1"] = model.sync_speed(run.y[W_OUT, k], 0)
     return out
 
