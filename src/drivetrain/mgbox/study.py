@@ -18,6 +18,7 @@ from pydantic import Field, field_validator, model_validator
 from .. import results
 from ..runner import Runner, default_runner
 from ..config import InputPath, StrictModel, dataclass_model
+from ..dct.synchroniser import warm_up
 from ..planetary import PoleCounts
 from ..errors import InputError
 from ..mechanics.blocks import BearingLoss, ElectricMotor, EngineMap, PMGCoupling, TorqueMap, VehicleLoad
@@ -283,8 +284,12 @@ def run_mgbox_variants(named: list[tuple[str, MgboxStudy]], runner: Runner | Non
             if c.case == "gearshift" else (None, None)
         pids.append(pid)
         K0.append(k0)
+    # the network's kernels compiled (or loaded from the disk cache) once here, not by every worker
+    jit_s = warm_up()
     outs = runner.map(_run_variant, [dict(cfg=c, pid=p) for (_, c), p in zip(named, pids)], "mgbox runs")
-    return _assemble([c for _, c in named], [n for n, _ in named], pids, outs, K0)
+    ds = _assemble([c for _, c in named], [n for n, _ in named], pids, outs, K0)
+    ds.attrs["jit_compile_s"] = float(jit_s)
+    return ds
 
 
 def _assemble(cfgs, names, pids, outs, K0) -> xr.Dataset:
