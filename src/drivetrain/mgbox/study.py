@@ -351,7 +351,7 @@ def _run_analytic(cfg: MgboxStudy) -> xr.Dataset:
          "omega_ring_at_motor_gear2": ("time", r["omega_ring"] * p.tau2, {"units": "rad/s"}),
          "motor_torque": ("time", r["motor_torque"], {"units": "N m"}),
          "phase": ("time", r["phase"], {"units": "1"}),
-         "characteristic_motor": ("omega", p.motor_torque(wgrid) - p.T_BM, {"units": "N m"}),
+         "characteristic_motor": ("omega", p.motor_torque(wgrid) - p.motor_bearing(wgrid), {"units": "N m"}),
          "characteristic_load_gear1": ("omega", p.resistive_torque(wgrid, p.tau1), {"units": "N m"}),
          "characteristic_load_gear2": ("omega", p.resistive_torque(wgrid, p.tau2), {"units": "N m"})},
         coords={"time": ("time", r["t"], {"units": "s"}), "omega": ("omega", wgrid, {"units": "rad/s"})})
