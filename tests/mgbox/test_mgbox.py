@@ -175,6 +175,21 @@ def test_bad_input(edits, field):
     assert exc.value.field == field, str(exc.value)
 
 
+@pytest.mark.parametrize("edits, field", [
+    ({"shift.engage": 0.5}, "shift.engage"),                  # t_CM / 2 each way (Eq. 7.8-7.11)
+    ({"motor.kind": "engine"}, "motor.kind"),
+    ({"motor.T0": 10.0}, "motor.T0"),                         # 10 N m < T_BM + (f0 + T_BR) / (tau eta)
+    ({"gears.1.n_s": 3, "gears.1.n_r": 15}, "gears"),         # tau2 = 5 > tau1 = 2.6: not an upshift
+    ({"analytic.eta": 1.5}, "analytic.eta"),
+])
+def test_the_analytic_upshift_refuses_at_load_naming_the_driveline_field(edits, field):
+    """The analytic upshift reads the gearbox's own [motor], [load], [[gears]] and [shift] tables: what
+    it cannot run is refused when loading, naming the field of those tables."""
+    with pytest.raises(InputError) as exc:
+        cfg_of("mgbox_analytic.toml", **edits)
+    assert exc.value.field == field, str(exc.value)
+
+
 def test_schedule_tables_7_3_and_7_6():
     t = ShiftSchedule(15.0, 0.5, 0.2, 0.8, 0.5).times            # Table 7.3
     assert (t["disengage"], t["neutral"], t["control"], t["engage"], t["done"]) == pytest.approx((15, 15.5, 15.7, 16.5, 17))

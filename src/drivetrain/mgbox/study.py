@@ -17,7 +17,7 @@ from pydantic import Field, field_validator, model_validator
 
 from .. import results
 from ..runner import Runner, default_runner
-from ..config import InputPath, StrictModel, dataclass_model
+from ..config import InputPath, StrictModel
 from ..dct.synchroniser import warm_up
 from ..planetary import PoleCounts
 from ..errors import InputError
@@ -131,8 +131,20 @@ class SimulationConfig(StrictModel):
         return self
 
 
-AnalyticConfig = dataclass_model("AnalyticConfig", upshift.UpshiftParameters, "analytic", __name__)
-"""[analytic]: the parameters of the analytic upshift (§7.2, Table 7.1), checked when loading."""
+class AnalyticConfig(StrictModel):
+    """[analytic]: what only the rigid five-phase upshift of §7.2 takes; the driveline is the study's
+    [motor], [load], [[gears]] (tau = n_r / n_s) and [shift] (t_CM = disengage + engage)."""
+
+    eta: float = Field(0.97, gt=0, le=1, description="PMG efficiency (not given in the thesis)")
+    omega0: float = Field(100.0, ge=0, le=2000, description="rad/s, motor speed at the start (§7.2.2)")
+    steady_tol: float = Field(1e-3, gt=0, le=1e3, description="rad/s^2: a phase is steady below this acceleration")
+
+
+#: the config field each parameter of the analytic upshift comes from (for its errors)
+UPSHIFT_FIELDS = dict(J_M="motor.inertia", J_R="load.inertia", T_BM="motor.bearing_torque",
+                      T_BR="load.bearing_torque", f0="load.f0", f2="load.f2", tau1="gears", tau2="gears",
+                      k_M="motor.k", t_CM="shift.disengage", T_M0="motor.T0", eta="analytic.eta",
+                      omega0="analytic.omega0", steady_tol="analytic.steady_tol")
 
 
 class MgboxStudy(StrictModel):
@@ -160,7 +172,32 @@ class MgboxStudy(StrictModel):
             raise InputError("gears", "a PMG driveline simulation takes exactly one gear")
         if self.case != "analytic_upshift":
             build(self)        # torque maps too coarse to interpolate are refused when loading
+        else:
+            p = self.upshift_parameters()
+            try:                # the steady speeds exist (a motor that overcomes the load, a speed limit)
+                upshift.steady_speed(p, p.tau1), upshift.steady_speed(p, p.tau2)
+            except InputError as exc:
+                raise InputError(UPSHIFT_FIELDS.get(exc.field.removeprefix("analytic."), exc.field), exc.message) from None
         return self
+
+    def upshift_parameters(self) -> upshift.UpshiftParameters:
+        """The analytic upshift (§7.2) of this driveline: an electric motor, gear 1 -> gear 2, the
+        carrier moving over t_CM / 2 out of gear 1 and t_CM / 2 into gear 2."""
+        if self.motor.kind != "electric":
+            raise InputError("motor.kind", "the analytic upshift (§7.2) takes the electric motor of Eq. 7.5")
+        if len(self.gears) != 2:
+            raise InputError("gears", "the analytic upshift needs exactly two gears (from gear 1 to gear 2)")
+        if self.shift.engage != self.shift.disengage:
+            raise InputError("shift.engage", f"the analytic upshift disengages and engages over t_CM / 2 each "
+                             f"(Eq. 7.8-7.11): must equal shift.disengage = {self.shift.disengage} s")
+        m, ld, (g1, g2), a = self.motor, self.load, self.gears, self.analytic
+        try:
+            return upshift.UpshiftParameters(
+                J_M=m.inertia, J_R=ld.inertia, T_BM=m.bearing_torque, T_BR=ld.bearing_torque, f0=ld.f0, f2=ld.f2,
+                tau1=g1.n_r / g1.n_s, tau2=g2.n_r / g2.n_s, k_M=m.k, t_CM=self.shift.disengage + self.shift.engage,
+                T_M0=m.T0, eta=a.eta, omega0=a.omega0, steady_tol=a.steady_tol)
+        except InputError as exc:
+            raise InputError(UPSHIFT_FIELDS.get(exc.field.removeprefix("analytic."), exc.field), exc.message) from None
 
 
 # ------------------------------------------------------------------ building the model
@@ -340,7 +377,7 @@ def _assemble(cfgs, names, pids, outs, K0) -> xr.Dataset:
 
 
 def _run_analytic(cfg: MgboxStudy) -> xr.Dataset:
-    p = cfg.analytic.build()
+    p = cfg.upshift_parameters()
     r = upshift.upshift(p)
     w1, w2 = upshift.steady_speed(p, p.tau1), upshift.steady_speed(p, p.tau2)
     wgrid = np.linspace(0.0, 1.2 * max(w1, w2), 400) if p.k_M == 0 else np.linspace(0.0, p.T_M0 / p.k_M, 400)

@@ -10,7 +10,6 @@ The thesis omits T_M0 (the motor torque at standstill) and the PMG efficiency et
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -22,11 +21,6 @@ from ..mechanics.blocks import BearingLoss, ElectricMotor, VehicleLoad
 
 @dataclass(frozen=True)
 class UpshiftParameters:
-    # largest accepted values (lower bounds: __post_init__), the ranges of the mgbox driveline tables
-    UPPER: ClassVar[dict[str, float]] = dict(J_M=1e4, J_R=1e6, T_BM=1e4, T_BR=1e4, f0=1e5, f2=1e3, tau1=100.0,
-                                             tau2=100.0, k_M=1e3, t_CM=100.0, T_M0=1e5, eta=1.0, omega0=2000.0,
-                                             steady_tol=1e3)
-
     J_M: float = 0.025        # kg m^2 (Table 7.1)
     J_R: float = 130.0        # kg m^2
     T_BM: float = 15.0        # N m
