@@ -236,6 +236,8 @@ class Network:
 
     def acc(self, name: str) -> int:
         """y index of an energy accumulator (valid once every body and state is declared)."""
+        if name not in self.acc_names:
+            raise ValueError(f"accumulator '{name}' is not one of this network's ({', '.join(self.acc_names)})")
         return 2 * self.nq + self.ns + self.acc_names.index(name)
 
     def model(self) -> tuple:
