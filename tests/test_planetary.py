@@ -103,7 +103,8 @@ def test_gearbox_layouts():
 
 
 def test_every_gear_config_takes_its_pole_counts_from_one_schema():
-    """pmg, optimize, mgbox and rig name a gear's poles through planetary.PoleCounts: the same bounds
+    """pmg, optimize, mgbox and rig name a gear's poles through planetary.PoleCounts, and pmg and
+    optimize its gaps, pole arc and magnets through magnetics.geometry.MagneticGearConfig: the same bounds
     everywhere, and q != n_s + n_r (Eq. 4.5) refused at load by the studies that need the coupling
     (optimisation, gearbox, rig) while a field solve only warns."""
     import warnings
@@ -118,6 +119,14 @@ def test_every_gear_config_takes_its_pole_counts_from_one_schema():
     for cls in (DesignConfig, FixedConfig, MgboxGear, RigGear):
         assert issubclass(cls, PoleCounts)
         assert {k: cls.model_fields[k].metadata for k in ref} == ref, cls
+    from drivetrain.magnetics.geometry import MagneticGearConfig
+
+    shared = [k for k in MagneticGearConfig.model_fields if k not in ref]     # gaps, pole arc, magnets
+    assert {"gap_inner_mm", "gap_outer_mm", "pole_arc_ratio", "Br", "mu_r_pm"} <= set(shared)
+    for cls in (DesignConfig, FixedConfig):
+        assert issubclass(cls, MagneticGearConfig)
+        for k in shared:
+            assert cls.model_fields[k].metadata == MagneticGearConfig.model_fields[k].metadata, (cls, k)
     bad = dict(n_s=5, n_r=13, q=17)
     for cls, extra in ((FixedConfig, {}), (MgboxGear, {"T_max": 10.0}), (RigGear, {})):
         with pytest.raises(InputError, match="Eq. 4.5"):

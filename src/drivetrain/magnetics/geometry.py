@@ -13,9 +13,10 @@ from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
+from pydantic import Field
 
 from ..errors import InputError
-from ..planetary import check_poles
+from ..planetary import PoleCounts, check_poles
 
 Variant = Literal["standard", "gap", "split_gap", "split_nogap"]
 VARIANTS = ("standard", "gap", "split_gap", "split_nogap")
@@ -42,6 +43,17 @@ class Sector:
     def inertia_per_density_length(self) -> float:
         """Polar moment of the sector per unit density and length: (a1 - a0)(r_o^4 - r_i^4)/4."""
         return 0.25 * (self.a1 - self.a0) * (self.r_out ** 4 - self.r_in ** 4)
+
+
+class MagneticGearConfig(PoleCounts):
+    """A coaxial magnetic gear's pole counts, air gaps, pole arc and magnets: the fields every
+    magnetic-gear config shares (pmg's [design], the optimisation's [fixed]), with one set of bounds."""
+
+    gap_inner_mm: float = Field(1.5, gt=0, le=100, description="sun magnets to steel poles")
+    gap_outer_mm: float = Field(1.5, gt=0, le=100, description="steel poles to ring magnets")
+    pole_arc_ratio: float = Field(0.5, gt=0, lt=1, description="steel pole arc / pole pitch")
+    Br: float = Field(1.28, gt=0, le=2.0, description="T, magnet remanence (no magnet exceeds about 1.5 T)")
+    mu_r_pm: float = Field(1.05, ge=1, le=10, description="magnet recoil permeability")
 
 
 @dataclass(frozen=True)

@@ -23,36 +23,30 @@ from ..errors import InputError
 from ..parallel import progress_bar
 from ..runner import Runner, default_runner
 from ..config import StrictModel
-from ..planetary import PoleCounts
 from . import end_effects
 from .fem import Sweep, system_for
 from .linalg import SPDFactor
-from .geometry import PMGDesign, design_from_mm
+from .geometry import MagneticGearConfig, PMGDesign, design_from_mm
 from .materials import Steel
 
 
-class DesignConfig(PoleCounts):
+class DesignConfig(MagneticGearConfig):
     """A coaxial magnetic gear's geometry and magnets (lengths mm, Br T)."""
 
-    # pole counts from planetary.PoleCounts; a gear whose q is not n_s + n_r is solved, with a warning
-    # (PMGDesign checks)
+    # pole counts, gaps, pole arc and magnets from MagneticGearConfig; a gear whose q is not n_s + n_r
+    # is solved, with a warning (PMGDesign checks)
     POLES_STRICT: ClassVar[bool] = False
 
     th_yoke_s_mm: float = Field(gt=0, le=1000)
     th_pm_s_mm: float = Field(gt=0, le=1000)
-    gap_inner_mm: float = Field(1.5, gt=0, le=100)
     th_poles_mm: float = Field(gt=0, le=1000)
-    gap_outer_mm: float = Field(1.5, gt=0, le=100)
     th_pm_r_mm: float = Field(gt=0, le=1000)
     th_yoke_r_mm: float = Field(gt=0, le=1000)
     R_ext_mm: float = Field(gt=0, le=5000)
     L_mm: float = Field(gt=0, le=10000)
-    pole_arc_ratio: float = Field(0.5, gt=0, lt=1)
     variant: Literal["standard", "gap", "split_gap", "split_nogap"] = "standard"
     magnet_gap_mm: float = Field(1.0, ge=0, le=100)
     segment_gap_mm: float = Field(0.3, ge=0, le=100)
-    Br: float = Field(1.28, gt=0, le=2.0, description="T (no magnet exceeds about 1.5 T)")
-    mu_r_pm: float = Field(1.05, ge=1, le=100)
 
     def design(self) -> PMGDesign:
         return design_from_mm(**self.model_dump(), field_name="design")

@@ -10,7 +10,7 @@ import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from ..config import StrictModel
-from ..planetary import PoleCounts
+from ..magnetics.geometry import MagneticGearConfig
 from ..errors import InputError
 from ..tolerance.config import MagnetsConfig, ParameterConfig
 from .objectives import VARIABLES
@@ -19,16 +19,11 @@ from .search import Space
 ALGORITHMS = ("slsqp", "pattern")
 
 
-class FixedConfig(PoleCounts):
+class FixedConfig(MagneticGearConfig):
     """Dimensions kept fixed (Table 5.1; R_ext: docs/architecture.md, the interpretations taken)."""
 
     R_ext_mm: float = Field(62.5, gt=0, le=5000)
     L_mm: float = Field(200.0, gt=0, le=10000)
-    gap_inner_mm: float = Field(1.5, gt=0, le=100)
-    gap_outer_mm: float = Field(1.5, gt=0, le=100)
-    pole_arc_ratio: float = Field(0.5, gt=0, lt=1)
-    Br: float = Field(1.28, gt=0, le=2.0, description="T")
-    mu_r_pm: float = Field(1.05, ge=1, le=10)
     min_bore_mm: float = Field(1.0, ge=0, le=5000, description="feasibility: bore radius >= this")
 
     def design_kwargs(self) -> dict:
