@@ -455,7 +455,6 @@ def g_clutch(p, ix, nq, t, y, z, g):
                           sel((z[zo + ZC_PHASE] == RAMP) & (floor > 0.0), floor - y[nq + ix[CI_E]], -1.0))
 
 
-
 # --------------------------------------------------------------------------- magnetic gear coupling
 # P: n_s, n_r, T_max (N m), phase phi (rad), Rayleigh damping D, engagement c from c_a to c_b over
 #    [t0, t1] with ramp shape (0 linear, 1 tanh), map flag, map grid sizes n_s', n_r' (each one period

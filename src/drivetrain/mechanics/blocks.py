@@ -70,11 +70,6 @@ class ElectricMotor:
     T0: float          # N m, torque at standstill
     k: float           # N m s/rad, slope of the characteristic
 
-    def available(self, omega):
-        """Full-throttle torque T_M0 - k_M w (N m), floored at zero."""
-        v = laws.motor_torque(np.asarray(omega, float), 1.0, self.T0, self.k)[3]
-        return float(v) if np.ndim(v) == 0 else v
-
     def __call__(self, omega, tvo):
         """:func:`laws.motor_torque`, the law of the magnetic-gearbox drive component."""
         v = laws.motor_torque(np.asarray(omega, float), np.asarray(tvo, float), self.T0, self.k)[0]
@@ -158,14 +153,19 @@ class TorqueMap:
             axes.append(a)
         return cls(axes[0], axes[1], torques[0], torques[1], *periods)
 
-    def extended(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The grids with the first point repeated one period on, and the tables with their first row
-        and column repeated (flattened row-major): a bilinear interpolation over them wraps around."""
+    def __post_init__(self):
+        # the grids with the first point repeated one period on, the tables with their first row and
+        # column repeated (flattened row-major): a bilinear interpolation over them wraps around
         gs = np.append(self.theta_s, self.theta_s[0] + self.period_s)
         gr = np.append(self.theta_r, self.theta_r[0] + self.period_r)
         Ts, Tr = (np.pad(np.asarray(T, float), ((0, 1), (0, 1)), mode="wrap").ravel()
                   for T in (self.torque_sun, self.torque_ring))
-        return gs, gr, Ts, Tr
+        object.__setattr__(self, "_extended", (gs, gr, Ts, Tr))     # built once, with the (frozen) map
+
+    def extended(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(grid theta_s, grid theta_r, T_sun, T_ring flattened), each grid one period long plus the
+        repeat of its first point: what :func:`laws.bilinear` wraps around."""
+        return self._extended
 
     def __call__(self, th_s, th_r):
         """(T_sun, T_ring) (N m) at the angles (rad): :func:`laws.bilinear` within one period, the law

@@ -143,7 +143,6 @@ class Run:
     model: Driveline
     net: Network
     stats: dict = field(default_factory=dict)
-    breaks: list[float] = field(default_factory=list)
     stride: int = 1                     # every stride-th sample is an output sample (dt_out)
 
     @property
@@ -240,7 +239,7 @@ def simulate(model: Driveline, t_end: float, w_in0: float, *, dt_out: float = 2e
     sig["coupling_energy"] = sum(out[f"pe_pmg{k + 1}"] for k in range(n_g))
     for k in range(n_g):
         sig[f"psi{k + 1}"] = out[f"pmg{k + 1}_psi"]
-    return Run(run.t, Y, sig, model, net, run.stats, breaks, stride)
+    return Run(run.t, Y, sig, model, net, run.stats, stride)
 
 
 # ------------------------------------------------------------------ metrics

@@ -173,16 +173,13 @@ class MgboxStudy(StrictModel):
         if self.case != "analytic_upshift":
             build(self)        # torque maps too coarse to interpolate are refused when loading
         else:
-            p = self.upshift_parameters()
-            try:                # the steady speeds exist (a motor that overcomes the load, a speed limit)
-                upshift.steady_speed(p, p.tau1), upshift.steady_speed(p, p.tau2)
-            except InputError as exc:
-                raise InputError(UPSHIFT_FIELDS.get(exc.field.removeprefix("analytic."), exc.field), exc.message) from None
+            self.upshift_parameters()
         return self
 
     def upshift_parameters(self) -> upshift.UpshiftParameters:
         """The analytic upshift (§7.2) of this driveline: an electric motor, gear 1 -> gear 2, the
-        carrier moving over t_CM / 2 out of gear 1 and t_CM / 2 into gear 2."""
+        carrier moving over t_CM / 2 out of gear 1 and t_CM / 2 into gear 2; its steady speeds exist
+        (a motor that overcomes the load, a speed limit). Errors name the field they come from."""
         if self.motor.kind != "electric":
             raise InputError("motor.kind", "the analytic upshift (§7.2) takes the electric motor of Eq. 7.5")
         if len(self.gears) != 2:
@@ -192,10 +189,12 @@ class MgboxStudy(StrictModel):
                              f"(Eq. 7.8-7.11): must equal shift.disengage = {self.shift.disengage} s")
         m, ld, (g1, g2), a = self.motor, self.load, self.gears, self.analytic
         try:
-            return upshift.UpshiftParameters(
+            p = upshift.UpshiftParameters(
                 J_M=m.inertia, J_R=ld.inertia, T_BM=m.bearing_torque, T_BR=ld.bearing_torque, f0=ld.f0, f2=ld.f2,
                 tau1=g1.n_r / g1.n_s, tau2=g2.n_r / g2.n_s, k_M=m.k, t_CM=self.shift.disengage + self.shift.engage,
                 T_M0=m.T0, eta=a.eta, omega0=a.omega0, steady_tol=a.steady_tol)
+            upshift.steady_speed(p, p.tau1), upshift.steady_speed(p, p.tau2)
+            return p
         except InputError as exc:
             raise InputError(UPSHIFT_FIELDS.get(exc.field.removeprefix("analytic."), exc.field), exc.message) from None
 

@@ -10,6 +10,7 @@ The thesis omits T_M0 (the motor torque at standstill) and the PMG efficiency et
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -52,18 +53,23 @@ class UpshiftParameters:
         """J_M + J_R/(eta tau^2) (Eq. 7.4)."""
         return self.J_M + self.J_R / (self.eta * tau ** 2)
 
-    # the block laws of the network's components (mechanics/blocks.py), in magnitudes: w >= 0
+    # the block laws of the network's components (mechanics/blocks.py), in magnitudes: w >= 0; the
+    # blocks are built once (the right-hand sides below run thousands of times per phase)
+    @cached_property
+    def _blocks(self) -> tuple[ElectricMotor, BearingLoss, VehicleLoad]:
+        return ElectricMotor(self.T_M0, self.k_M), BearingLoss(self.T_BM), VehicleLoad(self.f0, self.f2, self.T_BR)
+
     def motor_torque(self, w: float) -> float:
         """T_M0 - k_M w (Eq. 7.5 without the bearing term): :class:`ElectricMotor` at full throttle."""
-        return ElectricMotor(self.T_M0, self.k_M)(w, 1.0)
+        return self._blocks[0](w, 1.0)
 
     def motor_bearing(self, w: float) -> float:
         """T_BM (Eq. 7.5), opposing motion: :class:`BearingLoss` (a Coulomb torque, sign regularised)."""
-        return -BearingLoss(self.T_BM)(w)
+        return -self._blocks[1](w)
 
     def road_torque(self, w_ring: float) -> float:
         """T_R = f0 + f2 w_R^2 + T_BR at the ring (Eq. 7.6): :class:`VehicleLoad`."""
-        return -VehicleLoad(self.f0, self.f2, self.T_BR)(w_ring)
+        return -self._blocks[2](w_ring)
 
     def resistive_torque(self, w: float, tau: float) -> float:
         """T_R' at the motor: T_R(w / tau) / (tau eta) = f0/(tau eta) + f2 w^2/(tau^3 eta) + T_BR/(tau eta)
