@@ -201,7 +201,7 @@ def test_schedule_tables_7_3_and_7_6():
     # the network's PMGs engage by the same schedule (tanh carrier: the ramp is not its own inverse)
     from drivetrain.dct.network import M_REC, rhs
 
-    model, net, _ = network_of("mgbox_test3.toml", **{"shift.carrier_profile": "tanh"})
+    model, net = network_of("mgbox_test3.toml", **{"shift.carrier_profile": "tanh"})
     m = net.model()
     sch = model.schedule
     for t in np.linspace(sch.times["disengage"] - 0.1, sch.times["done"] + 0.1, 41):
@@ -281,7 +281,7 @@ def network_of(name, **edits):
     from drivetrain.mgbox.study import controller
 
     model = build(cfg, controller(cfg)[0] if cfg.case == "gearshift" else None)
-    return model, *model.network(cfg.simulation.t_end)
+    return model, model.network(cfg.simulation.t_end)
 
 
 @pytest.mark.parametrize("name, edits", [("mgbox_test1.toml", {}),
@@ -295,7 +295,7 @@ def test_pmg_and_drive_jacobians_match_central_differences_at_every_point(name, 
     random states and times through the gearshift, none skipped, by both kernels."""
     from drivetrain.dct.network import rhs
 
-    model, net, slots = network_of(name, **edits)
+    model, net = network_of(name, **edits)
     m = net.model()
     rng = np.random.default_rng(3)
     nq, n = net.nq, net.n
@@ -333,7 +333,7 @@ def test_free_coupling_oscillates_at_its_small_signal_frequency():
                                                   "motor.kind": "electric", "motor.T0": 1e-9, "motor.k": 0.0})
     model = build(cfg)
     g = model.gears[0]
-    net, _ = model.network(1.0)
+    net = model.network(1.0)
     from drivetrain.dct.network import simulate as integrate
 
     y0 = np.zeros(net.n)

@@ -61,10 +61,10 @@ class Driveline:
         return -(g.n_r / g.n_s) * w_out
 
     # -------------------------------------------------------------- the network
-    def network(self, t_end: float) -> tuple[Network, dict]:
+    def network(self, t_end: float) -> Network:
         """The components: the drive (source, throttle, PID) on the sun shaft, its bearing loss, the
-        PMGs between sun and ring and the road load on the ring; returns the network and its output
-        slots. ``t_end`` (s): the driver's table is held to it."""
+        PMGs between sun and ring and the road load on the ring (outputs named in ``rec_names``).
+        ``t_end`` (s): the driver's table is held to it."""
         net = Network(acc_names=ACCS)
         a = net.body("sun", self.J_in)
         b = net.body("ring", self.J_out)
@@ -85,16 +85,13 @@ class Driveline:
         else:
             gw, gv, T = self.source.grids()
             src, table, sizes = [1.0, 0.0, 0.0], [*gw, *gv, *T], [gw.size, gv.size]
-        slots = {"drive": [net.out(n) for n in ("T_source", "tvo", "tvo_driver", "u", "error")]}
         net.add("drive", [*src, ratio, *gains, *times, mod, *sizes, *table],
-                [a, b, si, sf, net.channel("driver_tvo"), acc("engine_work"), *slots["drive"]])
-        slots["bearing"] = net.out("T_bearing")
+                [a, b, si, sf, net.channel("driver_tvo"), acc("engine_work"),
+                 *[net.out(n) for n in ("T_source", "tvo", "tvo_driver", "u", "error")]])
         bl = self.bearing_in
-        net.add("loss", [bl.coulomb, bl.viscous, bl.w_eps, 0.0], [a, -1, acc("bearing_loss"), slots["bearing"]])
-        slots["load"] = net.out("T_load")
+        net.add("loss", [bl.coulomb, bl.viscous, bl.w_eps, 0.0], [a, -1, acc("bearing_loss"), net.out("T_bearing")])
         ld = self.load
-        net.add("road", [0.0, ld.f0 + ld.bearing, 0.0, ld.f2, ld.w_eps], [b, acc("road_loss"), slots["load"]])
-        slots["gears"] = []
+        net.add("road", [0.0, ld.f0 + ld.bearing, 0.0, ld.f2, ld.w_eps], [b, acc("road_loss"), net.out("T_load")])
         carrier = SHAPES.index(sch.carrier_profile) if sch is not None else 0
         for k, g in enumerate(self.gears):
             T = sch.times if sch is not None else None
@@ -112,8 +109,7 @@ class Driveline:
                 pm += [1.0, gs.size, gr.size, g.map.period_s, g.map.period_r, *gs, *gr, *Ts, *Tr]
             names = [net.out(f"pmg{k + 1}_{n}") for n in ("sun", "ring", "c", "psi")] + [net.out(f"pe_pmg{k + 1}")]
             net.add("pmg", pm, [a, b, acc("damper_loss"), acc("field_work"), *names])
-            slots["gears"].append(names)
-        return net, slots
+        return net
 
     # -------------------------------------------------------------- initial state
     def initial_state(self, w_in0: float, n: int) -> np.ndarray:
@@ -210,7 +206,7 @@ def simulate(model: Driveline, t_end: float, w_in0: float, *, dt_out: float = 2e
             raise InputError("simulation.t_end", f"the gearshift ends at {T['done']:.3f} s, after t_end = {t_end} s")
         breaks += [v for v in T.values() if 0 < v < t_end]
     breaks = sorted(set(breaks))
-    net, _ = model.network(t_end)
+    net = model.network(t_end)
     ts, stride = sample_grid(breaks, dt_out)
     y0 = model.initial_state(w_in0, net.n)
 
