@@ -1,4 +1,5 @@
-"""Speed of the DCT network (examples/dct_sedan.toml, the 28 s manoeuvre of §3.5) on one core.
+"""Speed of the DCT network (the 28 s manoeuvre of §3.5) on one core: the 7-speed dry sedan
+(examples/dct_sedan.toml) and the 6-speed wet DCT with one output shaft (examples/dct_wet6.toml).
 
     python bench/bench_dct.py [--reference-s 28] [--repeat 3]
 
@@ -25,6 +26,7 @@ from rich.console import Console
 from rich.table import Table
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "dct_sedan.toml"
+WET6 = EXAMPLE.with_name("dct_wet6.toml")
 
 
 def cold_compile() -> float:
@@ -54,8 +56,8 @@ def main() -> None:
     t_cold = cold_compile()
     t_warm = warm_up()
 
-    def run(**sections):
-        d = copy.deepcopy(base)
+    def run(source=base, **sections):
+        d = copy.deepcopy(source)
         for k, v in sections.items():
             d.setdefault(k, {}).update(v)
         t0 = time.perf_counter()
@@ -71,6 +73,9 @@ def main() -> None:
         out, total = min(trials, key=lambda r: r[0]["wall_s"])
         best[label] = (out, total)
         rows.append((label, out))
+    wet6 = tomllib.loads(WET6.read_text())
+    trials = [run(wet6) for _ in range(args.repeat)]
+    rows.append(("6-speed wet DCT (one output shaft), compiled, 2 ms", min(trials, key=lambda r: r[0]["wall_s"])[0]))
     ref, _ = run(solver={"kernel": "reference"}, manoeuvre={"t_end": args.reference_s})
     rows.append((f"reference (NumPy + SciPy BDF), {args.reference_s:g} s", ref))
     tab = Table(title="drivetrain dct: default manoeuvre (28 s), one core")

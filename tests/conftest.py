@@ -46,3 +46,11 @@ def small_study(name: str = "uncertain_2dof.toml", **uncertainty) -> dict:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+def dct_layout(name: str = "dct_sedan.toml"):
+    """The network's view (dct.driveline.Layout) of an example DCT's [layout]."""
+    from drivetrain.dct.config import DCTStudy
+    from drivetrain.dct.model import build_layout
+
+    return build_layout(validate(DCTStudy, read_toml(EXAMPLES / name)).layout)

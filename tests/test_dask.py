@@ -61,7 +61,7 @@ def test_dask_dct_batch_equals_local_pool(cluster):
     from drivetrain.variants import expand
     d = tomllib.loads((EXAMPLES / "dct_sedan.toml").read_text())
     d["manoeuvre"]["t_end"] = 1.5
-    d["variants"] = {"light": {"scale": {"inertia.gear_2": 0.93}}, "heavy": {"scale": {"inertia.gear_2": 1.07}}}
+    d["variants"] = {"light": {"scale": {"layout.gears.2.inertia": 0.93}}, "heavy": {"scale": {"layout.gears.2.inertia": 1.07}}}
     named = expand(DCTStudy, d)
     local = run_dct_variants(named, Runner(workers=2, progress=False))
     remote = run_dct_variants(named, Runner(scheduler=cluster.scheduler_address, progress=False))

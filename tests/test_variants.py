@@ -31,13 +31,15 @@ def test_overrides_reach_the_config_defaults_included():
 
     d = read_toml(EXAMPLES / "dct_sedan.toml")
     d.pop("inertia", None)                                      # the default inertias only
-    d["variants"] = {"nominal": {}, "heavy": {"scale": {"inertia.gear_2": 1.07}},
+    d["variants"] = {"nominal": {}, "heavy": {"scale": {"inertia.PS2": 1.07, "layout.gears.2.inertia": 2.0}},
                      "short": {"set": {"manoeuvre.t_end": 3.0, "title": "short"}}}
     named = variants.expand(DCTStudy, d)
     assert [n for n, _ in named] == ["nominal", "heavy", "short"]
-    g2 = InertiaConfig().gear_2
-    assert named[0][1].inertia.gear_2 == g2
-    assert named[1][1].inertia.gear_2 == pytest.approx(1.07 * g2, rel=1e-15)
+    j = InertiaConfig().PS2
+    assert named[0][1].inertia.PS2 == j
+    assert named[1][1].inertia.PS2 == pytest.approx(1.07 * j, rel=1e-15)
+    g2 = d["layout"]["gears"]["2"]["inertia"]                  # a table keyed by a number-like name
+    assert named[1][1].layout.gears["2"].inertia == pytest.approx(2.0 * g2, rel=1e-15)
     assert named[2][1].manoeuvre.t_end == 3.0 and named[2][1].title == "short"
     # an array of tables is indexed by number
     u = variants.expand(UncertaintyStudy, two_dof(variants={"soft": {"scale": {"model.elements.2.value": 0.5}}}))
@@ -61,8 +63,8 @@ def test_bad_variants_are_refused_at_load_in_one_line(table, field, message):
 
 
 @pytest.mark.parametrize("example, edit, where", [
-    ("dct_sedan.toml", {"batch": {"parameter": "inertia.gear_2", "scale_percent": [7.0]}}, "batch"),
-    ("nvh_sedan.toml", {"sensitivity": {"parameter": "inertia.gear_2", "scale_percent": [7.0]}}, "sensitivity"),
+    ("dct_sedan.toml", {"batch": {"parameter": "layout.gears.2.inertia", "scale_percent": [7.0]}}, "batch"),
+    ("nvh_sedan.toml", {"sensitivity": {"parameter": "layout.gears.2.inertia", "scale_percent": [7.0]}}, "sensitivity"),
     ("mgbox_test1.toml", {"controller": {"variants": {"P": [1.0, 0.0, 0.0]}}}, "controller.variants"),
 ])
 def test_the_old_variant_tables_name_the_new_form(example, edit, where, tmp_path):
@@ -142,18 +144,18 @@ def test_table_6_1_variants_are_the_thesis_designs():
 
 
 def test_nvh_variants_reach_its_dct_run_and_only_one_table_is_allowed(tmp_path):
-    """The nvh example's variants scale forces.dct.inertia.gear_2: the DCT config each variant runs has
+    """The nvh example's variants scale forces.dct.layout.gears.2.inertia: the DCT config each variant runs has
     the example's 2nd idle gear inertia x 0.93 .. 1.07 (-7 .. +7 %, Fig. 3.18); a DCT file that has
     its own [variants] is refused (one variants table per study)."""
     from drivetrain.dct.config import DCTStudy
     from drivetrain.nvh.study import NVHStudy, dct_config
 
     named = variants.load(EXAMPLES / "nvh_sedan.toml", NVHStudy)
-    g2 = {n: dct_config(c).inertia.gear_2 for n, c in named}
-    base = variants.load(EXAMPLES / "dct_sedan.toml", DCTStudy)[0][1].inertia.gear_2
+    g2 = {n: dct_config(c).layout.gears["2"].inertia for n, c in named}
+    base = variants.load(EXAMPLES / "dct_sedan.toml", DCTStudy)[0][1].layout.gears["2"].inertia
     assert g2["nominal"] == base
-    assert g2["inertia.gear_2 -7 %"] == pytest.approx(0.93 * base, rel=1e-14)
-    assert g2["inertia.gear_2 +7 %"] == pytest.approx(1.07 * base, rel=1e-14)
+    assert g2["gear 2 inertia -7 %"] == pytest.approx(0.93 * base, rel=1e-14)
+    assert g2["gear 2 inertia +7 %"] == pytest.approx(1.07 * base, rel=1e-14)
     # the windows and the rate of the nvh config reached the DCT run of every variant
     assert all(dct_config(c).solver.sample_ms == pytest.approx(1 / 25.6) for _, c in named)
     d = read_toml(EXAMPLES / "dct_sedan.toml")

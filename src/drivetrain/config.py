@@ -144,13 +144,13 @@ def _loc_to_field(loc: tuple[Any, ...]) -> str:
 
 # fields that were replaced, by their old name or dotted path: what a config that still has one is told
 _VARIANTS = ("[variants]: named overrides of dotted config paths, e.g. [variants.heavy] scale = "
-             "{ \"inertia.gear_2\" = 1.07 } (docs/variants.md)")
+             "{ \"layout.gears.2.inertia\" = 1.07 } (docs/variants.md)")
 RENAMED = {
     "ratio_cutoff_Hz": "ratio_max_order (ring orders, default 72): the rig ratio's low-pass now follows the speed",
     "batch": _VARIANTS,
-    "sensitivity": _VARIANTS.replace("inertia.gear_2", "forces.dct.inertia.gear_2"),
+    "sensitivity": _VARIANTS.replace("layout.gears.2.inertia", "forces.dct.layout.gears.2.inertia"),
     "controller.variants": "controller.gains (one controller) and " + _VARIANTS.replace(
-        "scale = { \"inertia.gear_2\" = 1.07 }", "set = { \"controller.gains\" = [5.0, 2.0, 0.0] }"),
+        "scale = { \"layout.gears.2.inertia\" = 1.07 }", "set = { \"controller.gains\" = [5.0, 2.0, 0.0] }"),
 }
 
 
@@ -276,7 +276,7 @@ Value = float | int | bool | str | list[float] | list[list[float]] | list[str]
 
 class VariantOverride(StrictModel):
     """One variant: ``scale`` multiplies numbers, ``set`` replaces values, each at a dotted config
-    path (``inertia.gear_2``, ``design.th_pm_s_mm``, ``forces.dct.inertia.gear_2``)."""
+    path (``layout.gears.2.inertia``, ``design.th_pm_s_mm``, ``forces.dct.layout.gears.2.inertia``)."""
 
     scale: dict[str, float] = Field(default_factory=dict, max_length=100)
     set: dict[str, Value] = Field(default_factory=dict, max_length=100)
@@ -289,7 +289,7 @@ def parse_variants(table: Any) -> dict[str, "VariantOverride"]:
     """The ``[variants]`` table as {name: Override}, refusing what is not one."""
     if not isinstance(table, dict) or not table:
         raise InputError("variants", "must be a table of named variants, e.g. [variants.heavy] "
-                         "scale = { \"inertia.gear_2\" = 1.07 }")
+                         "scale = { \"layout.gears.2.inertia\" = 1.07 }")
     if len(table) > MAX_VARIANTS:
         raise InputError("variants", f"{len(table)} variants, at most {MAX_VARIANTS}")
     out = {}

@@ -3,7 +3,7 @@ paths, run through the runner into one Dataset with a ``variant`` dimension.
 
     [variants.nominal]                                   # the config as written
     [variants."gear_2 +7 %"]
-    scale = { "inertia.gear_2" = 1.07 }                  # multiply a number
+    scale = { "layout.gears.2.inertia" = 1.07 }                  # multiply a number
     [variants.PI]
     set = { "controller.gains" = [5.0, 2.0, 0.0] }       # replace a value (number, text, list)
 

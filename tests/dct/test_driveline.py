@@ -8,13 +8,13 @@ import tomllib
 
 import numpy as np
 import pytest
-from conftest import EXAMPLES
+from conftest import EXAMPLES, dct_layout
 
 from drivetrain.config import validate
 from drivetrain.dct import study as S
 from drivetrain.dct.config import DCTStudy
-from drivetrain.dct.driveline import GEARS, WHEEL, D, E, build, initial_state
-from drivetrain.dct.inputs import ManoeuvreInputs, ShiftPlan
+from drivetrain.dct.driveline import D, E, build, initial_state
+from drivetrain.dct.inputs import ManoeuvreInputs
 from drivetrain.dct.model import build_params
 from drivetrain.dct.network import simulate
 from drivetrain.errors import InputError
@@ -32,14 +32,15 @@ def cfg(**sections):
 
 
 def constant_inputs(gear: str, t_end: float, engine=40.0, plan=None):
+    plan = plan or dct_layout().plan()
     t = np.linspace(0.0, t_end, 11)
-    fork, side = (plan or ShiftPlan()).of(gear)
-    odd = gear in "1357R"
-    vals = {"engine_torque": np.full_like(t, engine), "clutch1_torque": np.full_like(t, 600.0 if odd else 0.0),
-            "clutch2_torque": np.full_like(t, 0.0 if odd else 600.0), "brake_pressure": np.zeros_like(t)}
-    for i in (1, 2, 3, 4):
+    fork, side = plan.of(gear)
+    k1 = plan.clutch(gear) == 0
+    vals = {"engine_torque": np.full_like(t, engine), "clutch1_torque": np.full_like(t, 600.0 if k1 else 0.0),
+            "clutch2_torque": np.full_like(t, 0.0 if k1 else 600.0), "brake_pressure": np.zeros_like(t)}
+    for i in range(1, plan.n_sleeves + 1):
         vals[f"actuator{i}"] = np.full_like(t, side * 9.52e-3 if i == fork else 0.0)
-    return ManoeuvreInputs(t, vals)
+    return ManoeuvreInputs(t, vals, plan.n_sleeves)
 
 
 @pytest.mark.parametrize("gear", ["2", "5", "R"])
@@ -54,12 +55,12 @@ def test_locked_clutch_and_gear_give_the_gear_ratio(gear):
     ts = np.linspace(0.0, 2.0, 1001)
     run = simulate(dct.net, y0, 2.0, ts, dct.on_event)
     sel = run.t >= 1.0
-    th_e, th_w = run.y[E, sel], run.y[WHEEL, sel]
+    th_e, th_w = run.y[E, sel], run.y[p.layout.WHEEL, sel]
     ratio = (th_e[-1] - th_e[0]) / (th_w[-1] - th_w[0])
     expected = c.layout.overall_ratio(gear) * (-1 if gear == "R" else 1)
     assert ratio == pytest.approx(expected, rel=2e-4)
     # and the configured ratio is the kinematic one of the layout's pitch radii
-    assert p.layout.ratios[GEARS.index(gear)] == pytest.approx(expected, rel=1e-3)
+    assert p.layout.ratios[p.layout.gears.index(gear)] == pytest.approx(expected, rel=1e-3)
     nq = dct.net.nq
     assert np.max(np.abs(run.y[nq + D, sel] - run.y[nq + E, sel])) < 1.0      # DMF: no slip, small twist
 
@@ -169,9 +170,33 @@ def test_ratio_table_must_match_the_layout():
     with pytest.raises(InputError, match="already engages"):
         validate(DCTStudy, d)
     d = copy.deepcopy(BASE)
-    del d["layout"]["gears"]["R"]
-    with pytest.raises(InputError, match="missing R"):
+    del d["layout"]["gears"]["3"]
+    with pytest.raises(InputError, match="forward gears named 1, 2, .. N") as exc:
         validate(DCTStudy, d)
+    assert exc.value.field == "layout.gears"
+
+
+@pytest.mark.parametrize("change, field, match", [
+    (lambda L: L["gears"]["3"].update(input="PS2"), "layout.gears.3.input", "both on PS2"),
+    (lambda L: L["gears"]["3"].update(shaft="SX"), "layout.gears.3.shaft", "not an output shaft"),
+    (lambda L: L["gears"]["6"].update(shaft="SS", r_pinion_mm=43.4783, r_wheel_mm=36.5217),
+     "layout.gears", "synchroniser 3 has gears on two output shafts"),
+    (lambda L: L["shafts"]["SI"].update(bearings=["A", "X"]), "layout.bearings", "bearing A is named twice"),
+    (lambda L: L["gears"]["7"].update(x_mm=250.0), "layout.gears.7", "outside the bearings"),
+    (lambda L: L["gears"]["7"].update(sync=6), "layout.gears", "no gear on sleeve 5"),
+    (lambda L: L["differential"].update(angle_deg=30.0), "layout.differential.angle_deg", "leave angle_deg out"),
+    (lambda L: L["shafts"].pop("SI") and [g.update(shaft="SS") for g in L["gears"].values()],
+     "layout.differential.angle_deg", "give the direction"),
+    (lambda L: (L["shafts"].pop("SI"), L["differential"].update(angle_deg=0.0),
+                [g.update(shaft="SS") for g in L["gears"].values()]), "layout.gears.2", "must equal the SS centre distance"),
+])
+def test_bad_layouts(change, field, match):
+    """A layout the network could not build, or builds wrong, is refused at load naming its field."""
+    d = copy.deepcopy(BASE)
+    change(d["layout"])
+    with pytest.raises(InputError, match=match) as exc:
+        validate(DCTStudy, d)
+    assert exc.value.field.startswith(field)
 
 
 def test_inputs_from_a_csv_file_relative_to_the_config(tmp_path):
@@ -179,7 +204,7 @@ def test_inputs_from_a_csv_file_relative_to_the_config(tmp_path):
     relative path in the config is read from the config file's folder, not the working directory."""
     from drivetrain.dct.inputs import thesis_manoeuvre, write_inputs
     from drivetrain.studies import run_to_files
-    inp = thesis_manoeuvre(stroke_mm=9.52, t_end=3.0).inputs
+    inp = thesis_manoeuvre(dct_layout().plan(), stroke_mm=9.52, t_end=3.0).inputs
     (tmp_path / "data").mkdir()
     write_inputs(tmp_path / "data" / "run.csv", inp)
     text = (EXAMPLES / "dct_sedan.toml").read_text()

@@ -2,13 +2,17 @@
 import numpy as np
 import pytest
 
-from drivetrain.dct.inputs import CHANNELS, ManoeuvreInputs, ShiftPlan, read_inputs, thesis_manoeuvre, write_inputs
+from conftest import dct_layout
+
+from drivetrain.dct.inputs import ManoeuvreInputs, ShiftPlan, channels, read_inputs, thesis_manoeuvre, write_inputs
 from drivetrain.errors import InputError
+
+SEDAN = dct_layout().plan()
 
 
 @pytest.fixture(scope="module")
 def manoeuvre():
-    m = thesis_manoeuvre()
+    m = thesis_manoeuvre(SEDAN)
     return m.inputs, m.sequence
 
 
@@ -30,7 +34,7 @@ def test_tdms_time_from_waveform_properties(tmp_path, manoeuvre):
     with TdmsWriter(str(tmp_path / "wf.tdms")) as w:
         w.write_segment([ChannelObject("rig", name, inp.values[internal] / f,
                                        properties={"wf_increment": dt, "wf_start_offset": 0.0})
-                         for name, (internal, f, _) in CHANNELS.items()])
+                         for name, (internal, f, _) in channels(4).items()])
     back = read_inputs(tmp_path / "wf.tdms")
     np.testing.assert_allclose(back.t, inp.t, atol=1e-9)
 
@@ -43,9 +47,9 @@ def commanded_gears(inp: ManoeuvreInputs, plan: ShiftPlan, stroke: float):
         k1, k2 = inp.values["clutch1_torque"][i], inp.values["clutch2_torque"][i]
         if max(k1, k2) <= 0:
             continue
-        odd = k1 >= k2
-        for g, fork, side in plan.forks:
-            if (g in "1357") == odd and g != "R" and side * inp.values[f"actuator{fork}"][i] >= 0.999 * stroke:
+        on = 0 if k1 >= k2 else 1
+        for g, fork, side, clutch in plan.gears:
+            if clutch == on and g != "R" and side * inp.values[f"actuator{fork}"][i] >= 0.999 * stroke:
                 if not seq or seq[-1] != g:
                     seq.append(g)
     return seq
@@ -54,7 +58,7 @@ def commanded_gears(inp: ManoeuvreInputs, plan: ShiftPlan, stroke: float):
 def test_thesis_manoeuvre_commands_the_gear_sequence(manoeuvre):
     inp, seq = manoeuvre
     assert seq == ["1", "2", "3", "4", "3", "2", "1"]
-    assert commanded_gears(inp, ShiftPlan(), 9.5e-3) == seq
+    assert commanded_gears(inp, SEDAN, 9.5e-3) == seq
     # pre-selection: two forks out at once around every cross-shift, never three
     out = np.stack([np.abs(inp.values[f"actuator{i}"]) > 1e-6 for i in (1, 2, 3, 4)]).sum(0)
     assert out.max() == 2 and out.min() >= 1
@@ -68,7 +72,7 @@ def test_thesis_manoeuvre_commands_the_gear_sequence(manoeuvre):
 
 
 def test_thesis_manoeuvre_lists_the_shifts_for_the_clutch_control():
-    m = thesis_manoeuvre(t_end=20.0)
+    m = thesis_manoeuvre(SEDAN, t_end=20.0)
     assert [(g0, g1) for _, g0, g1 in m.shifts] == [("1", "2"), ("2", "3"), ("3", "4"), ("4", "3")]
     assert [t for t, _, _ in m.shifts] == [4.0, 8.0, 12.0, 18.5]
     assert m.T_drive == pytest.approx(0.2 * 250.0)
@@ -95,4 +99,15 @@ def test_bad_inputs(tmp_path, manoeuvre):
     with pytest.raises(InputError, match=".csv or .tdms"):
         read_inputs(tmp_path / "run.txt")
     with pytest.raises(InputError, match="manoeuvre.pedal"):
-        thesis_manoeuvre(pedal=1.5)
+        thesis_manoeuvre(SEDAN, pedal=1.5)
+    # a layout whose consecutive gears share a clutch or a sleeve cannot run the cross-shifts
+    same_clutch = ShiftPlan(tuple((g, f, s, 0) for g, f, s, _ in SEDAN.gears), 4)
+    with pytest.raises(InputError, match="same clutch"):
+        thesis_manoeuvre(same_clutch)
+    same_sleeve = ShiftPlan((("1", 1, 1, 0), ("2", 1, -1, 1), ("3", 2, 1, 0), ("4", 2, -1, 1)), 2)
+    with pytest.raises(InputError, match="share synchroniser 1"):
+        thesis_manoeuvre(same_sleeve)
+    # a file's actuator channels must be those of the layout's sleeves
+    with pytest.raises(InputError, match="actuator5") as exc:
+        ManoeuvreInputs(inp.t, {**inp.values, "actuator5": inp.values["actuator1"]}, 4)
+    assert exc.value.field == "inputs.actuator5"

@@ -252,8 +252,8 @@ def test_variants_of_inertia():
 
     d = copy.deepcopy(BASE)
     d["manoeuvre"] = {**d.get("manoeuvre", {}), "t_end": 3.5}
-    d["variants"] = {"light": {"scale": {"inertia.gear_2": 0.93}}, "nominal": {},
-                     "heavy": {"scale": {"inertia.gear_2": 1.07}}}
+    d["variants"] = {"light": {"scale": {"layout.gears.2.inertia": 0.93}}, "nominal": {},
+                     "heavy": {"scale": {"layout.gears.2.inertia": 1.07}}}
     named = expand(DCTStudy, d)
     ds = S.run_dct_variants(named, Runner(workers=2, progress=False))
     assert list(ds.variant.values) == ["light", "nominal", "heavy"]
@@ -266,7 +266,7 @@ def test_variants_of_inertia():
         durations.append(t_sync - t_contact)
     assert durations[0] < durations[1] < durations[2]
     # each variant's own config is kept: the inertia that reached its model
-    g2 = [json.loads(str(x))["inertia"]["gear_2"] for x in ds.variant_inputs.values]
+    g2 = [json.loads(str(x))["layout"]["gears"]["2"]["inertia"] for x in ds.variant_inputs.values]
     assert g2[0] == pytest.approx(0.93 * g2[1]) and g2[2] == pytest.approx(1.07 * g2[1])
     s = S.summary_dct(ds)
     assert set(s["variants"]) == set(ds.variant.values)

@@ -285,7 +285,7 @@ def test_nvh_study_with_variants_and_measured_data(tmp_path):
     give the simulated clunk metrics back within 5 %."""
     d = tomllib.loads((EXAMPLES / "nvh_sedan.toml").read_text())
     d["forces"].update(dct=str(EXAMPLES / "dct_sedan.toml"), t_end=4.8, windows=[[2.95, 3.3], [3.95, 4.7]])
-    d["variants"] = {"nominal": {}, "inertia.gear_2 -7 %": {"scale": {"forces.dct.inertia.gear_2": 0.93}}}
+    d["variants"] = {"nominal": {}, "gear 2 inertia -7 %": {"scale": {"forces.dct.layout.gears.2.inertia": 0.93}}}
     d["events"]["phases"] = {"upshift": [2.9, 4.8]}
     text = json.dumps(d)
     ds = run_nvh_variants(expand(NVHStudy, json.loads(text)), Runner(progress=False))
@@ -298,7 +298,7 @@ def test_nvh_study_with_variants_and_measured_data(tmp_path):
         assert 0 < s["acceleration_rms_m_s2"][c] < s["acceleration_peak_m_s2"][c]
     kinds = {e["kind"] for e in s["events"]}
     assert {"engagement", "on_coming_start", "off_going_end"} <= kinds
-    assert set(s["sensitivity"]) == {"nominal", "inertia.gear_2 -7 %"}
+    assert set(s["sensitivity"]) == {"nominal", "gear 2 inertia -7 %"}
     # measured = simulated nominal acceleration + 2 % noise
     nom = ds.sel(variant="nominal")
     ok = np.isfinite(nom.acceleration.values[0])

@@ -10,54 +10,136 @@ from pydantic import Field, field_validator, model_validator
 
 from ..config import InputPath, StrictModel, dataclass_model
 from ..errors import InputError
+from . import bearings as brg
 from .control import ControlParams
-from .driveline import GEARS
 from .synchroniser import SynchroniserParams
 
 SAMPLE_MS_MIN = 1.0 / 25.6     # 25.6 kHz
 
 
+#: bodies every DCT has (dct.driveline): names a gear, an output shaft or a bearing may not take
+FIXED_BODIES = ("engine", "drum", "disc_K1", "disc_K2", "PS1", "PS2", "differential", "wheels")
+NAME = r"^[A-Za-z][A-Za-z0-9_]{0,15}$"
+BEARING_NAME = r"^[A-Za-z][A-Za-z0-9]{0,7}$"
+
+
 class GearConfig(StrictModel):
+    """One gear pair: a pinion fixed on a primary shaft, an idle gear on an output shaft that a
+    synchroniser sleeve couples to its hub."""
+
     ratio: float = Field(ge=0.1, le=20, description="wheel/pinion teeth ratio of the gear pair")
     r_pinion_mm: float = Field(gt=0, le=500)
     r_wheel_mm: float = Field(gt=0, le=500)
-    shaft: Literal["SS", "SI"]
-    sync: int = Field(ge=1, le=4, description="synchroniser (fork) 1..4")
+    input: Literal["PS1", "PS2"] | None = Field(None, description="primary shaft (PS1 on clutch K1, PS2 on K2); "
+                                                "default: odd gears and R on PS1, even gears on PS2 (§3.2)")
+    shaft: str = Field(description="the output shaft (a name of layout.shafts) that carries the idle gear")
+    sync: int = Field(ge=1, le=8, description="synchroniser sleeve (and its fork and actuator) 1..N")
     side: Literal[1, -1]
     x_mm: float = Field(ge=0, le=1000, description="axial position on both shafts from their left bearings")
+    reverse: bool | None = Field(None, description="an idler reverses the sense of turning; default: gear R")
+    inertia: float = Field(0.001, gt=0, le=100, description="idle gear with its blocker ring, kg m^2")
+
+
+class OutputShaftConfig(StrictModel):
+    """An output (secondary) shaft: the idle gears and synchroniser hubs on it, a final-drive pinion
+    meshing with the differential's crown, two bearings."""
+
+    centre_distance_mm: float = Field(gt=0, le=1000, description="from the primary shafts' centre")
+    angle_deg: float = Field(0.0, ge=-360, le=360, description="direction of its centre from the primary shafts' "
+                             "centre, from +Y (Fig. 3.6)")
+    final_drive_pinion_mm: float = Field(gt=0, le=1000, description="pitch radius")
+    final_drive_x_mm: float = Field(20.0, ge=0, le=1000, description="final-drive pinion from its left bearing")
+    crown_x_mm: float = Field(40.0, ge=0, le=1000, description="that mesh on the crown, from the differential's left bearing")
+    span_mm: float = Field(200.0, gt=0, le=2000, description="between its two bearings")
+    bearings: tuple[str, str] = Field(description="names of its left (x = 0) and right bearing")
+    inertia: float = Field(gt=0, le=100, description="shaft with hubs, sleeves' rotating part and final-drive pinion, kg m^2")
+
+
+class InputShaftConfig(StrictModel):
+    """The two coaxial primary shafts, carried by one pair of bearings."""
+
+    span_mm: float = Field(220.0, gt=0, le=2000)
+    bearings: tuple[str, str] = ("E", "F")
+
+
+class DifferentialConfig(StrictModel):
+    crown_mm: float = Field(gt=0, le=1000, description="pitch radius of the crown")
+    span_mm: float = Field(160.0, gt=0, le=2000)
+    bearings: tuple[str, str] = ("G", "H")
+    angle_deg: float | None = Field(None, ge=-360, le=360, description="with one output shaft: direction of the "
+                                    "differential centre from that shaft's centre, from +Y; with two it sits where "
+                                    "the crown meshes with both final-drive pinions")
+    bevel_pitch_radius_mm: float = Field(30.0, gt=0, le=1000)
+    bevel_cone_angle_deg: float = Field(30.0, gt=0, lt=90)
 
 
 class LayoutConfig(StrictModel):
-    centre_distance_SS_mm: float = Field(gt=0, le=1000, description="PS to upper secondary shaft")
-    centre_distance_SI_mm: float = Field(gt=0, le=1000, description="PS to lower secondary shaft")
-    angle_SS_deg: float = Field(100.0, ge=-360, le=360, description="direction of the SS centre from the PS centre, from +Y")
-    angle_SI_deg: float = Field(-20.0, ge=-360, le=360)
-    final_drive_pinion_SS_mm: float = Field(gt=0, le=1000)
-    final_drive_pinion_SI_mm: float = Field(gt=0, le=1000)
-    crown_mm: float = Field(gt=0, le=1000)
-    final_drive_x_mm: tuple[float, float] = (20.0, 20.0)
-    differential_x_mm: tuple[float, float] = (40.0, 120.0)
-    spans_mm: dict[str, float] = Field(default_factory=lambda: {"PS": 220.0, "SS": 200.0, "SI": 200.0, "D": 160.0})
+    """The gearbox as data (§3.2, Fig. 3.1 and 3.6): forward gears "1".."N" (2..10) and optionally
+    "R", one or two output shafts, synchroniser sleeves 1..M with one or two gears each, named bearings."""
+
+    input: InputShaftConfig = InputShaftConfig()
+    shafts: dict[str, OutputShaftConfig] = Field(min_length=1, max_length=2)
+    differential: DifferentialConfig
     pressure_angle_deg: float = Field(20.0, gt=0, lt=45)
     helix_angle_deg: float = Field(25.0, ge=0, lt=45)
-    bevel_pitch_radius_mm: float = Field(30.0, gt=0, le=1000)
-    bevel_cone_angle_deg: float = Field(30.0, gt=0, lt=90)
     gears: dict[str, GearConfig]
+
+    @property
+    def gear_names(self) -> tuple[str, ...]:
+        """Forward gears in order, then R."""
+        fwd = sorted((g for g in self.gears if g != "R"), key=int)
+        return tuple(fwd) + (("R",) if "R" in self.gears else ())
+
+    @property
+    def n_sleeves(self) -> int:
+        return max(g.sync for g in self.gears.values())
+
+    def primary(self, name: str) -> str:
+        g = self.gears[name]
+        return g.input or ("PS1" if name == "R" or int(name) % 2 else "PS2")
+
+    def is_reverse(self, name: str) -> bool:
+        g = self.gears[name]
+        return name == "R" if g.reverse is None else g.reverse
+
+    def bearing_names(self) -> list[str]:
+        names = list(self.input.bearings) + [b for s in self.shafts.values() for b in s.bearings]
+        return names + list(self.differential.bearings)
 
     @model_validator(mode="after")
     def _check(self):
-        if set(self.gears) != set(GEARS):
-            missing = sorted(set(GEARS) - set(self.gears))
-            extra = sorted(set(self.gears) - set(GEARS))
-            raise InputError("gears", f"needs exactly the gears {', '.join(GEARS)}"
-                             + (f"; missing {', '.join(missing)}" if missing else "")
-                             + (f"; unknown {', '.join(extra)}" if extra else ""))
+        import re
+
+        for name in self.shafts:
+            if not re.match(NAME, name) or name in FIXED_BODIES or name.startswith(("gear_", "sleeve_")):
+                raise InputError(f"shafts.{name}", "an output shaft's name must be a letter and up to 15 letters, "
+                                 f"digits or _, and not one of {', '.join(FIXED_BODIES)}")
+        bearings = self.bearing_names()
+        for b in bearings:
+            if not re.match(BEARING_NAME, b):
+                raise InputError("bearings", f"bearing name '{b}' must be a letter and up to 7 letters or digits")
+        dup = sorted({b for b in bearings if bearings.count(b) > 1})
+        if dup:
+            raise InputError("bearings", f"bearing {dup[0]} is named twice")
+        fwd = [g for g in self.gears if g != "R"]
+        if not all(g.isdigit() for g in fwd) or sorted(map(int, fwd)) != list(range(1, len(fwd) + 1)) \
+                or not 2 <= len(fwd) <= 10:
+            raise InputError("gears", "needs forward gears named 1, 2, .. N (N from 2 to 10) and optionally R, "
+                             f"got {', '.join(self.gears)}")
+        if len(self.shafts) == 1 and self.differential.angle_deg is None:
+            raise InputError("differential.angle_deg", "with one output shaft, give the direction of the "
+                             "differential from it (deg from +Y)")
+        if len(self.shafts) == 2 and self.differential.angle_deg is not None:
+            raise InputError("differential.angle_deg", "with two output shafts the differential sits where the crown "
+                             "meshes with both final-drive pinions: leave angle_deg out")
         seen = {}
         for name, g in self.gears.items():
+            if g.shaft not in self.shafts:
+                raise InputError(f"gears.{name}.shaft", f"'{g.shaft}' is not an output shaft (have {', '.join(self.shafts)})")
             if abs(g.r_wheel_mm / g.r_pinion_mm - g.ratio) > 5e-3 * g.ratio:
                 raise InputError(f"gears.{name}.ratio", f"{g.ratio} does not match r_wheel/r_pinion = "
                                                                f"{g.r_wheel_mm / g.r_pinion_mm:.4f}")
-            a = self.centre_distance_SS_mm if g.shaft == "SS" else self.centre_distance_SI_mm
+            a = self.shafts[g.shaft].centre_distance_mm
             if abs(g.r_pinion_mm + g.r_wheel_mm - a) > 0.05:
                 raise InputError(f"gears.{name}", f"r_pinion + r_wheel = {g.r_pinion_mm + g.r_wheel_mm:.2f} mm "
                                                          f"must equal the {g.shaft} centre distance {a} mm")
@@ -65,46 +147,87 @@ class LayoutConfig(StrictModel):
             if key in seen:
                 raise InputError(f"gears.{name}.side", f"synchroniser {g.sync} side {g.side} already engages gear {seen[key]}")
             seen[key] = name
-        for s in range(1, 5):
-            shafts = {g.shaft for g in self.gears.values() if g.sync == s}
-            if len(shafts) > 1:
-                raise InputError("gears", f"synchroniser {s} has gears on both secondary shafts")
-        fwd = [self.overall_ratio(g) for g in GEARS[:7]]
+        for s in range(1, self.n_sleeves + 1):
+            on = [n for n, g in self.gears.items() if g.sync == s]
+            if not on:
+                raise InputError("gears", f"synchroniser sleeves must be numbered 1..{self.n_sleeves}: no gear "
+                                 f"on sleeve {s}")
+            if len({self.gears[n].shaft for n in on}) > 1:
+                raise InputError("gears", f"synchroniser {s} has gears on two output shafts ({', '.join(on)})")
+        names = self.gear_names
+        fwd = [self.overall_ratio(g) for g in names if g != "R"]
         if np.any(np.diff(fwd) >= 0):
-            raise InputError("gears", "overall ratios must fall from 1st to 7th gear, got "
+            raise InputError("gears", "overall ratios must fall from 1st to the top gear, got "
                              + ", ".join(f"{r:.3f}" for r in fwd))
-        for k in ("PS", "SS", "SI", "D"):
-            if k not in self.spans_mm or not self.spans_mm[k] > 0:
-                raise InputError(f"spans_mm.{k}", "every shaft (PS, SS, SI, D) needs a bearing span > 0 mm")
+        for a, b in zip(names[:len(fwd) - 1], names[1:len(fwd)]):
+            if self.primary(a) == self.primary(b):
+                raise InputError(f"gears.{b}.input", f"gears {a} and {b} are both on {self.primary(a)}: a DCT "
+                                 "puts consecutive gears on different clutches (§3.2)")
+        self.geometry()               # the bearing geometry's checks (gears inside the bearings, the crown fits)
         return self
 
     def final_drive(self, shaft: str) -> float:
-        r = self.final_drive_pinion_SS_mm if shaft == "SS" else self.final_drive_pinion_SI_mm
-        return self.crown_mm / r
+        return self.differential.crown_mm / self.shafts[shaft].final_drive_pinion_mm
+
+    def geometry(self) -> brg.GearboxGeometry:
+        """The bearing geometry (Fig. 3.6): the primary shafts' centre at the origin, each output shaft
+        at its centre distance and angle, the differential where its crown meshes with the final-drive
+        pinions (with one output shaft: at ``differential.angle_deg`` from it); one mesh per gear (a
+        reverse idler is folded into a direct primary-output mesh) and one per final drive."""
+        def at(a_mm, ang, origin=(0.0, 0.0)):
+            return np.asarray(origin) + np.array([math.cos(math.radians(ang)), math.sin(math.radians(ang))]) * a_mm * 1e-3
+
+        D = self.differential
+        centres = {n: at(s.centre_distance_mm, s.angle_deg) for n, s in self.shafts.items()}
+        R = {n: (s.final_drive_pinion_mm + D.crown_mm) * 1e-3 for n, s in self.shafts.items()}
+        names = list(self.shafts)
+        if len(names) == 1:
+            c_d = at(R[names[0]] * 1e3, D.angle_deg, centres[names[0]])
+        else:
+            c1, c2 = centres[names[0]], centres[names[1]]
+            d = float(np.hypot(*(c2 - c1)))
+            a = (R[names[0]] ** 2 - R[names[1]] ** 2 + d ** 2) / (2 * d)
+            if R[names[0]] ** 2 - a ** 2 <= 0:
+                raise InputError("differential.crown_mm", "the crown cannot mesh with both final-drive pinions "
+                                 "at these centre distances")
+            h = math.sqrt(R[names[0]] ** 2 - a ** 2)
+            u = (c2 - c1) / d
+            c_d = c1 + a * u - h * np.array([u[1], -u[0]])
+        shafts = {"PS": brg.Shaft("PS", tuple(self.input.bearings), self.input.span_mm * 1e-3, (0.0, 0.0))}
+        for n, s in self.shafts.items():
+            shafts[n] = brg.Shaft(n, tuple(s.bearings), s.span_mm * 1e-3, tuple(centres[n]))
+        shafts["differential"] = brg.Shaft("differential", tuple(D.bearings), D.span_mm * 1e-3, tuple(c_d))
+        pa, ha = math.radians(self.pressure_angle_deg), math.radians(self.helix_angle_deg)
+        meshes = [brg.Mesh(g, "PS", self.gears[g].shaft, self.gears[g].r_pinion_mm * 1e-3, self.gears[g].r_wheel_mm * 1e-3,
+                           self.gears[g].x_mm * 1e-3, self.gears[g].x_mm * 1e-3, pa, ha) for g in self.gear_names]
+        meshes += [brg.Mesh(f"fd_{n}", n, "differential", s.final_drive_pinion_mm * 1e-3, D.crown_mm * 1e-3,
+                            s.final_drive_x_mm * 1e-3, s.crown_x_mm * 1e-3, pa, ha, hand_b=-1)
+                   for n, s in self.shafts.items()]
+        try:
+            return brg.GearboxGeometry(shafts, meshes, differential="differential",
+                                       bevel=brg.Bevel(D.bevel_pitch_radius_mm * 1e-3, pa,
+                                                       math.radians(D.bevel_cone_angle_deg)),
+                                       centre_tolerance=5e-4)
+        except InputError as exc:     # name the config table of the mesh
+            mesh = exc.field.removeprefix("meshes.")
+            where = f"shafts.{mesh[3:]}" if mesh.startswith("fd_") else f"gears.{mesh}"
+            raise InputError(where, exc.message) from None
 
     def overall_ratio(self, name: str) -> float:
+        """Engine / wheel speed in gear ``name`` (positive; the reverse gear turns the wheels backwards)."""
         g = self.gears[name]
         return g.ratio * self.final_drive(g.shaft)
 
 
 class InertiaConfig(StrictModel):
-    """Inertias (kg m^2), each at most 100 (ten times a heavy-truck flywheel; the wheels 1000)."""
+    """Inertias (kg m^2), each at most 100 (ten times a heavy-truck flywheel; the wheels 1000); the
+    idle gears' and output shafts' are in their layout tables."""
     engine: float = Field(0.13, gt=0, le=100, description="engine + DMF primary mass, kg m^2")
     drum: float = Field(0.07, gt=0, le=100, description="DMF secondary mass + clutch drum")
     disc_K1: float = Field(0.005, gt=0, le=100)
     disc_K2: float = Field(0.005, gt=0, le=100)
     PS1: float = Field(0.0023, gt=0, le=100)
     PS2: float = Field(0.0009, gt=0, le=100)
-    gear_1: float = Field(0.001, gt=0, le=100, description="idle gears with their blocker rings, kg m^2")
-    gear_2: float = Field(0.001, gt=0, le=100)
-    gear_3: float = Field(0.001, gt=0, le=100)
-    gear_4: float = Field(0.001, gt=0, le=100)
-    gear_5: float = Field(0.001, gt=0, le=100)
-    gear_6: float = Field(0.001, gt=0, le=100)
-    gear_7: float = Field(0.001, gt=0, le=100)
-    gear_R: float = Field(0.001, gt=0, le=100)
-    SS: float = Field(0.004, gt=0, le=100)
-    SI: float = Field(0.004, gt=0, le=100)
     differential: float = Field(0.02, gt=0, le=100)
     wheels: float = Field(1.02, gt=0, le=1000, description="both driven wheels with the half-shaft ends")
 
@@ -137,6 +260,8 @@ class LossConfig(StrictModel):
     bearing_torque: float = Field(0.2, ge=0, le=100, description="constant loss per shaft (absolute bearings), N m")
     gear_drag: float = Field(1e-4, ge=0, le=1, description="idle-gear churning, N m s/rad")
     gear_drag_torque: float = Field(0.1, ge=0, le=100, description="idle-gear needle bearing, N m")
+    clutch_drag: float = Field(0.0, ge=0, le=10, description="N m s/rad: viscous drag of an open wet clutch "
+                               "(oil shear between its plates, drum to disc); 0 for a dry clutch")
 
 
 class VehicleConfig(StrictModel):
@@ -257,6 +382,11 @@ class DCTStudy(StrictModel):
 
     @model_validator(mode="after")
     def _variants(self):
+        if self.manoeuvre.inputs is None:
+            missing = [g for g in ("1", "2", "3", "4") if g not in self.layout.gears]
+            if missing:
+                raise InputError("layout.gears", f"the generated manoeuvre (§3.5: 1-2-3-4-3-2-1) needs gears 1 to 4; "
+                                 f"missing {', '.join(missing)} (or give manoeuvre.inputs)")
         t_ms = 1e3 * self.manoeuvre.t_end
         for name, step in (("solver.sample_ms", self.solver.sample_ms),
                            ("output.outside_sample_ms", self.output.outside_sample_ms)):

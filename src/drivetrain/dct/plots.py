@@ -8,10 +8,15 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from .. import results
 from ..plotting import figure, save
 
-GEAR_LEVEL = {"": 0, "1": 1, "2": 2, "3": 3, "4": 4, "5": 5, "6": 6, "7": 7, "R": -1}
 RPM = 30 / np.pi
+
+
+def gear_level(gear: str) -> int:
+    """The step plot's level of a gear: its number, -1 for R, 0 for none."""
+    return -1 if gear == "R" else int(gear or 0)
 
 
 def _events(d: xr.Dataset) -> list[tuple[float, str, int, str]]:
@@ -26,7 +31,7 @@ def plot_dct(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
     paths = []
     # Fig. 3.11: gear engaged and vehicle speed
     fig, (a1, a2) = figure(2, 1, sharex=True, figsize=(8, 5))
-    a1.step(t, [GEAR_LEVEL[g] for g in d.gear_engaged.values], where="post")
+    a1.step(t, [gear_level(g) for g in d.gear_engaged.values], where="post")
     a1.set_ylabel("gear engaged")
     a2.plot(t, d.vehicle_speed * 3.6)
     a2.set_ylabel("vehicle speed (km/h)")
@@ -57,9 +62,10 @@ def plot_dct(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
                     ax.axvline(te, color="r", ls="-.", lw=0.6)
                 a1.annotate(name, (te, a1.get_ylim()[1]), rotation=90, fontsize=6, va="top", ha="right")
         paths.append(save(fig, out / "synchronisation.png"))
-    # Fig. 3.15: radial forces on the bearings of the two secondary shafts
+    # Fig. 3.15: radial forces on the bearings of the output shafts
     fig, ax = figure(figsize=(8, 4))
-    for b in ("A", "B", "C", "D"):
+    inputs = results.inputs_of(ds)["layout"]
+    for b in [b for s in inputs["shafts"].values() for b in s["bearings"]]:
         F = d.bearing_force.sel(bearing=b)
         ax.plot(t, np.hypot(F.sel(axis="y"), F.sel(axis="z")), lw=0.8, label=f"bearing {b}")
     ax.set_xlabel("time (s)")
@@ -70,7 +76,7 @@ def plot_dct(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
     fig, ax = figure(figsize=(8, 4.5))
     for b in ("engine", "PS1", "PS2"):
         ax.plot(t, d.speed.sel(body=b), lw=0.9, label=b)
-    for g in ("1", "2", "3", "4"):
+    for g in [g for g in ("1", "2", "3", "4") if g in d.gear.values]:
         shaft = str(d.gear_shaft.sel(gear=g).item())
         ax.plot(t, d.speed.sel(body=shaft) * float(d.gear_ratio.sel(gear=g)), lw=0.7, ls="--",
                 label=f"{shaft} x tau({g})")

@@ -1,4 +1,5 @@
-"""The ``dct`` study: a sequence of gearshifts of a 7-speed dry DCT in a mid-size sedan (thesis §3.5).
+"""The ``dct`` study: a sequence of gearshifts of a DCT in a vehicle (thesis §3.5), the layout from the
+config (the 7-speed dry sedan, the 6-speed wet DCT, or a user's).
 
 run_dct(config, runner) -> xarray.Dataset with a ``variant`` dimension (one per entry of the
 config's ``[variants]`` table, drivetrain.variants; "nominal" without one): shaft speeds, gear engaged, clutch slips, torques and
@@ -21,10 +22,8 @@ from ..runner import Runner, default_runner
 from . import bearings as brg
 from . import components as C
 from .config import DCTStudy
-from .driveline import (BODY_NAMES, GEARS, K1, K2, NB, P1, SI, SLEEVE0, SS, VEHICLE, D, E, Layout, build,
-                        initial_state)
-from .inputs import clutch_of
-from .model import bearing_geometry, build_layout, build_params, manoeuvre_of
+from .driveline import K1, K2, P1, D, E, Layout, build, initial_state
+from .model import build_layout, build_params, manoeuvre_of
 from .network import ACC_NAMES, INPUT_ACCS, outputs_over_time, simulate
 from .synchroniser import warm_up
 
@@ -97,23 +96,24 @@ def outputs(cfg: DCTStudy, dct, run) -> dict:
     mode = run.z([o + C.Z_MODE for o in zs], np.int8)
     side = run.z([o + C.Z_SIDE for o in zs], np.int8)
     gap = run.z([o + C.Z_GAP for o in zs])
+    n_s = lay.n_sleeves
     # backlash index of the engaged dogs (Fig. 3.13): -1..1 across the play, beyond: contact deflection
-    idx = np.zeros((4, run.t.size))
+    idx = np.zeros((n_s, run.t.size))
     for s, u in enumerate(dct.syncs):
         for sd in (-1, 1):
             on = (mode[s] == C.DOG) & (side[s] == sd)
             rel = th[u.gear(sd)] - th[u.hub] - gap[s]
             idx[s] = np.where(on, rel / p.sync.dog_half, idx[s])
-    T_gear = np.stack([R[f"F_mesh_{g}"] * lay.direction[i] * lay.r_wheel[i] for i, g in enumerate(GEARS)])
-    T_fd = np.stack([R["F_fd_SS"], R["F_fd_SI"]]) * lay.r_crown
-    torques_b = {g: T_gear[i] for i, g in enumerate(GEARS)}
-    torques_b["fd_SS"], torques_b["fd_SI"] = T_fd[0], T_fd[1]
-    F_ax = np.stack([R[f"F_axial_{s + 1}"] for s in range(4)])
-    axial = {"SS": sum(F_ax[s] for s, u in enumerate(dct.syncs) if u.hub == SS),
-             "SI": sum(F_ax[s] for s, u in enumerate(dct.syncs) if u.hub == SI)}
-    Fb = brg.bearing_forces(bearing_geometry(cfg.layout), torques_b, half_shaft_torque=R["T_half_shaft"] / 2,
+    T_gear = np.stack([R[f"F_mesh_{g}"] * lay.direction[i] * lay.r_wheel[i] for i, g in enumerate(lay.gears)])
+    T_fd = np.stack([R[f"F_fd_{o}"] for o in lay.outputs]) * lay.r_crown
+    torques_b = {g: T_gear[i] for i, g in enumerate(lay.gears)}
+    torques_b.update({f"fd_{o}": T_fd[k] for k, o in enumerate(lay.outputs)})
+    F_ax = np.stack([R[f"F_axial_{s + 1}"] for s in range(n_s)])
+    axial = {o: sum(F_ax[s] for s, u in enumerate(dct.syncs) if u.hub == lay.OUT0 + k)
+             for k, o in enumerate(lay.outputs)}
+    Fb = brg.bearing_forces(cfg.layout.geometry(), torques_b, half_shaft_torque=R["T_half_shaft"] / 2,
                             axial_loads=axial)
-    bearings = sorted(Fb)
+    bearings = sorted(cfg.layout.bearing_names())
     acc = Y[2 * nq + net.ns:]
     m = np.array(net.inertia)
     kinetic = 0.5 * np.sum(m[:, None] * w ** 2, axis=0)
@@ -130,14 +130,15 @@ def outputs(cfg: DCTStudy, dct, run) -> dict:
     seq = [g for i, g in enumerate(seq) if i == 0 or g != seq[i - 1]]
     sim = float(run.t[-1] - run.t[0])
     return dict(
-        t=run.t, speed=w[:NB], vehicle_speed=w[VEHICLE], sleeve=th[SLEEVE0:SLEEVE0 + 4] * 1e3, mode=mode, side=side,
+        t=run.t, speed=w[:lay.NB], vehicle_speed=w[lay.VEHICLE], sleeve=th[lay.SLEEVE0:lay.VEHICLE] * 1e3, mode=mode,
+        side=side,
         backlash_index=idx, clutch_slip=np.stack([w[D] - w[K1], w[D] - w[K2]]), clutch_torque=T_cl,
         clutch_capacity=C_cl,
         clutch_phase=run.z([o + C.ZC_PHASE for o in zc], np.int8),
         mesh_torque=T_gear, final_drive_torque=T_fd, engine_torque=R["T_engine"], half_shaft_torque=R["T_half_shaft"],
-        tyre_force=R["F_tyre"], sync_axial_force=F_ax, cone_torque=np.stack([R[f"T_cone_{s + 1}"] for s in range(4)]),
-        dog_torque=np.stack([R[f"T_dog_{s + 1}"] for s in range(4)]),
-        fork_force=np.stack([R[f"F_fork_{s + 1}"] for s in range(4)]),
+        tyre_force=R["F_tyre"], sync_axial_force=F_ax, cone_torque=np.stack([R[f"T_cone_{s + 1}"] for s in range(n_s)]),
+        dog_torque=np.stack([R[f"T_dog_{s + 1}"] for s in range(n_s)]),
+        fork_force=np.stack([R[f"F_fork_{s + 1}"] for s in range(n_s)]),
         bearing_names=bearings, bearing_force=np.stack([Fb[b] for b in bearings]), acc=acc, stored=E_st - E_st[0],
         energy_error=float(100 * abs(err) / max(abs(W_in[-1]), 1e-9)), events=run.events, stats=run.stats,
         gear=gear, sequence=seq, simulated_s=sim, wall_s=run.stats["wall_s"],
@@ -149,12 +150,12 @@ def engaged_gear(lay: Layout, mode, side, capacity) -> np.ndarray:
     larger transmissible torque (at least 1 N m); '' when none."""
     code = np.zeros(mode.shape[1], np.int8)
     a1, a2 = capacity[0], capacity[1]
-    for g in range(len(GEARS)):
+    for g in range(lay.n_gears):
         s, sd = int(lay.sync[g]), int(lay.side[g])
         on = (mode[s] == C.DOG) & (side[s] == sd)
         carries = (a1 > a2) & (a1 > 1.0) if lay.primary[g] == P1 else (a2 > a1) & (a2 > 1.0)
         code[on & carries] = g + 1
-    return np.array(("",) + GEARS)[code]
+    return np.array(("",) + lay.gears)[code]
 
 
 def run_dct(cfg: DCTStudy, runner: Runner | None = None) -> xr.Dataset:
@@ -168,10 +169,15 @@ def run_dct_variants(named: list[tuple[str, DCTStudy]], runner: Runner | None = 
     runner = default_runner(runner)
     cfg0 = named[0][1]
     grid = lambda c: (c.manoeuvre.t_end, c.solver.sample_ms, c.output.windows, c.output.outside_sample_ms)  # noqa: E731
+    shape = lambda c: (c.layout.gear_names, tuple(c.layout.shafts), c.layout.n_sleeves,  # noqa: E731
+                       tuple(c.layout.bearing_names()))
     for name, c in named[1:]:
         if grid(c) != grid(cfg0):
             raise InputError(f"variants.{name}", "changes the output time grid (manoeuvre.t_end, solver.sample_ms, "
                              "output.windows or outside_sample_ms): dct variants share one")
+        if shape(c) != shape(cfg0):
+            raise InputError(f"variants.{name}", "changes which gears, output shafts, sleeves or bearings the layout "
+                             "has: dct variants share one (change ratios, radii, positions and inertias)")
     jit_s = warm_up() if any(c.solver.kernel == "compiled" for _, c in named) else 0.0
     if len(named) == 1:
         from ..parallel import progress_bar
@@ -192,9 +198,10 @@ def to_dataset(cfgs: list[DCTStudy], names: list[str], outs: list[dict], jit_s: 
     o0 = outs[0]
     t = o0["t"]
     st = lambda key: np.stack([o[key] for o in outs])  # noqa: E731
-    coords = {"variant": ("variant", names), "time": ("time", t, {"units": "s"}), "body": ("body", list(BODY_NAMES)),
-              "sync": ("sync", [1, 2, 3, 4], {"units": "1"}), "gear": ("gear", list(GEARS)),
-              "clutch": ("clutch", ["K1", "K2"]), "shaft": ("shaft", ["SS", "SI"]),
+    lay = build_layout(cfg.layout)
+    coords = {"variant": ("variant", names), "time": ("time", t, {"units": "s"}), "body": ("body", list(lay.body_names)),
+              "sync": ("sync", list(range(1, lay.n_sleeves + 1)), {"units": "1"}), "gear": ("gear", list(lay.gears)),
+              "clutch": ("clutch", ["K1", "K2"]), "shaft": ("shaft", list(lay.outputs)),
               "bearing": ("bearing", o0["bearing_names"]), "axis": ("axis", ["x", "y", "z"]),
               "energy_term": ("energy_term", list(ACC_NAMES))}
     V, VT = ("variant",), ("variant", "time")
@@ -259,12 +266,13 @@ def to_dataset(cfgs: list[DCTStudy], names: list[str], outs: list[dict], jit_s: 
     # layout, indexed by variant and gear (a variant may change a ratio or where a gear sits)
     Ls = [c.layout for c in cfgs]
     VG = ("variant", "gear")
-    ds["gear_ratio"] = (VG, np.array([[L.gears[g].ratio for g in GEARS] for L in Ls]), {"units": "1"})
+    gears = lay.gears
+    ds["gear_ratio"] = (VG, np.array([[L.gears[g].ratio for g in gears] for L in Ls]), {"units": "1"})
     ds["overall_ratio"] = (VG, np.array([build_layout(L).ratios for L in Ls]), {"units": "1", "long_name": "engine / wheel speed"})
-    ds["gear_shaft"] = (VG, np.array([[L.gears[g].shaft for g in GEARS] for L in Ls]))
-    ds["gear_sync"] = (VG, np.array([[L.gears[g].sync for g in GEARS] for L in Ls], np.int8), {"units": "1"})
-    ds["gear_side"] = (VG, np.array([[L.gears[g].side for g in GEARS] for L in Ls], np.int8), {"units": "1"})
-    ds["gear_clutch"] = (VG, np.array([["K1" if clutch_of(g) == 0 else "K2" for g in GEARS] for _ in Ls]))
+    ds["gear_shaft"] = (VG, np.array([[L.gears[g].shaft for g in gears] for L in Ls]))
+    ds["gear_sync"] = (VG, np.array([[L.gears[g].sync for g in gears] for L in Ls], np.int8), {"units": "1"})
+    ds["gear_side"] = (VG, np.array([[L.gears[g].side for g in gears] for L in Ls], np.int8), {"units": "1"})
+    ds["gear_clutch"] = (VG, np.array([["K1" if L.primary(g) == "PS1" else "K2" for g in gears] for L in Ls]))
     n_shift = max([len(o["sequence"]) for o in outs] + [len(o0["commanded"]), 1])
     ds["gear_sequence"] = (("variant", "shift"), _pad([o["sequence"] for o in outs], n_shift),
                            {"long_name": "gears in the order they carried the drive ('' pads)"})

@@ -2,8 +2,8 @@
 (thesis §3.4.1), so the gearshift-noise method runs without proprietary data.
 
 The thesis' Nastran model of engine and transmission, free-free, has about 300 modes in 0-4 kHz, 50 of
-them below 1 kHz. This model has, on the nine nodes (the eight bearings A-H and the measurement
-point P, three directions each):
+them below 1 kHz. This model has, on the bearings of the DCT layout (the sedan's eight A-H by default)
+and the measurement point P, three directions each:
 
 * six suspension modes of the powertrain as a rigid body on its engine mounts (6-16 Hz, damping
   ratio 0.15): the rigid-body shapes of a body of ``mass_kg`` and radius of gyration ``gyration_m``
@@ -28,9 +28,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError
-from ..io.frf import BEARINGS, FRFSet
+from ..io.frf import FRFSet
 
-DEFAULT_NODES = {  # m, global frame of Fig. 3.6 (X along the shafts); the DCT layout replaces them
+DEFAULT_NODES = {  # m, global frame of Fig. 3.6 (X along the shafts): the sedan's bearings, for forces
+    # from a file; with the forces of a DCT run its layout's bearing positions replace them
     "A": (0.0, -0.014, 0.079), "B": (0.2, -0.014, 0.079), "C": (0.0, 0.070, -0.026), "D": (0.2, 0.070, -0.026),
     "E": (0.0, 0.0, 0.0), "F": (0.22, 0.0, 0.0), "G": (0.04, 0.09, 0.08), "H": (0.2, 0.09, 0.08),
 }
@@ -60,13 +61,18 @@ class Housing:
             raise InputError("frf.housing", "needs f_first_Hz < 1000 Hz < f_top_Hz")
         if not 0 < self.zeta_range[0] <= self.zeta_range[1] < 1:
             raise InputError("frf.housing.zeta_range", f"must satisfy 0 < low <= high < 1, got {self.zeta_range}")
-        if set(self.nodes) != set(BEARINGS):
-            raise InputError("frf.housing.nodes", f"needs positions of the bearings {', '.join(BEARINGS)}")
+        if not self.nodes:
+            raise InputError("frf.housing.nodes", "needs the position of at least one bearing")
+        for b, x in self.nodes.items():
+            if len(x) != 3 or not all(math.isfinite(v) and abs(v) < 10.0 for v in x):
+                raise InputError(f"frf.housing.nodes.{b}", f"must be a position (x, y, z) in m inside 10 m, got {x}")
 
     def modes(self):
-        """(omega (n,) rad/s, zeta (n,), Phi_P (3, n), Phi_B (8, 3, n)) in SI (mass-normalised, 1/sqrt(kg))."""
+        """(omega (n,) rad/s, zeta (n,), Phi_P (3, n), Phi_B (n_bearings, 3, n)) in SI (mass-normalised,
+        1/sqrt(kg)); the bearings in the order of ``nodes``."""
         rng = np.random.default_rng(self.seed)
-        X = np.array([self.nodes[b] for b in BEARINGS] + [self.point], float)      # (9, 3)
+        X = np.array(list(self.nodes.values()) + [self.point], float)                # (n_b + 1, 3)
+        nn = X.shape[0]
         # suspension modes: rigid-body shapes about the centroid
         c = X.mean(axis=0)
         rel = X - c
@@ -74,13 +80,13 @@ class Housing:
         for k in range(3):
             e = np.zeros(3)
             e[k] = 1.0
-            shapes.append(np.tile(e, (9, 1)) / math.sqrt(self.mass_kg))
+            shapes.append(np.tile(e, (nn, 1)) / math.sqrt(self.mass_kg))
         J = self.mass_kg * self.gyration_m ** 2
         for k in range(3):
             e = np.zeros(3)
             e[k] = 1.0
             shapes.append(np.cross(e, rel) / math.sqrt(J))
-        rigid = np.stack(shapes, axis=-1)                                           # (9, 3, 6)
+        rigid = np.stack(shapes, axis=-1)                                           # (nn, 3, 6)
         w_mount = 2 * np.pi * np.asarray(self.mount_Hz, float)
         # flexible modes: N(f) = n_below_1k (f / 1 kHz)^alpha, alpha from N(f_top) = n_modes
         alpha = math.log(self.n_modes / self.n_below_1k) / math.log(self.f_top_Hz / 1000.0)
@@ -92,20 +98,20 @@ class Housing:
         f = np.sort(np.clip(f_nom + jitter, lo, self.f_top_Hz))
         zeta = rng.uniform(*self.zeta_range, r.size)
         lam = 1.2 * np.sqrt(self.f_first_Hz / f)                                    # wavelength, m
-        flex = np.empty((9, 3, r.size))
+        flex = np.empty((nn, 3, r.size))
         for m in range(r.size):
             n = rng.normal(size=(3, 3))
             n /= np.linalg.norm(n, axis=1, keepdims=True)
             ph = rng.uniform(0, 2 * np.pi, 3)
             amp = rng.normal(size=(3, 3))                                           # (wave, direction)
-            wave = np.cos(2 * np.pi / lam[m] * (X @ n.T) + ph)                      # (9, 3 waves)
-            psi = wave @ amp                                                         # (9 nodes, 3 dirs)
+            wave = np.cos(2 * np.pi / lam[m] * (X @ n.T) + ph)                      # (nn, 3 waves)
+            psi = wave @ amp                                                         # (nn nodes, 3 dirs)
             m_r = math.exp(rng.uniform(*np.log(self.modal_mass_kg)))
             flex[:, :, m] = psi / np.max(np.abs(psi)) / math.sqrt(m_r)
         Phi = np.concatenate([rigid, flex], axis=-1)
         omega = np.concatenate([w_mount, 2 * np.pi * f])
         zeta_all = np.concatenate([np.full(w_mount.size, self.mount_zeta), zeta])
-        return omega, zeta_all, Phi[8], Phi[:8]
+        return omega, zeta_all, Phi[-1], Phi[:-1]
 
     def frf(self, f_max_Hz: float = 12800.0, df_Hz: float = 0.5) -> FRFSet:
         """The inertance set on 0..f_max_Hz every df_Hz (a consistent FRF set, writable as UFF58)."""
@@ -114,7 +120,7 @@ class Housing:
         n = int(round(f_max_Hz / df_Hz))
         freq = np.arange(n + 1) * df_Hz
         omega, zeta, PP, PB = self.modes()
-        return FRFSet(freq, inertance(omega, zeta, PP, PB, 2 * np.pi * freq), BEARINGS,
+        return FRFSet(freq, inertance(omega, zeta, PP, PB, 2 * np.pi * freq), tuple(self.nodes),
                       source=f"synthetic housing (seed {self.seed}, {omega.size} modes)")
 
 
@@ -122,7 +128,7 @@ def inertance(omega, zeta, PP, PB, w) -> np.ndarray:
     """A[j, b, k, f] = sum_r PP[j, r] PB[b, k, r] (-w^2) / (w_r^2 - w^2 + 2 i zeta_r w_r w)."""
     w = np.asarray(w, float)
     G = (-w[None, :] ** 2) / (omega[:, None] ** 2 - w[None, :] ** 2 + 2j * zeta[:, None] * omega[:, None] * w[None, :])
-    W = np.einsum("jr,bkr->jbkr", PP, PB).reshape(-1, omega.size)                    # (72, n_modes)
+    W = np.einsum("jr,bkr->jbkr", PP, PB).reshape(-1, omega.size)                    # (9 n_b, n_modes)
     return (W @ G).reshape(3, PB.shape[0], 3, w.size)
 
 

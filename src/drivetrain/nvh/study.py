@@ -8,9 +8,11 @@ attributed to, the auto-inertances, and the measured accelerations' metrics when
 summary_nvh(ds) -> the headline numbers.
 
 Forces come from a DCT run (``[forces] dct``: the study is run with the windows and output rate
-given here; its ``[variants]`` change that run, e.g. ``forces.dct.inertia.gear_2``), a saved DCT
+given here; its ``[variants]`` change that run, e.g. ``forces.dct.layout.gears.2.inertia``), a saved DCT
 result (``dct_result``) or a force file (``file``: CSV or TDMS with ``time_s`` and A_x, A_y, A_z, ...,
-H_z in N at a uniform step; its events are the impacts found in the forces). The housing is the synthetic modal model of :mod:`drivetrain.nvh.housing`
+H_z in N at a uniform step; its events are the impacts found in the forces). The bearings are the
+ones the DCT layout names (the sedan's A-H, the 6-speed wet DCT's six), for a force file those of
+``frf.nodes`` (default A-H). The housing is the synthetic modal model of :mod:`drivetrain.nvh.housing`
 unless ``[frf] file`` gives a UFF58 or CSV set.
 """
 from __future__ import annotations
@@ -32,17 +34,24 @@ from ..io.frf import BEARINGS, DIRS, FRFSet, read_frf, write_uff
 from ..io.tables import read_time_table
 from ..runner import Runner, default_runner
 from . import events as ev
-from .housing import Housing, node_positions
+from .housing import DEFAULT_NODES, Housing, node_positions
 from .miso import impulse_responses, miso
 
-FORCE_COLUMNS = [f"{b}_{d}" for b in BEARINGS for d in DIRS]
+def force_columns(bearings) -> list[str]:
+    """The force inputs of the bearings, in order: A_x, A_y, A_z, B_x, ..."""
+    return [f"{b}_{d}" for b in bearings for d in DIRS]
+
+
+#: the force file's columns when no DCT layout names the bearings: the sedan's A-H
+FORCE_COLUMNS = force_columns(BEARINGS)
 
 
 class ForcesConfig(StrictModel):
     dct: InputPath | dict[str, Any] | None = Field(None, description="a dct study config (its file, or the "
                                                    "config as a table): run it for the forces")
     dct_result: InputPath | None = Field(None, description="a saved dct.nc")
-    file: InputPath | None = Field(None, description="CSV/TDMS: time_s, A_x ... H_z (N), uniform step")
+    file: InputPath | None = Field(None, description="CSV/TDMS: time_s and <bearing>_x, _y, _z (N) of every "
+                                   "bearing of frf.nodes (default A-H), uniform step")
     windows: list[tuple[float, float]] | None = Field(None, max_length=100, description="override the dct "
                                                       "run's output.windows (s)")
     sample_ms: float | None = Field(None, ge=1 / 25.6 * (1 - 1e-12), le=100, description="override its solver.sample_ms")
@@ -107,7 +116,8 @@ class HousingConfig(StrictModel):
 class FRFConfig(StrictModel):
     file: InputPath | None = Field(None, description="UFF58 (.uff/.unv) or CSV inertances; none: synthetic housing")
     response_node: int = Field(1, ge=0, le=10 ** 8)
-    nodes: dict[str, int] = Field(default_factory=lambda: {b: 11 + i for i, b in enumerate(BEARINGS)})
+    nodes: dict[str, int] | None = Field(None, description="UFF node of each bearing; default 11, 12, ... for the "
+                                         "bearings in alphabetical order (those of the DCT layout, or A-H)")
     housing: HousingConfig = HousingConfig()
     f_max_Hz: float = Field(12800.0, gt=100, le=1e5, description="band of the synthetic set")
     df_Hz: float = Field(0.5, gt=0, le=50, description="line spacing of the synthetic set")
@@ -116,10 +126,11 @@ class FRFConfig(StrictModel):
 
     @model_validator(mode="after")
     def _nodes(self):
-        if set(self.nodes) != set(BEARINGS):
-            raise InputError("nodes", f"needs the node of every bearing {', '.join(BEARINGS)}")
-        if len(set(self.nodes.values())) != len(self.nodes):
-            raise InputError("nodes", "two bearings share a node number")
+        if self.nodes is not None:
+            if not self.nodes:
+                raise InputError("nodes", "names no bearing")
+            if len(set(self.nodes.values())) != len(self.nodes):
+                raise InputError("nodes", "two bearings share a node number")
         return self
 
 
@@ -158,12 +169,19 @@ class NVHStudy(StrictModel):
     @model_validator(mode="after")
     def _check(self):
         if self.forces.dct:
-            dct_config(self)          # the DCT run is checked when the config is loaded
+            names = sorted(dct_config(self).layout.bearing_names())  # the DCT run is checked when loaded
+            if self.frf.nodes is not None and set(self.frf.nodes) != set(names):
+                raise InputError("frf.nodes", f"must name the bearings of the DCT layout, {', '.join(names)}; "
+                                 f"got {', '.join(self.frf.nodes)}")
+        elif self.forces.file and self.frf.file is None and self.frf.nodes is not None \
+                and not set(self.frf.nodes) <= set(DEFAULT_NODES):
+            raise InputError("frf.nodes", f"the synthetic housing knows the positions of the bearings "
+                             f"{', '.join(DEFAULT_NODES)}: for others give [frf] file or [forces] dct")
         return self
 
     def variant_base(self) -> dict:
         """The config a ``[variants]`` entry changes (drivetrain.variants): the DCT run of ``[forces]
-        dct`` inlined, with this study's windows, rate and end time, so ``forces.dct.inertia.gear_2``
+        dct`` inlined, with this study's windows, rate and end time, so ``forces.dct.layout.gears.2.inertia``
         names a value of it."""
         d = self.model_dump(mode="json")
         if self.forces.dct:
@@ -201,12 +219,14 @@ def dct_config(cfg: NVHStudy):
 
 
 def load_forces(cfg: NVHStudy, runner: Runner, named: list[tuple[str, NVHStudy]] | None = None):
-    """(variant names, t, window index, forces (n_var, 24, n_t), events per variant, dct Dataset | None);
-    ``named``: the study's variants, whose DCT runs give the forces (default: ``cfg`` alone)."""
+    """(variant names, t, window index, forces (n_var, 3 n_bearings, n_t), events per variant,
+    dct Dataset | None); ``named``: the study's variants, whose DCT runs give the forces (default:
+    ``cfg`` alone). The bearings are in alphabetical order (:func:`bearing_nodes`)."""
     f = cfg.forces
     if f.file:
-        t, cols = read_time_table(f.file, FORCE_COLUMNS, "forces.file")
-        F = np.stack([cols[c] for c in FORCE_COLUMNS])[None]
+        columns = force_columns(bearing_nodes(cfg, None)[0])
+        t, cols = read_time_table(f.file, columns, "forces.file")
+        F = np.stack([cols[c] for c in columns])[None]
         evs = [ev.impacts(t, F[0], cfg.events.impact_threshold)]
         return ["measured forces"], t, np.zeros(t.size, np.int16), F, evs, None
     if f.dct:
@@ -241,23 +261,36 @@ def _x_end(ds) -> float:
     return validate(SynchroniserConfig, sync).build().x_end
 
 
-def build_frf(cfg: NVHStudy, ds, out_dir: str | None = None) -> FRFSet:
-    """The FRF set: read from ``frf.file``, or the synthetic housing's (written as ``frf.write_uff``
-    inside ``out_dir``, the run's output folder, when asked)."""
-    F = cfg.frf
-    if F.file:
-        return read_frf(F.file, dict(F.nodes), F.response_node)
-    H = F.housing
-    kw = dict(seed=H.seed, n_modes=H.n_modes, n_below_1k=H.n_below_1k, f_first_Hz=H.f_first_Hz, f_top_Hz=H.f_top_Hz,
-              zeta_range=tuple(H.zeta_range), mass_kg=H.mass_kg, modal_mass_kg=tuple(H.modal_mass_kg))
-    if ds is not None:
+def bearing_nodes(cfg: NVHStudy, ds) -> tuple[list[str], dict[str, int], dict[str, tuple] | None]:
+    """The bearings whose forces drive the housing, in alphabetical order, their UFF nodes and their
+    positions (m): those the DCT layout names (of ``[forces] dct`` or the saved result ``ds``), or,
+    for a force file, those of ``frf.nodes`` (default A-H, at the sedan's positions)."""
+    if cfg.forces.dct or ds is not None:
         from ..dct.config import DCTStudy
-        from ..dct.model import bearing_geometry
 
-        dcfg = validate(DCTStudy, results.inputs_of(ds))
-        kw["nodes"] = node_positions(bearing_geometry(dcfg.layout))
-    frf = Housing(**kw).frf(F.f_max_Hz, F.df_Hz)
-    frf.nodes = dict(F.nodes)
+        layout = dct_config(cfg).layout if cfg.forces.dct else validate(DCTStudy, results.inputs_of(ds)).layout
+        names, pos = sorted(layout.bearing_names()), node_positions(layout.geometry())
+    else:
+        names = sorted(cfg.frf.nodes) if cfg.frf.nodes else list(BEARINGS)
+        pos = {b: DEFAULT_NODES[b] for b in names} if set(names) <= set(DEFAULT_NODES) else None
+    nodes = cfg.frf.nodes or {b: 11 + i for i, b in enumerate(names)}
+    if set(nodes) != set(names):
+        raise InputError("frf.nodes", f"must name the bearings {', '.join(names)}; got {', '.join(nodes)}")
+    return names, {b: nodes[b] for b in names}, pos
+
+
+def build_frf(cfg: NVHStudy, ds, out_dir: str | None = None) -> FRFSet:
+    """The FRF set of the bearings of :func:`bearing_nodes`: read from ``frf.file``, or the synthetic
+    housing's (written as ``frf.write_uff`` inside ``out_dir``, the run's output folder, when asked)."""
+    F = cfg.frf
+    names, nodes, pos = bearing_nodes(cfg, ds)
+    if F.file:
+        return read_frf(F.file, nodes, F.response_node)
+    H = F.housing
+    frf = Housing(seed=H.seed, n_modes=H.n_modes, n_below_1k=H.n_below_1k, f_first_Hz=H.f_first_Hz,
+                  f_top_Hz=H.f_top_Hz, zeta_range=tuple(H.zeta_range), mass_kg=H.mass_kg,
+                  modal_mass_kg=tuple(H.modal_mass_kg), nodes={b: pos[b] for b in names}).frf(F.f_max_Hz, F.df_Hz)
+    frf.nodes = nodes
     frf.response_node = F.response_node
     if F.write_uff:
         if out_dir is None:
@@ -295,7 +328,7 @@ def run_nvh_variants(named: list[tuple[str, NVHStudy]], runner: Runner | None = 
                 raise InputError(f"variants.{name}", "nvh variants may change only the DCT run (forces.dct.*): "
                                  "the housing, the windows and the metrics are shared")
     # a measured FRF file is read (and refused) before any force is computed
-    frf = build_frf(cfg, None, runner.out_dir) if cfg.frf.file else None
+    frf = build_frf(cfg, None, runner.out_dir) if cfg.frf.file and not cfg.forces.dct_result else None
     names, t, win, F, evs, ds = load_forces(cfg, runner, named)
     if frf is None:
         frf = build_frf(cfg, ds, runner.out_dir)
@@ -364,7 +397,7 @@ def to_dataset(cfg, names, t, win, a, ir, frf, evs, ptp, rms, pk, measured, miso
     n_pk = max([len(p) for p in pk] + [1])
     nv = len(names)
     coords = {"variant": ("variant", names), "time": ("time", t, {"units": "s"}), "direction": ("direction", list(DIRS)),
-              "input": ("input", FORCE_COLUMNS), "lag": ("lag", ir.lags, {"units": "s"}),
+              "input": ("input", force_columns(frf.bearings)), "lag": ("lag", ir.lags, {"units": "s"}),
               "event": ("event", np.arange(n_ev), {"units": "1"}), "peak": ("peak", np.arange(n_pk), {"units": "1"})}
     ds = xr.Dataset(coords=coords)
     ds["window"] = (("time",), win, {"units": "1", "long_name": "output window of the force history"})
@@ -374,7 +407,7 @@ def to_dataset(cfg, names, t, win, a, ir, frf, evs, ptp, rms, pk, measured, miso
     fr = frf.frequency
     keep = fr <= min(frf.f_max, 5000.0)
     auto = np.stack([frf.A[k, :, k, keep] for k in range(3)], axis=-1)          # (n_f, bearing, axis)
-    ds = ds.assign_coords(frequency=("frequency", fr[keep], {"units": "Hz"}), bearing=("bearing", list(BEARINGS)))
+    ds = ds.assign_coords(frequency=("frequency", fr[keep], {"units": "Hz"}), bearing=("bearing", list(frf.bearings)))
     ds["auto_inertance"] = (("frequency", "bearing", "direction"), auto, {"units": "m/s^2/N",
                             "long_name": "inertance between the acceleration and the bearing force in one direction"})
     ev_t = np.full((nv, n_ev), np.nan)

@@ -40,7 +40,7 @@ QUICK: dict[str, dict] = {
     "mgbox": {"analysis": {"mesh_level": 1}},
     "dct": {"manoeuvre": {"t_end": 6.0}},
     "nvh": {"forces": {"t_end": 5.0, "windows": [[2.95, 3.30], [3.95, 4.70]]},
-            "variants": {"nominal": {}, "inertia.gear_2 +7 %": {"scale": {"forces.dct.inertia.gear_2": 1.07}}},
+            "variants": {"nominal": {}, "gear 2 inertia +7 %": {"scale": {"forces.dct.layout.gears.2.inertia": 1.07}}},
             "frf": {"df_Hz": 2.0},
             "events": {"phases": {"upshift": [2.9, 5.0]}}},
     "optimize": {"scans": {"points": 5}, "weighted_sum": {"alphas": [0.5], "starts": 1, "max_evals": 12},
