@@ -7,7 +7,8 @@ import pytest
 from drivetrain.config import read_toml, validate
 from drivetrain.errors import InputError
 from drivetrain.optimize.objectives import Evaluator
-from drivetrain.optimize.study import OptimizeStudy, _robust_evaluator, run_optimize, summary_optimize
+from drivetrain.optimize.stages import robust_evaluator
+from drivetrain.optimize.study import OptimizeStudy, run_optimize, summary_optimize
 from drivetrain.runner import Runner
 
 EXAMPLE = Path(__file__).parents[2] / "examples" / "pmg_optimisation_robust.toml"
@@ -30,7 +31,7 @@ def test_common_remanence_quantile_is_the_br_squared_law():
     cfg = _cfg(parameters=[dict(name="Br", target="Br", distribution="uniform", half_width_percent=5.0)],
                quantile_percent=10.0, samples=40)
     ev = Evaluator(cfg.fixed.design_kwargs(), runner=Runner(workers=1, progress=False, cache_path=None))
-    rev = _robust_evaluator(cfg, ev)
+    rev = robust_evaluator(cfg, ev)
     q, _ = rev(X)
     expected = np.percentile((1 + rev.dev[:, 0] / 1.28) ** 2, 10.0)
     assert np.allclose(q["T_rho"] / q["T_rho_nominal"], expected, rtol=1e-9)
