@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field
 
+from ..config import StrictModel
 from ..errors import InputError
 from ..planetary import PoleCounts, check_poles
 
@@ -45,6 +46,15 @@ class Sector:
         return 0.25 * (self.a1 - self.a0) * (self.r_out ** 4 - self.r_in ** 4)
 
 
+#: mm: the largest layer of the radial stack (a yoke, a magnet ring, the steel poles) any config takes
+THICKNESS_MAX_MM = 1000.0
+#: the bounds every magnetic-gear config gives its dimensions, declared once (mm): a layer of the
+#: radial stack, the outer radius, the axial length
+ThicknessMm = Annotated[float, Field(gt=0, le=THICKNESS_MAX_MM)]
+RadiusMm = Annotated[float, Field(gt=0, le=5000)]
+LengthMm = Annotated[float, Field(gt=0, le=10000)]
+
+
 class MagneticGearConfig(PoleCounts):
     """A coaxial magnetic gear's pole counts, air gaps, pole arc and magnets: the fields every
     magnetic-gear config shares (pmg's [design], the optimisation's [fixed]), with one set of bounds."""
@@ -54,6 +64,17 @@ class MagneticGearConfig(PoleCounts):
     pole_arc_ratio: float = Field(0.5, gt=0, lt=1, description="steel pole arc / pole pitch")
     Br: float = Field(1.28, gt=0, le=2.0, description="T, magnet remanence (no magnet exceeds about 1.5 T)")
     mu_r_pm: float = Field(1.05, ge=1, le=10, description="magnet recoil permeability")
+
+
+class ThicknessesConfig(StrictModel):
+    """The five layer thicknesses of the radial stack (mm): pmg's [design] has them, and they are the
+    optimisation's design variables (a point of its search space)."""
+
+    th_yoke_s_mm: ThicknessMm = Field(description="sun yoke")
+    th_pm_s_mm: ThicknessMm = Field(description="sun magnets")
+    th_poles_mm: ThicknessMm = Field(description="steel poles of the carrier")
+    th_pm_r_mm: ThicknessMm = Field(description="ring magnets")
+    th_yoke_r_mm: ThicknessMm = Field(description="ring yoke")
 
 
 @dataclass(frozen=True)

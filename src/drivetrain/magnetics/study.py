@@ -26,24 +26,19 @@ from ..config import StrictModel
 from . import end_effects
 from .fem import Sweep, system_for
 from .linalg import SPDFactor
-from .geometry import MagneticGearConfig, PMGDesign, design_from_mm
+from .geometry import LengthMm, MagneticGearConfig, PMGDesign, RadiusMm, ThicknessesConfig, design_from_mm
 from .materials import Steel
 
 
-class DesignConfig(MagneticGearConfig):
+class DesignConfig(MagneticGearConfig, ThicknessesConfig):
     """A coaxial magnetic gear's geometry and magnets (lengths mm, Br T)."""
 
-    # pole counts, gaps, pole arc and magnets from MagneticGearConfig; a gear whose q is not n_s + n_r
-    # is solved, with a warning (PMGDesign checks)
+    # pole counts, gaps, pole arc and magnets from MagneticGearConfig, the stack from ThicknessesConfig;
+    # a gear whose q is not n_s + n_r is solved, with a warning (PMGDesign checks)
     POLES_STRICT: ClassVar[bool] = False
 
-    th_yoke_s_mm: float = Field(gt=0, le=1000)
-    th_pm_s_mm: float = Field(gt=0, le=1000)
-    th_poles_mm: float = Field(gt=0, le=1000)
-    th_pm_r_mm: float = Field(gt=0, le=1000)
-    th_yoke_r_mm: float = Field(gt=0, le=1000)
-    R_ext_mm: float = Field(gt=0, le=5000)
-    L_mm: float = Field(gt=0, le=10000)
+    R_ext_mm: RadiusMm
+    L_mm: LengthMm
     variant: Literal["standard", "gap", "split_gap", "split_nogap"] = "standard"
     magnet_gap_mm: float = Field(1.0, ge=0, le=100)
     segment_gap_mm: float = Field(0.3, ge=0, le=100)

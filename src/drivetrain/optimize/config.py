@@ -10,7 +10,7 @@ import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from ..config import StrictModel
-from ..magnetics.geometry import MagneticGearConfig
+from ..magnetics.geometry import THICKNESS_MAX_MM, LengthMm, MagneticGearConfig, RadiusMm, ThicknessesConfig
 from ..errors import InputError
 from ..tolerance.config import MagnetsConfig, ParameterConfig
 from .objectives import VARIABLES
@@ -22,8 +22,8 @@ ALGORITHMS = ("slsqp", "pattern")
 class FixedConfig(MagneticGearConfig):
     """Dimensions kept fixed (Table 5.1; R_ext: docs/architecture.md, the interpretations taken)."""
 
-    R_ext_mm: float = Field(62.5, gt=0, le=5000)
-    L_mm: float = Field(200.0, gt=0, le=10000)
+    R_ext_mm: RadiusMm = 62.5
+    L_mm: LengthMm = 200.0
     min_bore_mm: float = Field(1.0, ge=0, le=5000, description="feasibility: bore radius >= this")
 
     def design_kwargs(self) -> dict:
@@ -46,8 +46,8 @@ class BoundsConfig(StrictModel):
     @classmethod
     def _ordered(cls, v: Bound) -> Bound:
         lo, hi = v
-        if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi <= 1000):
-            raise ValueError(f"expected [lower, upper] with 0 < lower < upper <= 1000 mm, got {list(v)}")
+        if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi <= THICKNESS_MAX_MM):
+            raise ValueError(f"expected [lower, upper] with 0 < lower < upper <= {THICKNESS_MAX_MM:g} mm, got {list(v)}")
         return v
 
     def space(self) -> Space:
@@ -55,12 +55,8 @@ class BoundsConfig(StrictModel):
         return Space(tuple(x[0] for x in b), tuple(x[1] for x in b))
 
 
-class PointConfig(StrictModel):
-    th_pm_s_mm: float = Field(gt=0, le=1000)
-    th_pm_r_mm: float = Field(gt=0, le=1000)
-    th_poles_mm: float = Field(gt=0, le=1000)
-    th_yoke_s_mm: float = Field(gt=0, le=1000)
-    th_yoke_r_mm: float = Field(gt=0, le=1000)
+class PointConfig(ThicknessesConfig):
+    """A design of the search space: its five thicknesses (mm)."""
 
     def x(self) -> np.ndarray:
         return np.array([getattr(self, f"{v}_mm") for v in VARIABLES])
