@@ -23,6 +23,7 @@ nav:
   - Variants: variants.md
   - Data formats: data-formats.md
   - Extending: extending.md
+  - Network components: components.md
   - Magnetic-gear FEM: magnetics-fem.md
   - Saturating analytical model: magnetics-saturation.md
   - Short gears in 3D (end effects): magnetics-fem3d.md

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..jit import add_at, add_at2, entry, jitable, pick, sel
+from .declaration import ACC, BODY, CHANNEL, GUARD, REC, STATE, ZSLOT, Component, Index, Param
 from ..mechanics.laws import (bilinear, coulomb_viscous, deadzone, magic_formula, motor_torque, penalty_contact, pid_law,
                               pmg_sine, regularised_friction, road_load, shaped_ramp, spring_damper, tanh_sech2,
                               throttle_weights)
@@ -54,10 +55,22 @@ def pair(f, J, jac, nq, a, b, ra, rb, F, Fd, Fdd):
 
 
 # --------------------------------------------------------------------------- springs
-# P: ra, rb, k, c, clearance (half play), ramp length, speed stiffening a ((rad/s)^-2)
-# I: body a, body b, body whose speed stiffens, rec force, rec energy, acc damping loss
-SP_RA, SP_RB, SP_K, SP_C, SP_CLR, SP_RAMP, SP_A = range(7)
-SI_A, SI_B, SI_STIFF, SI_REC, SI_PE, SI_ACC = range(6)
+SPRING = Component(
+    "spring", "A connection of d = ra q_a - rb q_b with clearance, stiffness and damping: the DMF arc "
+    "spring (stiffening with speed), splined hubs, gear meshes and final drives along the line of action, "
+    "half shafts.",
+    params=(Param("ra", "m or 1", "lever of body a: the pinion's pitch radius (a mesh) or 1 (a shaft)"),
+            Param("rb", "m or 1", "lever of body b (negative through a reverse idler)"),
+            Param("k", "N/m or N m/rad", "stiffness"),
+            Param("c", "N s/m or N m s/rad", "damping"),
+            Param("clearance", "m or rad", "half of the total play (0: none, the damper always acts)"),
+            Param("ramp", "m or rad", "contact-damping ramp length"),
+            Param("stiffening", "(rad/s)^-2", "a of k (1 + a w^2), w the speed of body 'stiff'")),
+    index=(Index("a", BODY), Index("b", BODY), Index("stiff", BODY, "the body whose speed stiffens the spring"),
+           Index("force", REC, "F along d"), Index("energy", REC, "elastic energy"),
+           Index("loss", ACC, "damping loss")))
+SP_RA, SP_RB, SP_K, SP_C, SP_CLR, SP_RAMP, SP_A = SPRING.p_cols("ra", "rb", "k", "c", "clearance", "ramp", "stiffening")
+SI_A, SI_B, SI_STIFF, SI_REC, SI_PE, SI_ACC = SPRING.i_cols("a", "b", "stiff", "force", "energy", "loss")
 
 
 @jitable(inline=True)
@@ -84,9 +97,15 @@ def k_spring(p, ix, nq, y, f, J, jac, rec):
 
 
 # --------------------------------------------------------------------------- losses and brakes
-# P: T_c, c, w_eps, gain of an input on T_c ; I: body, input channel (-1 none), acc, rec torque
-LO_TC, LO_C, LO_EPS, LO_GAIN = range(4)
-LI_Q, LI_U, LI_ACC, LI_REC = range(4)
+LOSS = Component(
+    "loss", "A dissipative torque or force on one body, T = -(T_c tanh(w / w_eps) + c w) with T_c = T_0 + "
+    "g u(t): bearings, idle-gear churning, brakes (the input a pressure).",
+    params=(Param("T_c", "N m or N", "constant (Coulomb) part"), Param("c", "N m s/rad or N s/m", "viscous part"),
+            Param("w_eps", "rad/s or m/s", "regularisation of the Coulomb sign"),
+            Param("gain", "N m per input unit", "g: the input's share of T_c")),
+    index=(Index("body", BODY), Index("input", CHANNEL, "-1: none"), Index("loss", ACC), Index("torque", REC)))
+LO_TC, LO_C, LO_EPS, LO_GAIN = LOSS.p_cols("T_c", "c", "w_eps", "gain")
+LI_Q, LI_U, LI_ACC, LI_REC = LOSS.i_cols("body", "input", "loss", "torque")
 
 
 @jitable(inline=True)
@@ -106,9 +125,14 @@ def k_loss(p, ix, nq, y, u, f, J, jac, rec):
 
 
 # --------------------------------------------------------------------------- engine
-# P: idle speed, idle governor gain, governor torque limit ; I: body, torque channel, acc (work), rec torque
-EN_IDLE, EN_GAIN, EN_TMAX = range(3)
-EI_Q, EI_U, EI_ACC, EI_REC = range(4)
+ENGINE = Component(
+    "engine", "The engine torque input on the DMF primary mass plus an idle governor.",
+    params=(Param("idle_speed", "rad/s", "governor target"), Param("idle_gain", "N m s/rad", "governor gain"),
+            Param("idle_torque_max", "N m", "governor limit")),
+    index=(Index("body", BODY), Index("torque", CHANNEL, "engine torque channel"), Index("work", ACC),
+           Index("torque_out", REC)))
+EN_IDLE, EN_GAIN, EN_TMAX = ENGINE.p_cols("idle_speed", "idle_gain", "idle_torque_max")
+EI_Q, EI_U, EI_ACC, EI_REC = ENGINE.i_cols("body", "torque", "work", "torque_out")
 
 
 @jitable(inline=True)
@@ -130,9 +154,16 @@ def k_engine(p, ix, nq, y, u, f, J, jac, rec):
 
 
 # --------------------------------------------------------------------------- tyre and road
-# P: B, C, D, E, wheel radius, relaxation length, floor speed ; I: wheel, vehicle, kappa state, acc, rec Fx
-TY_B, TY_C, TY_D, TY_E, TY_R, TY_SIGMA, TY_VMIN = range(7)
-TI_W, TI_V, TI_K, TI_ACC, TI_REC = range(5)
+TYRE = Component(
+    "tyre", "The driven wheels on the road: Pacejka's magic formula at the transient slip (a first-order "
+    "state with relaxation length).",
+    params=(Param("B", "1", "stiffness factor"), Param("C", "1", "shape factor"), Param("D", "N", "peak force"),
+            Param("E", "1", "curvature factor"), Param("radius", "m", "wheel radius"),
+            Param("relaxation", "m", "relaxation length"), Param("v_min", "m/s", "floor speed of the slip")),
+    index=(Index("wheel", BODY), Index("vehicle", BODY), Index("slip", STATE), Index("loss", ACC),
+           Index("force", REC)))
+TY_B, TY_C, TY_D, TY_E, TY_R, TY_SIGMA, TY_VMIN = TYRE.p_cols("B", "C", "D", "E", "radius", "relaxation", "v_min")
+TI_W, TI_V, TI_K, TI_ACC, TI_REC = TYRE.i_cols("wheel", "vehicle", "slip", "loss", "force")
 
 
 @jitable(inline=True)
@@ -161,9 +192,13 @@ def k_tyre(p, ix, nq, y, f, J, jac, rec):
     rec[ix[TI_REC]] = Fx
 
 
-# P: f_const, f0, f1, f2, v_eps ; I: body (vehicle), acc, rec force
-RO_FC, RO_F0, RO_F1, RO_F2, RO_EPS = range(5)
-RI_Q, RI_ACC, RI_REC = range(3)
+ROAD = Component(
+    "road", "The road load F = -(f_const + f0 tanh(v / v_eps) + f1 v + f2 v |v|) (Eq. 3.1-3.3, 5.16, 7.6).",
+    params=(Param("f_const", "N", "slope"), Param("f0", "N", "rolling resistance"), Param("f1", "N s/m", "viscous"),
+            Param("f2", "N s^2/m^2", "aerodynamic"), Param("v_eps", "m/s", "regularisation of the sign")),
+    index=(Index("body", BODY), Index("loss", ACC), Index("force", REC)))
+RO_FC, RO_F0, RO_F1, RO_F2, RO_EPS = ROAD.p_cols("f_const", "f0", "f1", "f2", "v_eps")
+RI_Q, RI_ACC, RI_REC = ROAD.i_cols("body", "loss", "force")
 
 
 @jitable(inline=True)
@@ -181,9 +216,15 @@ def k_road(p, ix, nq, y, f, J, jac, rec):
 
 
 # --------------------------------------------------------------------------- fork and shift finger
-# P: fork stiffness, damping, finger clearance (each side), ramp ; I: sleeve, actuator channel, acc, rec force
-FO_K, FO_C, FO_CLR, FO_RAMP = range(4)
-FI_Q, FI_U, FI_ACC, FI_REC = range(4)
+FORK = Component(
+    "fork", "A shift fork on a synchroniser sleeve, driven by the actuator's piston displacement through the "
+    "shift finger's clearance.",
+    params=(Param("k", "N/m", "bending stiffness of the fork"), Param("c", "N s/m", "damping"),
+            Param("clearance", "m", "shift-finger clearance (each side)"), Param("ramp", "m", "contact-damping ramp")),
+    index=(Index("sleeve", BODY), Index("actuator", CHANNEL, "piston displacement channel"), Index("work", ACC),
+           Index("force", REC)))
+FO_K, FO_C, FO_CLR, FO_RAMP = FORK.p_cols("k", "c", "clearance", "ramp")
+FI_Q, FI_U, FI_ACC, FI_REC = FORK.i_cols("sleeve", "actuator", "work", "force")
 
 
 @jitable(inline=True)
@@ -203,14 +244,41 @@ def k_fork(p, ix, nq, y, u, du, f, J, jac, rec):
 
 
 # --------------------------------------------------------------------------- synchroniser
-# P columns
+SYNC = Component(
+    "sync", "A cone synchroniser (§3.3.2, Eq. 3.4) on the hub of an output shaft between two idle gears "
+    "(dct.synchroniser.SynchroniserParams.kernel_row fills the row); its mode and references are discrete "
+    "states, switched by the state machine of SYNC_TABLE.",
+    params=(Param("x_ring", "m", "sleeve travel to the blocker ring"), Param("x_dog", "m", "travel to the dogs"),
+            Param("x_end", "m", "travel to the end stop"), Param("ring_travel", "m", "axial travel of the ring chamfers"),
+            Param("sin_roof", "1", "sin of the chamfer roof angle"), Param("cos_roof", "1", "cos of the roof angle"),
+            Param("r_teeth", "m", "tooth radius"), Param("k_contact", "N/m", "chamfer and end-stop contact stiffness"),
+            Param("c_contact", "N s/m", "contact damping"), Param("ramp_contact", "m", "contact-damping ramp"),
+            Param("cone", "m", "cone torque per axial force, d_r mu / (2 sin alpha_r) (Eq. 3.4)"),
+            Param("k_dog", "N m/rad", "dog contact stiffness"), Param("c_dog", "N m s/rad", "dog contact damping"),
+            Param("dog_half", "rad", "half of the dog backlash"), Param("ramp_dog", "rad", "dog damping ramp"),
+            Param("detent_preload", "N", "detent ball preload"),
+            Param("detent_k_tan", "N/m", "detent stiffness times the flank's tangent"),
+            Param("detent_factor", "1", "(tan + mu) / (1 - mu tan) of the detent flank"),
+            Param("x_pop", "m", "travel at which the detent ball pops out"),
+            Param("x_reg", "m", "regularisation of the detent's sign"), Param("c_sleeve", "N s/m", "oil-film damping"),
+            Param("mu_dog", "1", "friction hold of engaged dogs (back taper)"),
+            Param("v_eps", "m/s", "regularisation of the hold's sign"),
+            Param("h_ring", "m", "hysteresis of the pull-back behind the ring"),
+            Param("h_dog", "m", "hysteresis of the pull-back behind the dogs")),
+    index=(Index("sleeve", BODY, "axial position of the sleeve"), Index("hub", BODY, "the output shaft"),
+           Index("gear_minus", BODY, "idle gear on side -1 (the hub: an end stop)"),
+           Index("gear_plus", BODY, "idle gear on side +1"), Index("z", ZSLOT, "first of its NZ_SYNC discrete states"),
+           Index("loss", ACC, "contact, cone and dog losses"), Index("sleeve_loss", ACC, "detent and oil film"),
+           Index("axial_force", REC, "on the shaft (to the bearings)"), Index("cone_torque", REC),
+           Index("dog_torque", REC), Index("contact_force", REC), Index("energy", REC),
+           Index("guards", GUARD, "first of its two guards")))
 (SY_XRING, SY_XDOG, SY_XEND, SY_TRAVEL, SY_SIN, SY_COS, SY_RC, SY_KC, SY_CC, SY_RAMPC, SY_CONE, SY_DOGK, SY_DOGC,
  SY_DOGHALF, SY_DOGRAMP, SY_DETF0, SY_DETKT, SY_DETF, SY_XPOP, SY_XR, SY_CS, SY_MUDOG, SY_VEPS, SY_HRING,
- SY_HDOG) = range(25)
-NP_SYNC = 25
-# I columns: sleeve, hub, gear on side -1, gear on side +1, z offset, acc sync, acc sleeve,
-# rec axial force on the shaft, rec cone torque, rec dog torque, rec contact force, rec energy, guard slot
-(YI_X, YI_HUB, YI_GM, YI_GP, YI_Z, YI_ACC, YI_ACCS, YI_RAX, YI_RCONE, YI_RDOG, YI_RN, YI_PE, YI_G) = range(13)
+ SY_HDOG) = SYNC.p_cols(*(p.name for p in SYNC.params))
+NP_SYNC = SYNC.n_params
+(YI_X, YI_HUB, YI_GM, YI_GP, YI_Z, YI_ACC, YI_ACCS, YI_RAX, YI_RCONE, YI_RDOG, YI_RN, YI_PE, YI_G) = SYNC.i_cols(
+    "sleeve", "hub", "gear_minus", "gear_plus", "z", "loss", "sleeve_loss", "axial_force", "cone_torque", "dog_torque",
+    "contact_force", "energy", "guards")
 
 
 @jitable(inline=True)
@@ -374,11 +442,23 @@ def g_sync(p, ix, nq, y, z, g):
 
 
 # --------------------------------------------------------------------------- clutch with its control
-# P: w_tol, Kp, Ki, anti-windup time, J engine side, C_max, margin (hand-over), w_lock
-CL_WTOL, CL_KP, CL_KI, CL_TAW, CL_JE, CL_CMAX, CL_MARGIN, CL_WLOCK = range(8)
-# I: drum, disc, engine, capacity channel, engine torque channel, integrator state, z offset,
-#    rec torque, rec capacity, acc, guard slot
-(CI_D, CI_K, CI_E, CI_U, CI_UE, CI_S, CI_Z, CI_REC, CI_RECC, CI_ACC, CI_G) = range(11)
+CLUTCH = Component(
+    "clutch", "A clutch between the drum and a driven disc with its control (§3.4): open, the recorded "
+    "capacity, a ramp, the hand-over, or the engine-speed PI; the phase and its targets are discrete states.",
+    params=(Param("w_tol", "rad/s", "friction regularisation"), Param("kp", "N m s/rad", "PI gain"),
+            Param("ki", "N m/rad", "PI integral gain"), Param("t_aw", "s", "anti-windup time"),
+            Param("J_engine", "kg m^2", "inertia of the engine side (feed-forward)"),
+            Param("capacity_max", "N m", "largest transmissible torque"),
+            Param("margin", "1", "hand-over margin on the engine torque"),
+            Param("w_lock", "rad/s", "slip at which the speed control locks up")),
+    index=(Index("drum", BODY), Index("disc", BODY), Index("engine", BODY), Index("capacity", CHANNEL,
+           "recorded capacity channel"), Index("engine_torque", CHANNEL), Index("integral", STATE, "PI integral"),
+           Index("z", ZSLOT, "first of its NZ_CLUTCH discrete states"), Index("torque", REC),
+           Index("capacity_out", REC), Index("loss", ACC), Index("guards", GUARD, "first of its two guards")))
+CL_WTOL, CL_KP, CL_KI, CL_TAW, CL_JE, CL_CMAX, CL_MARGIN, CL_WLOCK = CLUTCH.p_cols(
+    "w_tol", "kp", "ki", "t_aw", "J_engine", "capacity_max", "margin", "w_lock")
+(CI_D, CI_K, CI_E, CI_U, CI_UE, CI_S, CI_Z, CI_REC, CI_RECC, CI_ACC, CI_G) = CLUTCH.i_cols(
+    "drum", "disc", "engine", "capacity", "engine_torque", "integral", "z", "torque", "capacity_out", "loss", "guards")
 
 
 @jitable
@@ -456,16 +536,28 @@ def g_clutch(p, ix, nq, t, y, z, g):
 
 
 # --------------------------------------------------------------------------- magnetic gear coupling
-# P: n_s, n_r, T_max (N m), phase phi (rad), Rayleigh damping D, engagement c from c_a to c_b over
-#    [t0, t1] with ramp shape (0 linear, 1 tanh), map flag, map grid sizes n_s', n_r' (each one period
-#    longer than the map: the first row and column repeated), map periods, then the map itself
-#    (grid theta_s, grid theta_r, T_sun, T_ring flattened) when there is one
+PMG = Component(
+    "pmg", "A coaxial magnetic gear between a sun and a ring shaft, carrier held (Eq. 5.11-5.12) or a FEM "
+    "torque map, engaged by an axially moving carrier (§7.4). With a map, the row continues with the grid "
+    "theta_s (n_x values), the grid theta_r (n_y), T_sun and T_ring (n_x n_y each, row-major): each grid "
+    "one period longer than the map, its first row and column repeated.",
+    params=(Param("n_s", "1", "sun pole pairs"), Param("n_r", "1", "ring pole pairs"),
+            Param("T_max", "N m", "pull-out torque of the sun"), Param("phi", "rad", "phase of the load angle"),
+            Param("damping", "N m s/rad", "Rayleigh damping D"), Param("c_a", "1", "engagement before the shift"),
+            Param("c_b", "1", "engagement after it"), Param("t0", "s", "start of the carrier's travel"),
+            Param("t1", "s", "its end"), Param("shape", "1", "0 linear, 1 tanh"),
+            Param("mapped", "1", "1: a torque map follows"), Param("n_x", "1", "map grid points in theta_s"),
+            Param("n_y", "1", "in theta_r"), Param("period_x", "rad", "map period in theta_s"),
+            Param("period_y", "rad", "in theta_r")),
+    index=(Index("sun", BODY), Index("ring", BODY), Index("loss", ACC, "damping"),
+           Index("field_work", ACC, "the carrier's work on the field"), Index("T_sun", REC), Index("T_ring", REC),
+           Index("engagement", REC), Index("load_angle", REC), Index("energy", REC)),
+    table=True)
 (PM_NS, PM_NR, PM_TMAX, PM_PHI, PM_D, PM_CA, PM_CB, PM_T0, PM_T1, PM_SHAPE, PM_MAP, PM_NX, PM_NY, PM_PX,
- PM_PY) = range(15)
-NP_PMG = 15
-# I: sun body, ring body, acc damping loss, acc field work, rec sun torque, rec ring torque, rec c,
-#    rec load angle, rec energy
-(MI_S, MI_R, MI_ACC, MI_ACCW, MI_RS, MI_RR, MI_RC, MI_PSI, MI_PE) = range(9)
+ PM_PY) = PMG.p_cols(*(p.name for p in PMG.params))
+NP_PMG = PMG.n_params
+(MI_S, MI_R, MI_ACC, MI_ACCW, MI_RS, MI_RR, MI_RC, MI_PSI, MI_PE) = PMG.i_cols(
+    "sun", "ring", "loss", "field_work", "T_sun", "T_ring", "engagement", "load_angle", "energy")
 
 
 @jitable(inline=True)
@@ -529,17 +621,31 @@ def k_pmg(p, ix, nq, t, y, f, J, jac, rec):
 
 
 # --------------------------------------------------------------------------- drive with speed control
-# P: source (0 electric motor T = TVO (T_M0 - k_M w), 1 engine map), T_M0, k_M, synchronous ratio
-#    (target speed = ratio x output speed), Kp, Ki, Kd, derivative filter t_f, anti-windup T_aw,
-#    the gearshift phases (start of disengaging, neutral, control start, control end, engaging, done)
-#    and the blending shape (0 linear, 1 tanh), engine map sizes (speed points, TVO points), then the
-#    map (speed grid rad/s, TVO grid, torque flattened)
+DRIVE = Component(
+    "drive", "The torque source of a magnetic gearbox (Fig. 7.18) with its throttle: an electric motor "
+    "T = TVO (T_M0 - k_M w)+ (Eq. 7.5) or an engine map (Eq. 5.15), the driver's TVO blended with a PID on "
+    "the speed error to the on-coming gear's synchronous speed (§7.3-7.4). With an engine map, the row "
+    "continues with the speed grid (rad/s, n_w values), the TVO grid (n_v) and the torque (n_w n_v, row-major).",
+    params=(Param("source", "1", "0 electric motor, 1 engine map"), Param("T_M0", "N m", "motor stall torque"),
+            Param("k_M", "N m s/rad", "motor torque slope"),
+            Param("ratio", "1", "synchronous speed over the output speed"), Param("kp", "1/(rad/s)", "PID gain"),
+            Param("ki", "1/rad", "integral gain"), Param("kd", "s/rad", "derivative gain"),
+            Param("t_f", "s", "derivative filter"), Param("t_aw", "s", "anti-windup time"),
+            Param("t1", "s", "start of disengaging"), Param("t2", "s", "neutral"), Param("c0", "s", "control start"),
+            Param("c1", "s", "control end"), Param("t4", "s", "start of engaging"), Param("t5", "s", "engaged"),
+            Param("shape", "1", "blending: 0 linear, 1 tanh"), Param("n_w", "1", "engine map speed points"),
+            Param("n_v", "1", "engine map TVO points")),
+    index=(Index("input", BODY, "the driven shaft"), Index("output", BODY, "the shaft whose speed is the target"),
+           Index("integral", STATE), Index("filtered_error", STATE), Index("driver", CHANNEL, "the driver's TVO"),
+           Index("work", ACC), Index("torque", REC), Index("tvo", REC), Index("driver_tvo", REC),
+           Index("control", REC, "the PID's output"), Index("speed_error", REC)),
+    table=True)
 (DR_KIND, DR_T0, DR_K, DR_RATIO, DR_KP, DR_KI, DR_KD, DR_TF, DR_TAW, DR_T1, DR_T2, DR_C0, DR_C1, DR_T4, DR_T5,
- DR_SHAPE, DR_NW, DR_NV) = range(18)
-NP_DRIVE = 18
-# I: input body, output body, integral state, filtered-error state, driver TVO channel, acc input
-#    work, rec torque, rec TVO, rec driver TVO, rec controller output, rec speed error
-(DI_IN, DI_OUT, DI_I, DI_EF, DI_U, DI_ACC, DI_RT, DI_RTVO, DI_RD, DI_RU, DI_RE) = range(11)
+ DR_SHAPE, DR_NW, DR_NV) = DRIVE.p_cols(*(p.name for p in DRIVE.params))
+NP_DRIVE = DRIVE.n_params
+(DI_IN, DI_OUT, DI_I, DI_EF, DI_U, DI_ACC, DI_RT, DI_RTVO, DI_RD, DI_RU, DI_RE) = DRIVE.i_cols(
+    "input", "output", "integral", "filtered_error", "driver", "work", "torque", "tvo", "driver_tvo", "control",
+    "speed_error")
 
 
 @jitable(inline=True)
@@ -599,3 +705,7 @@ def k_drive(p, ix, nq, t, y, u, f, J, jac, rec):
     rec[ix[DI_RD]] = d
     rec[ix[DI_RU]] = uu
     rec[ix[DI_RE]] = e
+
+
+#: every component type, in the order of the network's tables (dct.network.TYPES)
+COMPONENTS = {c.kind: c for c in (SPRING, LOSS, ENGINE, TYRE, ROAD, FORK, SYNC, CLUTCH, PMG, DRIVE)}

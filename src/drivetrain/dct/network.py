@@ -29,14 +29,13 @@ from ..jit import each, irow, jitable, njit, prow, rows, sel
 from ..mechanics import bdf
 from . import components as C
 
-TYPES = ("spring", "loss", "engine", "tyre", "road", "fork", "sync", "clutch", "pmg", "drive")
-N_PCOLS = {"spring": 7, "loss": 4, "engine": 3, "tyre": 7, "road": 5, "fork": 4, "sync": C.NP_SYNC, "clutch": 8,
-           "pmg": C.NP_PMG, "drive": C.NP_DRIVE}
-N_ICOLS = {"spring": 6, "loss": 4, "engine": 4, "tyre": 5, "road": 3, "fork": 4, "sync": 13, "clutch": 11,
-           "pmg": 9, "drive": 11}
+# the component types and their table widths, from their declarations (dct.components.COMPONENTS)
+TYPES = tuple(C.COMPONENTS)
+N_PCOLS = {k: c.n_params for k, c in C.COMPONENTS.items()}
+N_ICOLS = {k: c.n_index for k, c in C.COMPONENTS.items()}
 #: component types whose rows carry a table after their fixed columns (a torque map, an engine map):
 #: rows of one type are padded to the longest
-TABLE_TYPES = ("pmg", "drive")
+TABLE_TYPES = tuple(k for k, c in C.COMPONENTS.items() if c.table)
 #: the DCT's energy accumulators (a network declares its own: Network.acc_names)
 ACC_NAMES = ("engine_work", "clutch_loss", "damper_loss", "bearing_loss", "sync_loss", "tyre_loss", "road_loss",
              "brake_loss", "fork_work", "sleeve_loss")
@@ -206,10 +205,10 @@ class Network:
         return off
 
     def add(self, kind: str, p, ix) -> None:
-        n_p = len(p) if kind in TABLE_TYPES and len(p) >= N_PCOLS[kind] else N_PCOLS[kind]
-        if len(p) != n_p or len(ix) != N_ICOLS[kind]:
-            least = "at least " if kind in TABLE_TYPES else ""
-            raise ValueError(f"{kind}: expected {least}{N_PCOLS[kind]} parameters and {N_ICOLS[kind]} indices")
+        """A component of type ``kind`` (dct.components.COMPONENTS): its parameter row and index row in
+        the columns its declaration names (checked against it when the model is built)."""
+        if kind not in C.COMPONENTS:
+            raise ValueError(f"unknown component type {kind!r} (have {', '.join(C.COMPONENTS)})")
         self.tables[kind].append(([float(v) for v in p], [int(v) for v in ix]))
 
     def set_inputs(self, t: np.ndarray, table: np.ndarray, channels: tuple[str, ...]) -> None:
@@ -241,10 +240,18 @@ class Network:
         return 2 * self.nq + self.ns + self.acc_names.index(name)
 
     def model(self) -> tuple:
-        """The tuple of arrays the kernels read (slots M_*: see network_eval)."""
+        """The tuple of arrays the kernels read (slots M_*: see network_eval), every row checked against
+        its type's declaration (counts, and each index inside the range of its kind)."""
+        from .declaration import ACC, BODY, CHANNEL, GUARD, REC, STATE, ZSLOT
+
+        sizes = {BODY: self.nq, STATE: self.ns, CHANNEL: len(self.channels) + 1, ZSLOT: len(self.z0),
+                 ACC: len(self.acc_names), REC: len(self.rec_names), GUARD: len(self.guard_names)}
+        offsets = {ACC: 2 * self.nq + self.ns}
         arrays = []
         for kind in TYPES:
             rows_ = self.tables[kind]
+            for p, ix in rows_:
+                C.COMPONENTS[kind].check_row(p, ix, sizes, offsets)
             width = max([N_PCOLS[kind]] + [len(r[0]) for r in rows_])
             P = np.zeros((len(rows_), width))
             for k, r in enumerate(rows_):
