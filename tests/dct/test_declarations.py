@@ -13,7 +13,7 @@ DOCS = Path(__file__).resolve().parents[2] / "docs" / "components.md"
 
 
 def test_docs_table_is_generated_from_the_declarations():
-    """docs/components.md is what the declarations print (regenerate: python -m drivetrain.dct.declaration)."""
+    """docs/components.md is what the declarations print (regenerate: python -m drivetrain.dct.components)."""
     assert DOCS.read_text() == markdown(C.COMPONENTS)
 
 

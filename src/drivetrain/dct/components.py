@@ -709,3 +709,13 @@ def k_drive(p, ix, nq, t, y, u, f, J, jac, rec):
 
 #: every component type, in the order of the network's tables (dct.network.TYPES)
 COMPONENTS = {c.kind: c for c in (SPRING, LOSS, ENGINE, TYRE, ROAD, FORK, SYNC, CLUTCH, PMG, DRIVE)}
+
+
+if __name__ == "__main__":      # python -m drivetrain.dct.components: write docs/components.md
+    from pathlib import Path
+
+    from .declaration import markdown
+
+    target = Path(__file__).resolve().parents[3] / "docs" / "components.md"
+    target.write_text(markdown(COMPONENTS))
+    print(f"wrote {target}")
