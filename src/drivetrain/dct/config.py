@@ -12,13 +12,12 @@ from ..config import InputPath, StrictModel, dataclass_model
 from ..errors import InputError
 from . import bearings as brg
 from .control import ControlParams
+from .driveline import RESERVED_NAMES
 from .synchroniser import SynchroniserParams
 
 SAMPLE_MS_MIN = 1.0 / 25.6     # 25.6 kHz
 
 
-#: bodies every DCT has (dct.driveline): names a gear, an output shaft or a bearing may not take
-FIXED_BODIES = ("engine", "drum", "disc_K1", "disc_K2", "PS1", "PS2", "differential", "wheels")
 NAME = r"^[A-Za-z][A-Za-z0-9_]{0,15}$"
 BEARING_NAME = r"^[A-Za-z][A-Za-z0-9]{0,7}$"
 
@@ -111,9 +110,9 @@ class LayoutConfig(StrictModel):
         import re
 
         for name in self.shafts:
-            if not re.match(NAME, name) or name in FIXED_BODIES or name.startswith(("gear_", "sleeve_")):
+            if not re.match(NAME, name) or name in RESERVED_NAMES or name.startswith(("gear_", "sleeve_")):
                 raise InputError(f"shafts.{name}", "an output shaft's name must be a letter and up to 15 letters, "
-                                 f"digits or _, and not one of {', '.join(FIXED_BODIES)}")
+                                 f"digits or _, not gear_... or sleeve_..., and not one of {', '.join(RESERVED_NAMES)}")
         bearings = self.bearing_names()
         for b in bearings:
             if not re.match(BEARING_NAME, b):

@@ -39,6 +39,9 @@ from .synchroniser import ANGLE_RAMP, FORK_RAMP, MESH_RAMP, SyncUnit, Synchronis
 E, D, K1, K2, P1, P2 = 0, 1, 2, 3, 4, 5
 G0 = 6                        # the first idle gear
 FIXED_NAMES = ("engine", "drum", "disc_K1", "disc_K2", "PS1", "PS2")
+END_NAMES = ("differential", "wheels")      # after the output shafts
+#: the body names a layout's gears ("gear_<name>"), output shafts and sleeves may not take
+RESERVED_NAMES = FIXED_NAMES + END_NAMES + ("vehicle",)
 
 
 @dataclass
@@ -100,7 +103,7 @@ class Layout:
     @property
     def body_names(self) -> tuple[str, ...]:
         """Names of the rotational bodies, in index order."""
-        return FIXED_NAMES + tuple(f"gear_{g}" for g in self.gears) + self.outputs + ("differential", "wheels")
+        return FIXED_NAMES + tuple(f"gear_{g}" for g in self.gears) + self.outputs + END_NAMES
 
     @property
     def ratios(self) -> np.ndarray:

@@ -37,6 +37,7 @@ from . import events as ev
 from .housing import DEFAULT_NODES, Housing, node_positions
 from .miso import impulse_responses, miso
 
+
 def force_columns(bearings) -> list[str]:
     """The force inputs of the bearings, in order: A_x, A_y, A_z, B_x, ..."""
     return [f"{b}_{d}" for b in bearings for d in DIRS]
