@@ -3,6 +3,7 @@ examples/dct_sedan.toml, where each one carries its source or rationale)."""
 from __future__ import annotations
 
 import math
+import re
 from typing import Literal
 
 import numpy as np
@@ -107,8 +108,6 @@ class LayoutConfig(StrictModel):
 
     @model_validator(mode="after")
     def _check(self):
-        import re
-
         for name in self.shafts:
             if not re.match(NAME, name) or name in RESERVED_NAMES or name.startswith(("gear_", "sleeve_")):
                 raise InputError(f"shafts.{name}", "an output shaft's name must be a letter and up to 15 letters, "

@@ -169,15 +169,8 @@ class NVHStudy(StrictModel):
 
     @model_validator(mode="after")
     def _check(self):
-        if self.forces.dct:
-            names = sorted(dct_config(self).layout.bearing_names())  # the DCT run is checked when loaded
-            if self.frf.nodes is not None and set(self.frf.nodes) != set(names):
-                raise InputError("frf.nodes", f"must name the bearings of the DCT layout, {', '.join(names)}; "
-                                 f"got {', '.join(self.frf.nodes)}")
-        elif self.forces.file and self.frf.file is None and self.frf.nodes is not None \
-                and not set(self.frf.nodes) <= set(DEFAULT_NODES):
-            raise InputError("frf.nodes", f"the synthetic housing knows the positions of the bearings "
-                             f"{', '.join(DEFAULT_NODES)}: for others give [frf] file or [forces] dct")
+        if not self.forces.dct_result:     # (a saved result's bearings are known when it is read)
+            bearing_nodes(self, None)      # the DCT run and the bearings of frf.nodes are checked at load
         return self
 
     def variant_base(self) -> dict:
@@ -274,6 +267,9 @@ def bearing_nodes(cfg: NVHStudy, ds) -> tuple[list[str], dict[str, int], dict[st
     else:
         names = sorted(cfg.frf.nodes) if cfg.frf.nodes else list(BEARINGS)
         pos = {b: DEFAULT_NODES[b] for b in names} if set(names) <= set(DEFAULT_NODES) else None
+        if pos is None and cfg.frf.file is None:
+            raise InputError("frf.nodes", f"the synthetic housing knows the positions of the bearings "
+                             f"{', '.join(DEFAULT_NODES)}: for others give [frf] file or [forces] dct")
     nodes = cfg.frf.nodes or {b: 11 + i for i, b in enumerate(names)}
     if set(nodes) != set(names):
         raise InputError("frf.nodes", f"must name the bearings {', '.join(names)}; got {', '.join(nodes)}")

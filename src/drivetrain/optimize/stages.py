@@ -187,108 +187,104 @@ def weighted_sums(c: Context, ds: xr.Dataset) -> tuple[xr.Dataset, WeightedSums 
     each run; finished runs are checkpointed and resumed."""
     cfg, ev, space, runner, state, counts, search_solved = c.unpack()
     ws = cfg.weighted_sum
-    ws_points = np.zeros((0, 2))
-    sweep_wall = 0.0
-    refs: dict = {}
-    if ws is not None and ws.alphas:
-        runs = [r.name for r in ws.runs]
-        refs = {}
-        for r in ws.runs:
-            for a in ws.algorithms:
-                p = r.reference[a] if isinstance(r.reference, dict) else r.reference
-                q, solved = ev(p.x()[None])
-                counts["requested"] += 1
-                counts["solved"] += solved
-                refs[(r.name, a)] = (p.x(), float(q["T_rho"][0]), float(q["J_eq"][0]))
-        tasks, keys = [], []
-        for r in ws.runs:
-            for a in ws.algorithms:
-                x_ref, T_ref, J_ref = refs[(r.name, a)]
-                starts = _starts(space, ev, x_ref, ws.starts, ws.seed)
-                for ia, alpha in enumerate(ws.alphas):
-                    for s, x0 in enumerate(starts):
-                        keys.append((r.name, a, ia, s))
-                        tasks.append(dict(ev=Evaluator(**{**ev.__dict__, "runner": runner.serial().quiet()}),
-                                          space=space, alpha=alpha, algorithm=a, x0=x0, ref=(T_ref, J_ref),
-                                          seed=ws.seed + s, max_evals=ws.max_evals, xtol=ws.xtol, fd_step=ws.fd_step))
-        done: dict = {}
-        if state is not None:
-            for i, k in enumerate(keys):
-                r = state.load(f"ws-{k[0]}-{k[1]}-{k[2]}-{k[3]}.json")
-                if r is not None:
-                    done[i] = r
-            if done:     # re-verified: the resumed optima's quantities and objectives evaluated again
-                idx = sorted(done)
-                q, _ = ev(np.array([done[i]["x"] for i in idx], float))
-                for j, i in enumerate(idx):
-                    done[i]["quantities"] = {k: float(q[k][j]) for k in QUANTITIES}
-                    done[i]["objective"] = float(weighted_objective(q["T_rho"][j], q["J_eq"][j], tasks[i]["alpha"],
-                                                                    *tasks[i]["ref"]))
-        todo = [i for i in range(len(tasks)) if i not in done]
-        ds.attrs["ws_runs_resumed"] = len(tasks) - len(todo)
-        todo_set = set(todo)
-
-        def keep(j, res):
-            i = todo[j]
-            done[i] = _jsonable(res)
-            if state is not None:
-                k = keys[i]
-                state.save(f"ws-{k[0]}-{k[1]}-{k[2]}-{k[3]}.json", done[i])
-
-        t0 = time.perf_counter()
-        runner.map(weighted_run, [tasks[i] for i in todo], f"weighted-sum runs ({len(todo)} of {len(tasks)})",
-                   on_result=keep)
-        sweep_wall = time.perf_counter() - t0
-        shape = (len(runs), len(ws.algorithms), len(ws.alphas), ws.starts)
-        X = np.full(shape + (5,), np.nan)
-        Q = {k: np.full(shape, np.nan) for k in QUANTITIES}
-        OF = np.full(shape, np.nan)
-        NE = np.zeros(shape, int)
-        IT = np.zeros(shape, int)
-        hist_len = max(len(done[i]["history"]) for i in range(len(tasks)))
-        H = np.full(shape + (hist_len, 5), np.nan)
-        for i, (rn, a, ia, s) in enumerate(keys):
-            r = done[i]
-            idx = (runs.index(rn), ws.algorithms.index(a), ia, s)
-            X[idx] = r["x"]
-            for k in QUANTITIES:
-                Q[k][idx] = r["quantities"][k]
-            OF[idx] = r["objective"]
-            NE[idx] = r["n_evals"]
-            IT[idx] = r["iterations"]
-            h = np.asarray(r["history"])
-            H[idx][:len(h)] = h
-            H[idx][len(h):] = h[-1]
-            counts["requested"] += r["n_evals"]
-            counts["solved"] += r["n_computed"] if i in todo_set else 0
-            search_solved["weighted_sum"] += r["n_computed"] if i in todo_set else 0
-        ds = ds.assign_coords(run=("run", runs, {"units": "1"}), algorithm=("algorithm", list(ws.algorithms), {"units": "1"}),
-                              alpha=("alpha", np.array(ws.alphas), {"units": "1", "long_name": "weight of T_rho, Eq. 5.14"}),
-                              start=("start", np.arange(ws.starts), {"units": "1", "long_name": "0: reference point"}),
-                              iteration=("iteration", np.arange(hist_len), {"units": "1"}))
-        dims = ("run", "algorithm", "alpha", "start")
-        ds["ws_x"] = (dims + ("variable",), X, {"units": "mm", "long_name": "optimum of each start"})
-        ds["ws_objective"] = (dims, OF, {"units": "1", "long_name": "Eq. 5.14 at the optimum"})
-        ds["ws_n_evals"] = (dims, NE, {"units": "1"})
-        ds["ws_iterations"] = (dims, IT, {"units": "1"})
-        ds["ws_history"] = (dims + ("iteration", "variable"), H, {"units": "mm", "long_name": "current best design per iteration"})
-        units = dict(T_sun="N m", T_carrier="N m", T_ring="N m", theta_r_peak="rad", mass="kg", J_eq="kg m^2",
-                     T_rho="N m/kg", bore_mm="mm")
-        for k in QUANTITIES:
-            ds[f"ws_{k}"] = (dims, Q[k], {"units": units[k]})
-        best = np.nanargmax(OF, axis=3)
-        ds["ws_best_start"] = (dims[:3], best, {"units": "1", "long_name": "start with the best objective"})
-        for name in ["x"] + list(QUANTITIES) + ["objective"]:
-            v = ds[f"ws_{name}"]
-            ds[f"best_{name}"] = v.isel(start=xr.DataArray(best, dims=dims[:3])).drop_vars("start", errors="ignore")
-        ds["ref_x"] = (("run", "algorithm", "variable"), np.array([[refs[(r, a)][0] for a in ws.algorithms] for r in runs]),
-                       {"units": "mm", "long_name": "reference point (first iterate), Tables 5.2-5.3"})
-        ds["ref_T_rho"] = (("run", "algorithm"), np.array([[refs[(r, a)][1] for a in ws.algorithms] for r in runs]), {"units": "N m/kg"})
-        ds["ref_J_eq"] = (("run", "algorithm"), np.array([[refs[(r, a)][2] for a in ws.algorithms] for r in runs]), {"units": "kg m^2"})
-        ds["sweep_wall_s"] = ((), sweep_wall, {"units": "s", "long_name": "wall time of the weighted-sum sweep"})
-        ws_points = np.stack([ds["best_T_rho"].values.ravel(), ds["best_J_eq"].values.ravel()], axis=1)
-    if not (ws is not None and ws.alphas):
+    if ws is None or not ws.alphas:
         return ds, None
+    runs = [r.name for r in ws.runs]
+    refs = {}
+    for r in ws.runs:
+        for a in ws.algorithms:
+            p = r.reference[a] if isinstance(r.reference, dict) else r.reference
+            q, solved = ev(p.x()[None])
+            counts["requested"] += 1
+            counts["solved"] += solved
+            refs[(r.name, a)] = (p.x(), float(q["T_rho"][0]), float(q["J_eq"][0]))
+    tasks, keys = [], []
+    for r in ws.runs:
+        for a in ws.algorithms:
+            x_ref, T_ref, J_ref = refs[(r.name, a)]
+            starts = _starts(space, ev, x_ref, ws.starts, ws.seed)
+            for ia, alpha in enumerate(ws.alphas):
+                for s, x0 in enumerate(starts):
+                    keys.append((r.name, a, ia, s))
+                    tasks.append(dict(ev=Evaluator(**{**ev.__dict__, "runner": runner.serial().quiet()}),
+                                      space=space, alpha=alpha, algorithm=a, x0=x0, ref=(T_ref, J_ref),
+                                      seed=ws.seed + s, max_evals=ws.max_evals, xtol=ws.xtol, fd_step=ws.fd_step))
+    done: dict = {}
+    if state is not None:
+        for i, k in enumerate(keys):
+            r = state.load(f"ws-{k[0]}-{k[1]}-{k[2]}-{k[3]}.json")
+            if r is not None:
+                done[i] = r
+        if done:     # re-verified: the resumed optima's quantities and objectives evaluated again
+            idx = sorted(done)
+            q, _ = ev(np.array([done[i]["x"] for i in idx], float))
+            for j, i in enumerate(idx):
+                done[i]["quantities"] = {k: float(q[k][j]) for k in QUANTITIES}
+                done[i]["objective"] = float(weighted_objective(q["T_rho"][j], q["J_eq"][j], tasks[i]["alpha"],
+                                                                *tasks[i]["ref"]))
+    todo = [i for i in range(len(tasks)) if i not in done]
+    ds.attrs["ws_runs_resumed"] = len(tasks) - len(todo)
+    todo_set = set(todo)
+
+    def keep(j, res):
+        i = todo[j]
+        done[i] = _jsonable(res)
+        if state is not None:
+            k = keys[i]
+            state.save(f"ws-{k[0]}-{k[1]}-{k[2]}-{k[3]}.json", done[i])
+
+    t0 = time.perf_counter()
+    runner.map(weighted_run, [tasks[i] for i in todo], f"weighted-sum runs ({len(todo)} of {len(tasks)})",
+               on_result=keep)
+    sweep_wall = time.perf_counter() - t0
+    shape = (len(runs), len(ws.algorithms), len(ws.alphas), ws.starts)
+    X = np.full(shape + (5,), np.nan)
+    Q = {k: np.full(shape, np.nan) for k in QUANTITIES}
+    OF = np.full(shape, np.nan)
+    NE = np.zeros(shape, int)
+    IT = np.zeros(shape, int)
+    hist_len = max(len(done[i]["history"]) for i in range(len(tasks)))
+    H = np.full(shape + (hist_len, 5), np.nan)
+    for i, (rn, a, ia, s) in enumerate(keys):
+        r = done[i]
+        idx = (runs.index(rn), ws.algorithms.index(a), ia, s)
+        X[idx] = r["x"]
+        for k in QUANTITIES:
+            Q[k][idx] = r["quantities"][k]
+        OF[idx] = r["objective"]
+        NE[idx] = r["n_evals"]
+        IT[idx] = r["iterations"]
+        h = np.asarray(r["history"])
+        H[idx][:len(h)] = h
+        H[idx][len(h):] = h[-1]
+        counts["requested"] += r["n_evals"]
+        counts["solved"] += r["n_computed"] if i in todo_set else 0
+        search_solved["weighted_sum"] += r["n_computed"] if i in todo_set else 0
+    ds = ds.assign_coords(run=("run", runs, {"units": "1"}), algorithm=("algorithm", list(ws.algorithms), {"units": "1"}),
+                          alpha=("alpha", np.array(ws.alphas), {"units": "1", "long_name": "weight of T_rho, Eq. 5.14"}),
+                          start=("start", np.arange(ws.starts), {"units": "1", "long_name": "0: reference point"}),
+                          iteration=("iteration", np.arange(hist_len), {"units": "1"}))
+    dims = ("run", "algorithm", "alpha", "start")
+    ds["ws_x"] = (dims + ("variable",), X, {"units": "mm", "long_name": "optimum of each start"})
+    ds["ws_objective"] = (dims, OF, {"units": "1", "long_name": "Eq. 5.14 at the optimum"})
+    ds["ws_n_evals"] = (dims, NE, {"units": "1"})
+    ds["ws_iterations"] = (dims, IT, {"units": "1"})
+    ds["ws_history"] = (dims + ("iteration", "variable"), H, {"units": "mm", "long_name": "current best design per iteration"})
+    units = dict(T_sun="N m", T_carrier="N m", T_ring="N m", theta_r_peak="rad", mass="kg", J_eq="kg m^2",
+                 T_rho="N m/kg", bore_mm="mm")
+    for k in QUANTITIES:
+        ds[f"ws_{k}"] = (dims, Q[k], {"units": units[k]})
+    best = np.nanargmax(OF, axis=3)
+    ds["ws_best_start"] = (dims[:3], best, {"units": "1", "long_name": "start with the best objective"})
+    for name in ["x"] + list(QUANTITIES) + ["objective"]:
+        v = ds[f"ws_{name}"]
+        ds[f"best_{name}"] = v.isel(start=xr.DataArray(best, dims=dims[:3])).drop_vars("start", errors="ignore")
+    ds["ref_x"] = (("run", "algorithm", "variable"), np.array([[refs[(r, a)][0] for a in ws.algorithms] for r in runs]),
+                   {"units": "mm", "long_name": "reference point (first iterate), Tables 5.2-5.3"})
+    ds["ref_T_rho"] = (("run", "algorithm"), np.array([[refs[(r, a)][1] for a in ws.algorithms] for r in runs]), {"units": "N m/kg"})
+    ds["ref_J_eq"] = (("run", "algorithm"), np.array([[refs[(r, a)][2] for a in ws.algorithms] for r in runs]), {"units": "kg m^2"})
+    ds["sweep_wall_s"] = ((), sweep_wall, {"units": "s", "long_name": "wall time of the weighted-sum sweep"})
+    ws_points = np.stack([ds["best_T_rho"].values.ravel(), ds["best_J_eq"].values.ravel()], axis=1)
     return ds, WeightedSums(runs, refs, ws_points)
 
 
