@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 # every module whose functions are compiled (directly or through calls): their sources key the cache
-JIT_MODULES = ("drivetrain.jit", "drivetrain.mechanics.laws", "drivetrain.mechanics.bdf",
+JIT_MODULES = ("drivetrain.jit", "drivetrain.autodiff", "drivetrain.mechanics.laws", "drivetrain.mechanics.bdf",
                "drivetrain.dct.components", "drivetrain.dct.network")
 
 

@@ -78,21 +78,20 @@ def random_point(dct, rng, modes, clutch_phases):
 
 
 def test_compiled_and_reference_kernels_agree_in_every_phase_combination(dct):
-    """Done-when: the compiled (numba) and the NumPy right-hand sides and Jacobians agree to 1e-12
-    (relative) on random states, in every combination of the six synchroniser modes of the four
-    synchronisers (6^4 = 1296), with the clutch controls in random phases."""
+    """Done-when: the compiled (numba) and the NumPy right-hand sides agree to 1e-12 (relative) on
+    random states, in every combination of the six synchroniser modes of the four synchronisers
+    (6^4 = 1296), with the clutch controls in random phases. (The Jacobian is one compiled function,
+    generated from the kernels: checked against central differences below.)"""
     rng = np.random.default_rng(20261215)
     model = dct.net.model()
     worst = 0.0
     for modes in itertools.product(range(len(C.SYNC_MODES)), repeat=4):
         t, y, z = random_point(dct, rng, modes, rng.integers(0, len(C.CLUTCH_PHASES), 2))
-        f1, J1 = rhs(model, t, y, z, jac=True, compiled=True)
-        f2, J2 = rhs(model, t, y, z, jac=True, compiled=False)
-        for a, b in ((f1, f2), (J1, J2)):
-            scale = np.max(np.abs(b), axis=-1, keepdims=True) + 1e-300
-            err = np.max(np.abs(a - b) / scale)
-            worst = max(worst, err)
-            assert err < 1e-12, (modes, err)
+        f1 = rhs(model, t, y, z, compiled=True)
+        f2 = rhs(model, t, y, z, compiled=False)
+        err = np.max(np.abs(f1 - f2)) / (np.max(np.abs(f2)) + 1e-300)
+        worst = max(worst, err)
+        assert err < 1e-12, (modes, err)
     assert worst < 1e-12
 
 
@@ -113,9 +112,10 @@ DCT_TYPES = [k for k in TYPES if k not in ("pmg", "drive")]
 
 @pytest.mark.parametrize("kind", DCT_TYPES)
 def test_component_jacobian_matches_central_differences(dct, kind):
-    """Done-when: the Jacobian of every component (its partial derivatives, from the same code as its
-    forces) agrees with central differences of its right-hand side at every one of 60 random states in
-    every mode, none skipped (at these steps no kink, a contact closing or a clip, falls within +-h)."""
+    """Done-when: the Jacobian of every component (generated from its kernel by drivetrain.autodiff: no
+    derivative written by hand) agrees with central differences of its right-hand side at every one of
+    60 random states in every mode, none skipped (at these steps no kink, a contact closing or a clip,
+    falls within +-h)."""
     rng = np.random.default_rng(7 + TYPES.index(kind))
     net = dct.net
     nq, ns = net.nq, net.ns

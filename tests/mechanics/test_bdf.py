@@ -15,19 +15,22 @@ K1, K2, C1, M1, M2, TAU = 400.0, 900.0, 0.8, 1.0, 2.0, 0.05
 
 
 @jitable
-def _eval(t, y, model, z, f, J, jac):
+def _eval(t, y, model, z, f):
     x1, x2, v1, v2, s = y[0], y[1], y[2], y[3], y[4]
     F1 = -K1 * x1 - K2 * (x1 - x2) - C1 * v1 + math.sin(3.0 * t)
     F2 = -K2 * (x2 - x1) + 0.5 * s
     f[0], f[1], f[2], f[3] = v1, v2, F1 / M1, F2 / M2
     f[4] = (v1 - s) / TAU
     f[5] = C1 * v1 * v1
-    if jac:
-        J[:] = 0.0
-        J[0, 2], J[1, 3] = 1.0, 1.0
-        J[2, 0], J[2, 1], J[2, 2] = -(K1 + K2) / M1, K2 / M1, -C1 / M1
-        J[3, 0], J[3, 1], J[3, 4] = K2 / M2, -K2 / M2, 0.5 / M2
-        J[4, 2], J[4, 4] = 1.0 / TAU, -1.0 / TAU
+
+
+@jitable
+def _jac(t, y, model, z, J):
+    J[:] = 0.0
+    J[0, 2], J[1, 3] = 1.0, 1.0
+    J[2, 0], J[2, 1], J[2, 2] = -(K1 + K2) / M1, K2 / M1, -C1 / M1
+    J[3, 0], J[3, 1], J[3, 4] = K2 / M2, -K2 / M2, 0.5 / M2
+    J[4, 2], J[4, 4] = 1.0 / TAU, -1.0 / TAU
 
 
 @jitable
@@ -36,21 +39,22 @@ def _guards(t, y, model, z, g):
 
 
 EVAL = njit(_eval)
+JAC = njit(_jac)
 GUARDS = njit(_guards)
-start, advance = bdf.make_integrator("testsys", "drivetrain.mechanics.bdf", EVAL, GUARDS)
+start, advance = bdf.make_integrator("testsys", "drivetrain.mechanics.bdf", EVAL, JAC, GUARDS)
 N, NQ, NS = 6, 2, 1
 MODEL = (np.zeros(1),)
 
 
 def fun(t, y):
     f = np.zeros(N)
-    _eval(t, y, MODEL, None, f, None, False)
+    _eval(t, y, MODEL, None, f)
     return f
 
 
 def jac(t, y):
-    f, J = np.zeros(N), np.zeros((N, N))
-    _eval(t, y, MODEL, None, f, J, True)
+    J = np.zeros((N, N))
+    _jac(t, y, MODEL, None, J)
     return J
 
 
@@ -115,8 +119,7 @@ def test_reduced_newton_solve_equals_the_full_solve():
     """The (n_q + n_s) reduction of I - c J gives the solution of the full system."""
     rng = np.random.default_rng(3)
     Jm = np.zeros((N, N))
-    f = np.zeros(N)
-    _eval(0.1, rng.normal(size=N), MODEL, None, f, Jm, True)
+    _jac(0.1, rng.normal(size=N), MODEL, None, Jm)
     c = 0.003
     R = np.zeros((NQ + NS, NQ + NS))
     piv = np.zeros(NQ + NS, np.int64)

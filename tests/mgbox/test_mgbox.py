@@ -291,8 +291,9 @@ def network_of(name, **edits):
                                          ("pmg_driveline_generic.toml", {})])
 def test_pmg_and_drive_jacobians_match_central_differences_at_every_point(name, edits):
     """The partial derivatives of the PMG coupling, the drive (motor or engine map, throttle blending,
-    PID) and the losses agree with central differences of their right-hand side at every one of 40
-    random states and times through the gearshift, none skipped, by both kernels."""
+    PID) and the losses (generated from their kernels by drivetrain.autodiff) agree with central
+    differences of the compiled and of the NumPy right-hand side at every one of 40 random states and
+    times through the gearshift, none skipped."""
     from drivetrain.dct.network import rhs
 
     model, net = network_of(name, **edits)

@@ -1,14 +1,16 @@
 """Components of the DCT network (thesis §3.3, Fig. 3.2-3.5): each owns a slice of the state, returns
-its generalised forces with their partial derivatives, its dissipated or supplied power and the
-outputs it reports. One source serves the compiled right-hand side, the Jacobian, the NumPy
-reference path and the derived outputs (see :mod:`drivetrain.jit`).
+its generalised forces, its dissipated or supplied power and the outputs it reports. One source
+serves the compiled right-hand side, the NumPy reference path and the derived outputs (see
+:mod:`drivetrain.jit`), and, differentiated by :mod:`drivetrain.autodiff`, the Jacobian: no
+derivative is written by hand.
 
 State vector of a network: positions q (n_q bodies: rotations in rad, translations in m), velocities
 v, first-order states s (tyre slip, controller integrals), energy accumulators a (J). A kernel gets
 one row of its component table: ``p`` (parameters, floats) and ``ix`` (indices: bodies, inputs,
 first-order states, discrete-state offset, output slots, accumulators), adds forces to f[n_q + body]
-(the network divides by the inertias afterwards), rates to f[2 n_q + s] and powers to f[acc], and,
-when ``jac``, the partial derivatives to J (rows in y indexing, forces before the division).
+(the network divides by the inertias afterwards), rates to f[2 n_q + s] and powers to f[acc]. Its
+Jacobian ``jac_<type>`` (generated below) adds d(f)/d(y) to J instead (rows in y indexing, forces
+before the division).
 
 Discrete states z (floats) hold what events switch: the synchroniser mode and its geometry references,
 the clutch-control phase and its targets. The modes themselves are switched by the state machines of
@@ -18,11 +20,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..jit import add_at, add_at2, entry, jitable, pick, sel
+from ..autodiff import jacobian_kernel
+from ..jit import add_at, entry, jitable, pick, sel
 from .declaration import ACC, BODY, CHANNEL, GUARD, REC, STATE, ZSLOT, Component, Index, Param
-from ..mechanics.laws import (bilinear, coulomb_viscous, deadzone, magic_formula, motor_torque, penalty_contact, pid_law,
-                              pmg_sine, regularised_friction, road_load, shaped_ramp, spring_damper, tanh_sech2,
-                              throttle_weights)
+from ..mechanics.laws import (bilinear, coulomb_viscous, magic_formula, motor_torque, penalty_contact, pid_law, pmg_sine,
+                              regularised_friction, road_load, shaped_ramp, spring_damper, throttle_weights)
 
 # synchroniser modes (z[off + 0])
 FREE, BLOCKED, INDEX, FLY, DOGCAM, DOG = 0, 1, 2, 3, 4, 5
@@ -39,19 +41,10 @@ NO_TIME = 1e30          # "no scheduled event"
 
 
 @jitable(inline=True)
-def pair(f, J, jac, nq, a, b, ra, rb, F, Fd, Fdd):
+def pair(f, nq, a, b, ra, rb, F):
     """A connection with force F(d, d') of d = ra q_a - rb q_b: -ra F on a, +rb F on b."""
     add_at(f, nq + a, -ra * F)
     add_at(f, nq + b, rb * F)
-    if jac:
-        add_at2(J, nq + a, a, -ra * ra * Fd)
-        add_at2(J, nq + a, b, ra * rb * Fd)
-        add_at2(J, nq + b, a, rb * ra * Fd)
-        add_at2(J, nq + b, b, -rb * rb * Fd)
-        add_at2(J, nq + a, nq + a, -ra * ra * Fdd)
-        add_at2(J, nq + a, nq + b, ra * rb * Fdd)
-        add_at2(J, nq + b, nq + a, rb * ra * Fdd)
-        add_at2(J, nq + b, nq + b, -rb * rb * Fdd)
 
 
 # --------------------------------------------------------------------------- springs
@@ -74,7 +67,7 @@ SI_A, SI_B, SI_STIFF, SI_REC, SI_PE, SI_ACC = SPRING.i_cols("a", "b", "stiff", "
 
 
 @jitable(inline=True)
-def k_spring(p, ix, nq, y, f, J, jac, rec):
+def k_spring(p, ix, nq, y, f, rec):
     """DMF arc spring (stiffness k0 (1 + a w^2) rising with the engine speed), splined hubs with
     clearance, gear meshes and final drives with backlash along the line of action (d = r_p th_p -
     r_g th_g, r_g negative through the reverse idler), half shafts: :func:`laws.spring_damper`."""
@@ -84,13 +77,8 @@ def k_spring(p, ix, nq, y, f, J, jac, rec):
     dd = ra * y[nq + a] - rb * y[nq + b]
     ws = y[nq + s]
     stiff = 1.0 + p[SP_A] * ws * ws
-    F, Fd, Fdd, P, pe = spring_damper(d, dd, p[SP_K] * stiff, p[SP_C], p[SP_CLR], p[SP_RAMP])
-    pair(f, J, jac, nq, a, b, ra, rb, F, Fd, Fdd)
-    if jac:
-        dz = deadzone(d, p[SP_CLR])[0]
-        dF = p[SP_K] * 2.0 * p[SP_A] * ws * dz         # dF/dw_s of the speed stiffening
-        add_at2(J, nq + a, nq + s, -ra * dF)
-        add_at2(J, nq + b, nq + s, rb * dF)
+    F, P, pe = spring_damper(d, dd, p[SP_K] * stiff, p[SP_C], p[SP_CLR], p[SP_RAMP])
+    pair(f, nq, a, b, ra, rb, F)
     rec[ix[SI_REC]] = F
     rec[ix[SI_PE]] = pe
     add_at(f, ix[SI_ACC], P)
@@ -109,17 +97,15 @@ LI_Q, LI_U, LI_ACC, LI_REC = LOSS.i_cols("body", "input", "loss", "torque")
 
 
 @jitable(inline=True)
-def k_loss(p, ix, nq, y, u, f, J, jac, rec):
+def k_loss(p, ix, nq, y, u, f, rec):
     """Bearing losses (constant torque, §3.3.1), idle-gear churning and needle bearings, the front
     brakes on the wheels and the rear brakes on the vehicle (Eq. 3.12: T_c = g k p with the pressure
     an input): :func:`laws.coulomb_viscous`, the law of the magnetic-gearbox BearingLoss."""
     q = ix[LI_Q]
     Tc = p[LO_TC] + p[LO_GAIN] * u[ix[LI_U]]
     w = y[nq + q]
-    T, dT = coulomb_viscous(w, Tc, p[LO_C], p[LO_EPS])
+    T = coulomb_viscous(w, Tc, p[LO_C], p[LO_EPS])
     add_at(f, nq + q, T)
-    if jac:
-        add_at2(J, nq + q, nq + q, dT)
     add_at(f, ix[LI_ACC], -T * w)
     rec[ix[LI_REC]] = T
 
@@ -136,19 +122,16 @@ EI_Q, EI_U, EI_ACC, EI_REC = ENGINE.i_cols("body", "torque", "work", "torque_out
 
 
 @jitable(inline=True)
-def k_engine(p, ix, nq, y, u, f, J, jac, rec):
+def k_engine(p, ix, nq, y, u, f, rec):
     """Engine torque on the DMF primary mass: the input channel plus an idle governor
     min(max(0, g (w_idle - w)), T_gov) that keeps a declutched engine running (limited: it cannot
     drive the car against its brakes)."""
     q = ix[EI_Q]
     w = y[nq + q]
     e = p[EN_IDLE] - w
-    active = (e > 0.0) & (p[EN_GAIN] * e < p[EN_TMAX])
     gov = sel(e > 0.0, np.minimum(p[EN_GAIN] * e, p[EN_TMAX]), 0.0)
     T = u[ix[EI_U]] + gov
     add_at(f, nq + q, T)
-    if jac:
-        add_at2(J, nq + q, nq + q, sel(active, -p[EN_GAIN], 0.0))
     add_at(f, ix[EI_ACC], T * w)
     rec[ix[EI_REC]] = T
 
@@ -167,14 +150,14 @@ TI_W, TI_V, TI_K, TI_ACC, TI_REC = TYRE.i_cols("wheel", "vehicle", "slip", "loss
 
 
 @jitable(inline=True)
-def k_tyre(p, ix, nq, y, f, J, jac, rec):
+def k_tyre(p, ix, nq, y, f, rec):
     """Driven wheels on the road: Pacejka longitudinal force at the transient slip kappa (a state):
     sigma dkappa/dt = (w r - V) - max(|V|, V_min) kappa (relaxation length sigma; the floor speed
     keeps the slip finite at standstill). -F_x r on the wheels, +F_x on the vehicle."""
     w, V, ks = ix[TI_W], ix[TI_V], 2 * nq + ix[TI_K]
     kappa = y[ks]
     r, sig = p[TY_R], p[TY_SIGMA]
-    Fx, dFx = magic_formula(kappa, p[TY_B], p[TY_C], p[TY_D], p[TY_E])
+    Fx = magic_formula(kappa, p[TY_B], p[TY_C], p[TY_D], p[TY_E])
     ww, VV = y[nq + w], y[nq + V]
     slip_v = ww * r - VV
     fast = np.abs(VV) > p[TY_VMIN]
@@ -182,12 +165,6 @@ def k_tyre(p, ix, nq, y, f, J, jac, rec):
     add_at(f, nq + w, -Fx * r)
     add_at(f, nq + V, Fx)
     add_at(f, ks, (slip_v - Vf * kappa) / sig)
-    if jac:
-        add_at2(J, nq + w, ks, -dFx * r)
-        add_at2(J, nq + V, ks, dFx)
-        add_at2(J, ks, nq + w, r / sig)
-        add_at2(J, ks, nq + V, (-1.0 - sel(fast, np.sign(VV) * kappa, 0.0)) / sig)
-        add_at2(J, ks, ks, -Vf / sig)
     add_at(f, ix[TI_ACC], Fx * slip_v)
     rec[ix[TI_REC]] = Fx
 
@@ -202,15 +179,13 @@ RI_Q, RI_ACC, RI_REC = ROAD.i_cols("body", "loss", "force")
 
 
 @jitable(inline=True)
-def k_road(p, ix, nq, y, f, J, jac, rec):
+def k_road(p, ix, nq, y, f, rec):
     """Vehicle road load, Eq. 3.1-3.3: slope, rolling resistance, viscous and aerodynamic drag
     (:func:`laws.road_load`, the law of the magnetic-gearbox VehicleLoad)."""
     q = ix[RI_Q]
     V = y[nq + q]
-    F, dF = road_load(V, p[RO_FC], p[RO_F0], p[RO_F1], p[RO_F2], p[RO_EPS])
+    F = road_load(V, p[RO_FC], p[RO_F0], p[RO_F1], p[RO_F2], p[RO_EPS])
     add_at(f, nq + q, F)
-    if jac:
-        add_at2(J, nq + q, nq + q, dF)
     add_at(f, ix[RI_ACC], -F * V)
     rec[ix[RI_REC]] = F
 
@@ -228,17 +203,14 @@ FI_Q, FI_U, FI_ACC, FI_REC = FORK.i_cols("sleeve", "actuator", "work", "force")
 
 
 @jitable(inline=True)
-def k_fork(p, ix, nq, y, u, du, f, J, jac, rec):
+def k_fork(p, ix, nq, y, u, du, f, rec):
     """Shift fork driven by the actuator piston displacement u(t) through the bending stiffness of its
     arms and the clearance of the shift finger in the fork gate: F = k dz + c r(dz) (u' - v) with dz the
     deadzone of u - x. Its work on the sleeve enters the energy account as input."""
     q = ix[FI_Q]
     x, v = y[q], y[nq + q]
-    F, Fd, Fdd, P, pe = spring_damper(u[ix[FI_U]] - x, du[ix[FI_U]] - v, p[FO_K], p[FO_C], p[FO_CLR], p[FO_RAMP])
+    F, P, pe = spring_damper(u[ix[FI_U]] - x, du[ix[FI_U]] - v, p[FO_K], p[FO_C], p[FO_CLR], p[FO_RAMP])
     add_at(f, nq + q, F)
-    if jac:
-        add_at2(J, nq + q, q, -Fd)
-        add_at2(J, nq + q, nq + q, -Fdd)
     add_at(f, ix[FI_ACC], F * v)
     rec[ix[FI_REC]] = F
 
@@ -282,7 +254,7 @@ NP_SYNC = SYNC.n_params
 
 
 @jitable(inline=True)
-def k_sync(p, ix, nq, y, z, f, J, jac, rec):
+def k_sync(p, ix, nq, y, z, f, rec):
     """Cone synchroniser (§3.3.2, Fig. 3.3-3.5, Eq. 3.4) on the hub of a secondary shaft, between two
     idle gears; sleeve axial position x (+ towards the gear on side +1). In every mode the plunger ball
     detent and the oil film act on the sleeve; the mode (a discrete state) says which contact is live:
@@ -314,12 +286,8 @@ def k_sync(p, ix, nq, y, z, f, J, jac, rec):
     phi = pick(y, g) - y[hub]
     dphi = pick(y, nq + g) - y[nq + hub]
     # plunger ball detent (laws of SynchroniserParams.detent_force) and oil film
-    th, dth = tanh_sech2(x, p[SY_XR])
     ax = np.abs(x)
-    inside = ax < p[SY_XPOP]
-    Nb = p[SY_DETF0] + p[SY_DETKT] * ax
-    F_det = sel(inside, -th * Nb * p[SY_DETF], 0.0)
-    dF_det = sel(inside, -(dth * Nb + th * p[SY_DETKT] * np.sign(x)) * p[SY_DETF], 0.0)
+    F_det = sel(ax < p[SY_XPOP], -np.tanh(x / p[SY_XR]) * (p[SY_DETF0] + p[SY_DETKT] * ax) * p[SY_DETF], 0.0)
     F_oil = -p[SY_CS] * v
     # axial contact of the live mode: penetration d = a_x x + a_phi phi + const
     blocked = mode == BLOCKED
@@ -332,51 +300,20 @@ def k_sync(p, ix, nq, y, z, f, J, jac, rec):
     a_phi = sel(cam, -z[zo + Z_SIGMA] * p[SY_RC] * p[SY_COS], 0.0)
     d = sel(live, (side * x - base) * sx + a_phi * (phi - z[zo + Z_PHIREF]), -1.0)
     dd = a_x * v + a_phi * dphi
-    N, dN, dNd, P_c, pe_c = penalty_contact(d, dd, p[SY_KC], p[SY_CC], p[SY_RAMPC])
+    N, P_c, pe_c = penalty_contact(d, dd, p[SY_KC], p[SY_CC], p[SY_RAMPC])
     # cone torque while blocked (Eq. 3.4): on the gear -slip_sign T_s, on the hub +slip_sign T_s
     kc = sel(blocked, p[SY_CONE] * p[SY_SIN], 0.0)
     Ts = kc * N
     # dogs: torsional backlash contact around the gap centre, and the friction hold
     mdog = sel(engaged, 1.0, 0.0)
-    Td, dTd, dTdd, P_d, pe_d = spring_damper(phi - z[zo + Z_GAP], dphi, p[SY_DOGK] * mdog, p[SY_DOGC] * mdog,
+    Td, P_d, pe_d = spring_damper(phi - z[zo + Z_GAP], dphi, p[SY_DOGK] * mdog, p[SY_DOGC] * mdog,
                                              p[SY_DOGHALF], p[SY_DOGRAMP])
-    tv, dtv = tanh_sech2(v, p[SY_VEPS])
-    hold = p[SY_MUDOG] / p[SY_RC] * mdog
-    F_fr = -hold * np.abs(Td) * tv
+    F_fr = -p[SY_MUDOG] / p[SY_RC] * mdog * np.abs(Td) * np.tanh(v / p[SY_VEPS])
     # forces
     Tg = -slip_sign * Ts - Td - N * a_phi
     add_at(f, nq + xq, F_det + F_oil + F_fr - N * a_x)
     add_at(f, nq + g, Tg)
     add_at(f, nq + hub, -Tg)
-    if jac:
-        # contact: gradient of d over (x, theta_g, theta_hub) = (a_x, a_phi, -a_phi)
-        for (r, cr) in ((xq, a_x), (g, a_phi), (hub, -a_phi)):
-            for (c, cc) in ((xq, a_x), (g, a_phi), (hub, -a_phi)):
-                add_at2(J, nq + r, c, -cr * cc * dN)
-                add_at2(J, nq + r, nq + c, -cr * cc * dNd)
-        # cone torque on the gear -slip_sign kc N(d, d') and on the hub the opposite
-        for (c, cc) in ((xq, a_x), (g, a_phi), (hub, -a_phi)):
-            add_at2(J, nq + g, c, -slip_sign * kc * dN * cc)
-            add_at2(J, nq + g, nq + c, -slip_sign * kc * dNd * cc)
-            add_at2(J, nq + hub, c, slip_sign * kc * dN * cc)
-            add_at2(J, nq + hub, nq + c, slip_sign * kc * dNd * cc)
-        # dogs: -Td on the gear, +Td on the hub (d = phi)
-        add_at2(J, nq + g, g, -dTd)
-        add_at2(J, nq + g, hub, dTd)
-        add_at2(J, nq + hub, g, dTd)
-        add_at2(J, nq + hub, hub, -dTd)
-        add_at2(J, nq + g, nq + g, -dTdd)
-        add_at2(J, nq + g, nq + hub, dTdd)
-        add_at2(J, nq + hub, nq + g, dTdd)
-        add_at2(J, nq + hub, nq + hub, -dTdd)
-        # sleeve: detent, oil, friction hold
-        add_at2(J, nq + xq, xq, dF_det)
-        add_at2(J, nq + xq, nq + xq, -p[SY_CS] - hold * np.abs(Td) * dtv)
-        sgn = -hold * np.sign(Td) * tv
-        add_at2(J, nq + xq, g, sgn * dTd)
-        add_at2(J, nq + xq, hub, -sgn * dTd)
-        add_at2(J, nq + xq, nq + g, sgn * dTdd)
-        add_at2(J, nq + xq, nq + hub, -sgn * dTdd)
     add_at(f, ix[YI_ACC], P_c + P_d + slip_sign * Ts * dphi - F_fr * v)
     add_at(f, ix[YI_ACCS], -(F_det + F_oil) * v)
     rec[ix[YI_RAX]] = N * a_x - F_det - F_oil - F_fr
@@ -468,7 +405,7 @@ def ramp01(t, t0, t1):
 
 
 @jitable(inline=True)
-def k_clutch(p, ix, nq, t, y, u, z, f, J, jac, rec):
+def k_clutch(p, ix, nq, t, y, u, z, f, rec):
     """Dry clutch between the drum and a driven disc: T = C tanh(slip / w_tol) (bounded by the
     transmissible torque C, zero when open, no chattering), C from the clutch-control phase:
 
@@ -494,29 +431,15 @@ def k_clutch(p, ix, nq, t, y, u, z, f, J, jac, rec):
     Ii = y[si]
     e = we - (z[zo + ZC_A] + z[zo + ZC_B] * wk + s0 * (1.0 - rr))
     ff = sel(t < t1, p[CL_JE] * s0 / (t1 - t0), 0.0)
-    Csp, rate_i, _, dCe, dCI, _, dRe, dRI, _, _, _ = pid_law(e, Ii, e, sg * p[CL_KP], sg * p[CL_KI], 0.0, 1.0,
-                                                            sg * (Te + ff), 0.0, p[CL_CMAX], p[CL_TAW])
+    Csp, rate_i, _ = pid_law(e, Ii, e, sg * p[CL_KP], sg * p[CL_KI], 0.0, 1.0, sg * (Te + ff), 0.0, p[CL_CMAX],
+                             p[CL_TAW])
     speed = ph == SPEED
     C = sel(ph == INPUT, u[ix[CI_U]], sel(ph == RAMP, C_ramp, sel(ph == HANDOVER, C_hand, sel(speed, Csp, 0.0))))
     slip = y[nq + dq] - wk
-    T, dTs, dTC = regularised_friction(C, slip, p[CL_WTOL])
+    T = regularised_friction(C, slip, p[CL_WTOL])
     add_at(f, nq + dq, -T)
     add_at(f, nq + kq, T)
-    m = sel(speed, 1.0, 0.0)
     add_at(f, si, sel(speed, rate_i, 0.0))
-    if jac:
-        add_at2(J, nq + dq, nq + dq, -dTs)
-        add_at2(J, nq + dq, nq + kq, dTs)
-        add_at2(J, nq + kq, nq + dq, dTs)
-        add_at2(J, nq + kq, nq + kq, -dTs)
-        # dC/d(w_e, w_disc, I) in speed control (de/dw_e = 1, de/dw_disc = -B)
-        B = z[zo + ZC_B]
-        for (col, dc) in ((nq + eq, m * dCe), (nq + kq, -m * dCe * B), (si, m * dCI)):
-            add_at2(J, nq + dq, col, -dTC * dc)
-            add_at2(J, nq + kq, col, dTC * dc)
-        add_at2(J, si, nq + eq, m * dRe)
-        add_at2(J, si, nq + kq, -m * dRe * B)
-        add_at2(J, si, si, m * dRI)
     add_at(f, ix[CI_ACC], T * slip)
     rec[ix[CI_REC]] = T
     rec[ix[CI_RECC]] = C
@@ -561,7 +484,7 @@ NP_PMG = PMG.n_params
 
 
 @jitable(inline=True)
-def k_pmg(p, ix, nq, t, y, f, J, jac, rec):
+def k_pmg(p, ix, nq, t, y, f, rec):
     """Coaxial magnetic gear between a sun shaft and a ring shaft, carrier held (thesis Eq. 5.11-5.12,
     :func:`laws.pmg_sine`), or a FEM torque map T_sun, T_ring(theta_s, theta_r) interpolated
     bilinearly over one period in each angle. Its engagement c(t) follows the axially moving carrier
@@ -575,14 +498,8 @@ def k_pmg(p, ix, nq, t, y, f, J, jac, rec):
     dc = (p[PM_CB] - p[PM_CA]) * dx / (p[PM_T1] - p[PM_T0])
     psi = ns * y[a] + nr * y[b] + p[PM_PHI]
     psid = ns * y[nq + a] + nr * y[nq + b]
-    Ts, Tr, dT, dTd, Pd, U = pmg_sine(psi, psid, c, p[PM_TMAX], ns, nr, p[PM_D])
+    Ms, Mr, Pd, U = pmg_sine(psi, psid, c, p[PM_TMAX], ns, nr, p[PM_D])
     mapped = p[PM_MAP] > 0.5
-    Ms = Ts
-    Mr = Tr
-    dMs_a = dT * ns
-    dMs_b = dT * nr
-    dMr_a = dT * nr
-    dMr_b = dT * nr * nr / ns
     if mapped:
         nx, ny = int(p[PM_NX]), int(p[PM_NY])
         o = NP_PMG
@@ -592,24 +509,12 @@ def k_pmg(p, ix, nq, t, y, f, J, jac, rec):
         # the map's angles within its first period (its grid is one period long plus the repeat)
         xs = gx[0] + np.mod(y[a] - gx[0], p[PM_PX])
         xr = gy[0] + np.mod(y[b] - gy[0], p[PM_PY])
-        vs, vs_a, vs_b = bilinear(xs, xr, gx, gy, Tsm)
-        vr, vr_a, vr_b = bilinear(xs, xr, gx, gy, Trm)
         dmp = c * p[PM_D] * psid
-        Ms = c * vs - ns * dmp
-        Mr = c * vr - nr * dmp
-        dMs_a, dMs_b, dMr_a, dMr_b = c * vs_a, c * vs_b, c * vr_a, c * vr_b
+        Ms = c * bilinear(xs, xr, gx, gy, Tsm) - ns * dmp
+        Mr = c * bilinear(xs, xr, gx, gy, Trm) - nr * dmp
         U = 0.0 * U
     add_at(f, nq + a, Ms)
     add_at(f, nq + b, Mr)
-    if jac:
-        add_at2(J, nq + a, a, dMs_a)
-        add_at2(J, nq + a, b, dMs_b)
-        add_at2(J, nq + b, a, dMr_a)
-        add_at2(J, nq + b, b, dMr_b)
-        add_at2(J, nq + a, nq + a, dTd * ns)
-        add_at2(J, nq + a, nq + b, dTd * nr)
-        add_at2(J, nq + b, nq + a, dTd * nr)
-        add_at2(J, nq + b, nq + b, dTd * nr * nr / ns)
     add_at(f, ix[MI_ACC], Pd)
     # the field's work: -c' U_max cos(psi) = (c' / c) U ... written without the division by c
     add_at(f, ix[MI_ACCW], sel(mapped, Ms * y[nq + a] + Mr * y[nq + b] + Pd, -dc * p[PM_TMAX] / ns * np.cos(psi)))
@@ -649,7 +554,7 @@ NP_DRIVE = DRIVE.n_params
 
 
 @jitable(inline=True)
-def k_drive(p, ix, nq, t, y, u, f, J, jac, rec):
+def k_drive(p, ix, nq, t, y, u, f, rec):
     """Torque source of a magnetic gearbox (Fig. 7.18) with its throttle: an electric motor
     T = TVO (T_M0 - k_M w)+ (Eq. 7.5) or an engine map T(n, TVO) (Eq. 5.15, :func:`laws.bilinear`),
     TVO = w_d d(t) + w_c clip(u / T_avail, 0, 1) blended by :func:`throttle_weights`: the driver's d
@@ -660,45 +565,25 @@ def k_drive(p, ix, nq, t, y, u, f, J, jac, rec):
     si, sf = 2 * nq + ix[DI_I], 2 * nq + ix[DI_EF]
     w = y[nq + qi]
     e = p[DR_RATIO] * y[nq + qo] - w
-    uu, rate_i, rate_f, du_e, du_i, du_f, dr_e, dr_i, dr_f, df_e, df_f = pid_law(
+    uu, rate_i, rate_f = pid_law(
         e, y[si], y[sf], p[DR_KP], p[DR_KI], p[DR_KD], p[DR_TF], 0.0, -np.inf, np.inf, p[DR_TAW])
     wd, wc, gate = throttle_weights(t, p[DR_T1], p[DR_T2], p[DR_C0], p[DR_C1], p[DR_T4], p[DR_T5], p[DR_SHAPE])
     electric = p[DR_KIND] < 0.5
     d = u[ix[DI_U]]
     # the controller's throttle is its torque demand over the full-throttle torque (1 for a map)
-    _, _, _, av_el, dav_el = motor_torque(w, 1.0, p[DR_T0], p[DR_K])
-    avail = sel(electric, av_el, 1.0)
-    davail = sel(electric, dav_el, 0.0)
+    avail = sel(electric, motor_torque(w, 1.0, p[DR_T0], p[DR_K])[1], 1.0)
     ok = avail > 0.0
     q = uu / sel(ok, avail, 1.0)
-    qin = ok & (q > 0.0) & (q < 1.0)
     ctrl = sel(ok, np.minimum(np.maximum(q, 0.0), 1.0), 0.0)
     tvo = wd * d + wc * ctrl
-    T, dT_w, dT_v, _, _ = motor_torque(w, tvo, p[DR_T0], p[DR_K])
+    T = motor_torque(w, tvo, p[DR_T0], p[DR_K])[0]
     if not electric:
         nw, nv = int(p[DR_NW]), int(p[DR_NV])
         o = NP_DRIVE
-        T, dT_w, dT_v = bilinear(w, tvo, p[o:o + nw], p[o + nw:o + nw + nv], p[o + nw + nv:o + nw + nv + nw * nv])
+        T = bilinear(w, tvo, p[o:o + nw], p[o + nw:o + nw + nv], p[o + nw + nv:o + nw + nv + nw * nv])
     add_at(f, nq + qi, T)
     add_at(f, si, gate * rate_i)
     add_at(f, sf, rate_f)
-    if jac:
-        # d tvo = w_c d ctrl, ctrl = u / avail inside (0, 1): d ctrl = du / avail - u davail dw / avail^2
-        inv = sel(qin, 1.0 / sel(ok, avail, 1.0), 0.0)
-        dq_w = inv * (-du_e - q * davail)            # de/dw_in = -1
-        dq_o = inv * du_e * p[DR_RATIO]
-        dq_i, dq_f = inv * du_i, inv * du_f
-        add_at2(J, nq + qi, nq + qi, dT_w + dT_v * wc * dq_w)
-        add_at2(J, nq + qi, nq + qo, dT_v * wc * dq_o)
-        add_at2(J, nq + qi, si, dT_v * wc * dq_i)
-        add_at2(J, nq + qi, sf, dT_v * wc * dq_f)
-        add_at2(J, si, nq + qi, -gate * dr_e)
-        add_at2(J, si, nq + qo, gate * dr_e * p[DR_RATIO])
-        add_at2(J, si, si, gate * dr_i)
-        add_at2(J, si, sf, gate * dr_f)
-        add_at2(J, sf, nq + qi, -df_e)
-        add_at2(J, sf, nq + qo, df_e * p[DR_RATIO])
-        add_at2(J, sf, sf, df_f)
     add_at(f, ix[DI_ACC], T * w)
     rec[ix[DI_RT]] = T
     rec[ix[DI_RTVO]] = tvo
@@ -709,6 +594,11 @@ def k_drive(p, ix, nq, t, y, u, f, J, jac, rec):
 
 #: every component type, in the order of the network's tables (dct.network.TYPES)
 COMPONENTS = {c.kind: c for c in (SPRING, LOSS, ENGINE, TYRE, ROAD, FORK, SYNC, CLUTCH, PMG, DRIVE)}
+
+# the Jacobian of every kernel, generated from its source by forward-mode automatic differentiation
+# (drivetrain.autodiff): jac_<type>(the kernel's arguments, f -> J, rec -> lim) adds d(f)/d(y) to J
+(jac_spring, jac_loss, jac_engine, jac_tyre, jac_road, jac_fork, jac_sync, jac_clutch, jac_pmg, jac_drive) = (
+    jacobian_kernel(globals()[f"k_{kind}"], globals(), jitable(inline=True), f"jac_{kind}") for kind in COMPONENTS)
 
 
 if __name__ == "__main__":      # python -m drivetrain.dct.components: write docs/components.md

@@ -3,8 +3,9 @@
 A :class:`Network` is a list of bodies (generalised coordinates with their inertias), first-order
 states, energy accumulators, input channels (time tables), discrete states and one table per
 component type (:mod:`drivetrain.dct.components`). :func:`network_eval` assembles the right-hand
-side and, on request, the Jacobian from the component kernels; :func:`network_guards` the event
-functions. Both are written once and run
+side from the component kernels, :func:`JACOBIAN` its Jacobian from the kernels' derivatives that
+:mod:`drivetrain.autodiff` generates from their sources, :func:`network_guards` the event functions.
+The kernels are written once and run
 
 * compiled (numba, the default): called from the compiled BDF integrator of
   :mod:`drivetrain.mechanics.bdf`, which returns to Python only at events and to report progress;
@@ -48,6 +49,7 @@ INPUT_ACCS = ("engine_work", "fork_work", "field_work")
 (M_SPRING, M_SPRING_I, M_LOSS, M_LOSS_I, M_ENGINE, M_ENGINE_I, M_TYRE, M_TYRE_I, M_ROAD, M_ROAD_I, M_FORK, M_FORK_I,
  M_SYNC, M_SYNC_I, M_CLUTCH, M_CLUTCH_I, M_PMG, M_PMG_I, M_DRIVE, M_DRIVE_I) = range(4, 4 + 2 * len(TYPES))
 M_REC = 4 + 2 * len(TYPES)
+M_LIM = M_REC + 1           # 2 nq + n_s: the first accumulator's row
 
 
 @jitable
@@ -66,8 +68,8 @@ def interp(t, tt, tab):
 
 
 @jitable(inline=True)
-def network_eval(t, y, model, z, f, J, jac, rec, over_time=False):
-    """f = dy/dt (and J = df/dy when ``jac``) of the network; component outputs into ``rec``."""
+def network_eval(t, y, model, z, f, rec, over_time=False):
+    """f = dy/dt of the network; component outputs into ``rec``."""
     nq = model[0]
     minv = model[1]
     u, du = interp(t, model[2], model[3])
@@ -78,37 +80,31 @@ def network_eval(t, y, model, z, f, J, jac, rec, over_time=False):
     P_pm, I_pm, P_dr, I_dr = model[M_PMG], model[M_PMG_I], model[M_DRIVE], model[M_DRIVE_I]
     if not over_time:
         f[:] = 0.0
-    if jac:
-        J[:] = 0.0
     for r in rows(P_sp, over_time):
-        C.k_spring(prow(P_sp, r), irow(I_sp, r), nq, y, f, J, jac, rec)
+        C.k_spring(prow(P_sp, r), irow(I_sp, r), nq, y, f, rec)
     for r in rows(P_lo, over_time):
-        C.k_loss(prow(P_lo, r), irow(I_lo, r), nq, y, u, f, J, jac, rec)
+        C.k_loss(prow(P_lo, r), irow(I_lo, r), nq, y, u, f, rec)
     for r in rows(P_en, over_time):
-        C.k_engine(prow(P_en, r), irow(I_en, r), nq, y, u, f, J, jac, rec)
+        C.k_engine(prow(P_en, r), irow(I_en, r), nq, y, u, f, rec)
     for r in rows(P_ty, over_time):
-        C.k_tyre(prow(P_ty, r), irow(I_ty, r), nq, y, f, J, jac, rec)
+        C.k_tyre(prow(P_ty, r), irow(I_ty, r), nq, y, f, rec)
     for r in rows(P_ro, over_time):
-        C.k_road(prow(P_ro, r), irow(I_ro, r), nq, y, f, J, jac, rec)
+        C.k_road(prow(P_ro, r), irow(I_ro, r), nq, y, f, rec)
     for r in rows(P_fo, over_time):
-        C.k_fork(prow(P_fo, r), irow(I_fo, r), nq, y, u, du, f, J, jac, rec)
+        C.k_fork(prow(P_fo, r), irow(I_fo, r), nq, y, u, du, f, rec)
     for r in rows(P_sy, over_time):
-        C.k_sync(prow(P_sy, r), irow(I_sy, r), nq, y, z, f, J, jac, rec)
+        C.k_sync(prow(P_sy, r), irow(I_sy, r), nq, y, z, f, rec)
     for r in rows(P_cl, over_time):
-        C.k_clutch(prow(P_cl, r), irow(I_cl, r), nq, t, y, u, z, f, J, jac, rec)
+        C.k_clutch(prow(P_cl, r), irow(I_cl, r), nq, t, y, u, z, f, rec)
     for r in each(P_pm, over_time):
-        C.k_pmg(prow(P_pm, r), irow(I_pm, r), nq, t, y, f, J, jac, rec)
+        C.k_pmg(prow(P_pm, r), irow(I_pm, r), nq, t, y, f, rec)
     for r in each(P_dr, over_time):
-        C.k_drive(prow(P_dr, r), irow(I_dr, r), nq, t, y, u, f, J, jac, rec)
+        C.k_drive(prow(P_dr, r), irow(I_dr, r), nq, t, y, u, f, rec)
     if not over_time:
         # kinematics q' = v; forces divided by the inertias
         for i in range(nq):
             f[i] = y[nq + i]
             f[nq + i] *= minv[i]
-        if jac:
-            for i in range(nq):
-                J[nq + i, :] *= minv[i]
-                J[i, nq + i] = 1.0
 
 
 @jitable(inline=True)
@@ -122,9 +118,54 @@ def network_guards(t, y, model, z, g):
         C.g_clutch(prow(P_cl, r), irow(I_cl, r), nq, t, y, z, g)
 
 
+@jitable(inline=True)
+def network_rhs(t, y, model, z, f):
+    """f = dy/dt (the outputs into the model's record): the EVAL of :mod:`drivetrain.mechanics.bdf`."""
+    network_eval(t, y, model, z, f, model[M_REC])
+
+
+EVAL = njit(network_rhs)
+
+
 @njit
-def EVAL(t, y, model, z, f, J, jac):
-    network_eval(t, y, model, z, f, J, jac, model[M_REC])
+def JACOBIAN(t, y, model, z, J):
+    """J = df/dy of the network, rows and columns in y indexing, from the kernels' Jacobians that
+    :mod:`drivetrain.autodiff` generates (forward-mode automatic differentiation of their sources);
+    the accumulators' rows are left 0 (quadratures: nothing depends on them)."""
+    nq = model[0]
+    minv = model[1]
+    u, du = interp(t, model[2], model[3])
+    P_sp, I_sp, P_lo, I_lo = model[M_SPRING], model[M_SPRING_I], model[M_LOSS], model[M_LOSS_I]
+    P_en, I_en, P_ty, I_ty = model[M_ENGINE], model[M_ENGINE_I], model[M_TYRE], model[M_TYRE_I]
+    P_ro, I_ro, P_fo, I_fo = model[M_ROAD], model[M_ROAD_I], model[M_FORK], model[M_FORK_I]
+    P_sy, I_sy, P_cl, I_cl = model[M_SYNC], model[M_SYNC_I], model[M_CLUTCH], model[M_CLUTCH_I]
+    P_pm, I_pm, P_dr, I_dr = model[M_PMG], model[M_PMG_I], model[M_DRIVE], model[M_DRIVE_I]
+    lim = model[M_LIM]
+    J[:] = 0.0
+    for r in range(P_sp.shape[0]):
+        C.jac_spring(P_sp[r], I_sp[r], nq, y, J, lim)
+    for r in range(P_lo.shape[0]):
+        C.jac_loss(P_lo[r], I_lo[r], nq, y, u, J, lim)
+    for r in range(P_en.shape[0]):
+        C.jac_engine(P_en[r], I_en[r], nq, y, u, J, lim)
+    for r in range(P_ty.shape[0]):
+        C.jac_tyre(P_ty[r], I_ty[r], nq, y, J, lim)
+    for r in range(P_ro.shape[0]):
+        C.jac_road(P_ro[r], I_ro[r], nq, y, J, lim)
+    for r in range(P_fo.shape[0]):
+        C.jac_fork(P_fo[r], I_fo[r], nq, y, u, du, J, lim)
+    for r in range(P_sy.shape[0]):
+        C.jac_sync(P_sy[r], I_sy[r], nq, y, z, J, lim)
+    for r in range(P_cl.shape[0]):
+        C.jac_clutch(P_cl[r], I_cl[r], nq, t, y, u, z, J, lim)
+    for r in range(P_pm.shape[0]):
+        C.jac_pmg(P_pm[r], I_pm[r], nq, t, y, J, lim)
+    for r in range(P_dr.shape[0]):
+        C.jac_drive(P_dr[r], I_dr[r], nq, t, y, u, J, lim)
+    for i in range(nq):
+        J[i, nq + i] = 1.0
+        for j in range(y.size):
+            J[nq + i, j] *= minv[i]
 
 
 @njit
@@ -138,7 +179,6 @@ def OUTPUTS(ts, Y, a, b, z, model, REC):
     discrete states z: the compiled twin of the NumPy pass over time in :func:`outputs_over_time`."""
     n, nr = Y.shape[0], REC.shape[0]
     f = np.empty(n)
-    J = np.empty((1, 1))
     rec = model[M_REC]
     B = 256                        # blocks of samples transposed through the cache
     Yb = np.empty((B, n))
@@ -149,14 +189,14 @@ def OUTPUTS(ts, Y, a, b, z, model, REC):
             for i in range(m):
                 Yb[i, j] = Y[j, k0 + i]
         for i in range(m):
-            EVAL(ts[k0 + i], Yb[i], model, z, f, J, False)
+            network_eval(ts[k0 + i], Yb[i], model, z, f, rec)
             Rb[i, :] = rec
         for j in range(nr):
             for i in range(m):
                 REC[j, k0 + i] = Rb[i, j]
 
 
-bdf_start, bdf_advance = bdf.make_integrator("dct", __name__, EVAL, GUARDS)
+bdf_start, bdf_advance = bdf.make_integrator("dct", __name__, EVAL, JACOBIAN, GUARDS, eval_inline=network_rhs)
 
 
 # --------------------------------------------------------------------------- the network container
@@ -259,7 +299,8 @@ class Network:
             I = np.array([r[1] for r in rows_], np.int64).reshape(len(rows_), N_ICOLS[kind])
             arrays += [np.ascontiguousarray(P), np.ascontiguousarray(I)]
         minv = 1.0 / np.array(self.inertia, float)
-        return (np.int64(self.nq), minv, self.tt, self.tab, *arrays, np.zeros(max(1, len(self.rec_names))))
+        return (np.int64(self.nq), minv, self.tt, self.tab, *arrays, np.zeros(max(1, len(self.rec_names))),
+                np.int64(2 * self.nq + self.ns))
 
     def tolerances(self, rtol: float) -> tuple[np.ndarray, np.ndarray]:
         """(rtol, atol) per state. Positions are controlled absolutely (rtol 0): angles grow without
@@ -296,15 +337,18 @@ def big_empty(shape, dtype=np.float64) -> np.ndarray:
 
 
 def rhs(net_model: tuple, t: float, y: np.ndarray, z: np.ndarray, jac: bool = False, compiled: bool = True):
-    """f (and J) at one state, by the compiled or the NumPy path."""
+    """f (and J) at one state, by the compiled or the NumPy path. The Jacobian is always the compiled
+    one (:func:`JACOBIAN`): in the NumPy reference it is only the Newton matrix of SciPy's BDF."""
     n = y.size
     f = np.zeros(n)
     J = np.zeros((n, n)) if jac else np.zeros((1, 1))
     if compiled:
-        EVAL(float(t), np.ascontiguousarray(y, float), net_model, np.asarray(z, float), f, J, jac)
+        EVAL(float(t), np.ascontiguousarray(y, float), net_model, np.asarray(z, float), f)
     else:
         with np.errstate(all="ignore"):
-            network_eval(float(t), np.asarray(y, float), net_model, np.asarray(z, float), f, J, jac, net_model[M_REC])
+            network_eval(float(t), np.asarray(y, float), net_model, np.asarray(z, float), f, net_model[M_REC])
+    if jac:
+        JACOBIAN(float(t), np.ascontiguousarray(y, float), net_model, np.asarray(z, float), J)
     return (f, J) if jac else f
 
 
@@ -332,7 +376,7 @@ def outputs_over_time(net: Network, net_model: tuple, t: np.ndarray, Y: np.ndarr
         with np.errstate(all="ignore"):
             for c in range(a, b, chunk):
                 d = min(b, c + chunk)
-                network_eval(ts[c:d], Y[:, c:d], net_model, z[:, None], None, None, False, rec[:, c:d], True)
+                network_eval(ts[c:d], Y[:, c:d], net_model, z[:, None], None, rec[:, c:d], True)
     return rec
 
 

@@ -40,7 +40,7 @@ import numpy as np
 from ..errors import InputError, SolverError
 from ..mechanics import bdf
 from . import components as C
-from .network import EVAL, GUARDS, OUTPUTS, Network, bdf_advance, bdf_start, outputs_over_time, simulate
+from .network import EVAL, GUARDS, JACOBIAN, OUTPUTS, Network, bdf_advance, bdf_start, outputs_over_time, simulate
 from .components import BLOCKED, DOG, DOGCAM, FLY, FREE, INDEX, SYNC_MODES
 
 PHASES = SYNC_MODES
@@ -453,5 +453,6 @@ def warm_up() -> float:
                 g_old, np.ones(len(net.guard_names), np.int64), np.zeros(2))
     GUARDS(0.0, y, m, z, np.zeros(len(net.guard_names)))
     OUTPUTS(np.zeros(1), y[:, None].copy(), 0, 1, z, m, np.zeros((max(1, len(net.rec_names)), 1)))
-    EVAL(0.0, y, m, z, f, np.zeros((1, 1)), False)
+    EVAL(0.0, y, m, z, f)
+    JACOBIAN(0.0, y, m, z, np.zeros((net.n, net.n)))
     return time.perf_counter() - t0

@@ -21,8 +21,8 @@ the Newton matrix I - c J is reduced exactly to the (n_q + n_s) system of v and 
     (-c S_v - c^2 S_q) dv + (I - c S_s) ds = r_s + c S_q r_q
     da = r_a
 
-with A = dv'/d(q, v, s), S = ds'/d(q, v, s). The system supplies ``EVAL(t, y, model, z, f, J, jac)``
-(right-hand side into f, Jacobian into J when jac) and ``GUARDS(t, y, model, z, g)`` (event
+with A = dv'/d(q, v, s), S = ds'/d(q, v, s). The system supplies ``EVAL(t, y, model, z, f)``
+(right-hand side into f), ``JAC(t, y, model, z, J)`` (its Jacobian into J) and ``GUARDS(t, y, model, z, g)`` (event
 functions); :func:`make_integrator` binds them (:func:`drivetrain.jit.specialise`).
 
 State vectors: ``sf = [t, h_abs, newton_tol, c_lu]`` and ``si = [order, n_equal_steps, lu_valid,
@@ -203,7 +203,8 @@ def _start_template(t, y, D, J, R, piv, sf, si, model, z, rtol, rtols, atol, max
     """(Re)start at (t, y): order 1, SciPy's initial step (Hairer-Norsett-Wanner II.4), the Jacobian.
     ``rtol`` sets the Newton tolerance, ``rtols`` (per state) and ``atol`` the error scale."""
     n = y.size
-    EVAL(t, y, model, z, f, J, True)  # noqa: F821
+    EVAL(t, y, model, z, f)  # noqa: F821
+    JAC(t, y, model, z, J)  # noqa: F821
     si[NFEV_] += 1
     si[NJEV_] += 1
     scale = atol + np.abs(y) * rtols
@@ -213,8 +214,7 @@ def _start_template(t, y, D, J, R, piv, sf, si, model, z, rtol, rtols, atol, max
     h0 = min(h0, abs(t_bound - t))
     y1 = y + h0 * f
     f1 = np.empty(n)
-    Jd = np.empty((1, 1))
-    EVAL(t + h0, y1, model, z, f1, Jd, False)  # noqa: F821
+    EVAL(t + h0, y1, model, z, f1)  # noqa: F821
     si[NFEV_] += 1
     d2 = rms_scaled(f1 - f, scale) / h0
     if d1 <= 1e-15 and d2 <= 1e-15:
@@ -242,7 +242,6 @@ def _advance_template(t_bound, y, D, J, R, piv, sf, si, model, z, rtol, rtols, a
     nq = si[NQ_]
     ns = si[NS_]
     f = np.empty(n)
-    Jd = np.empty((1, 1))
     dy = np.empty(n)
     b = np.empty(nq + ns)
     d = np.empty(n)
@@ -320,7 +319,7 @@ def _advance_template(t_bound, y, D, J, R, piv, sf, si, model, z, rtol, rtols, a
                 n_iter = 0
                 for k in range(NEWTON_MAXITER):
                     n_iter = k + 1
-                    EVAL(t_new, y_new, model, z, f, Jd, False)  # noqa: F821
+                    EVAL(t_new, y_new, model, z, f)  # noqa: F821
                     si[NFEV_] += 1
                     finite = True
                     for j in range(n):
@@ -348,8 +347,7 @@ def _advance_template(t_bound, y, D, J, R, piv, sf, si, model, z, rtol, rtols, a
                 if not converged:
                     if current_jac:
                         break
-                    EVAL(t_new, y_pred, model, z, f, J, True)  # noqa: F821
-                    si[NFEV_] += 1
+                    JAC(t_new, y_pred, model, z, J)  # noqa: F821
                     si[NJEV_] += 1
                     si[LUOK_] = 0
                     current_jac = True
@@ -502,10 +500,14 @@ def _advance_template(t_bound, y, D, J, R, piv, sf, si, model, z, rtol, rtols, a
             g_old[k] = g_new[k]
 
 
-def make_integrator(name: str, module: str, eval_fn, guards_fn):
-    """Compiled (start, advance) of the BDF integrator bound to one system's EVAL and GUARDS."""
-    start = specialise(_start_template, f"bdf_start_{name}", module, EVAL=eval_fn, GUARDS=guards_fn)
-    advance = specialise(_advance_template, f"bdf_advance_{name}", module, EVAL=eval_fn, GUARDS=guards_fn)
+def make_integrator(name: str, module: str, eval_fn, jac_fn, guards_fn, eval_inline=None):
+    """Compiled (start, advance) of the BDF integrator bound to one system's EVAL, JAC and GUARDS.
+    ``eval_inline``: EVAL for the Newton iteration of ``advance``, where nearly all evaluations happen,
+    e.g. a ``jitable(inline=True)`` version (inlined: no call with the model's arrays to pass and
+    count references of; measured: -13 % run time on the DCT), compiled into it once."""
+    start = specialise(_start_template, f"bdf_start_{name}", module, EVAL=eval_fn, JAC=jac_fn, GUARDS=guards_fn)
+    advance = specialise(_advance_template, f"bdf_advance_{name}", module, EVAL=eval_inline or eval_fn, JAC=jac_fn,
+                         GUARDS=guards_fn)
     return start, advance
 
 

@@ -54,7 +54,7 @@ class EngineMap:
     def __call__(self, omega, tvo):
         """Torque (N m) at shaft speed omega (rad/s) and throttle tvo in [0, 1], bilinear in the table and
         held at its edges (:func:`laws.bilinear`, the law of the magnetic-gearbox drive component)."""
-        v = laws.bilinear(np.asarray(omega, float), np.asarray(tvo, float), *self.grids())[0]
+        v = laws.bilinear(np.asarray(omega, float), np.asarray(tvo, float), *self.grids())
         return float(v) if np.ndim(v) == 0 else v
 
     def grids(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -86,7 +86,7 @@ class BearingLoss:
     w_eps: float = 0.05      # rad/s
 
     def __call__(self, omega):
-        T = laws.coulomb_viscous(omega, self.coulomb, self.viscous, self.w_eps)[0]
+        T = laws.coulomb_viscous(omega, self.coulomb, self.viscous, self.w_eps)
         return float(T) if isinstance(omega, float) else T
 
 
@@ -103,7 +103,7 @@ class VehicleLoad:
     def __call__(self, omega):
         """The law of the DCT vehicle's road load (:func:`drivetrain.mechanics.laws.road_load`) in the
         wheel-speed coordinate."""
-        T = laws.road_load(omega, 0.0, self.f0 + self.bearing, 0.0, self.f2, self.w_eps)[0]
+        T = laws.road_load(omega, 0.0, self.f0 + self.bearing, 0.0, self.f2, self.w_eps)
         return float(T) if isinstance(omega, float) else T
 
 
@@ -174,7 +174,7 @@ class TorqueMap:
         s = gs[0] + np.mod(np.asarray(th_s, float) - gs[0], self.period_s)
         r = gr[0] + np.mod(np.asarray(th_r, float) - gr[0], self.period_r)
         s, r = np.broadcast_arrays(s, r)
-        out = tuple(laws.bilinear(s, r, gs, gr, T)[0] for T in (Ts, Tr))
+        out = tuple(laws.bilinear(s, r, gs, gr, T) for T in (Ts, Tr))
         return tuple(float(o) if np.ndim(o) == 0 else o for o in out)
 
 
@@ -211,7 +211,7 @@ class PMGCoupling:
         """(T_sun, T_carrier, T_ring, dissipated power) acting on the three rotors: :func:`laws.pmg_sine`
         (the law of the network's PMG component) in the angles relative to the carrier."""
         psi_dot = self.n_s * w_s + self.n_r * w_r - self.q * w_c
-        T_s, T_r, _, _, P_d, _ = laws.pmg_sine(self.psi(th_s, th_c, th_r), psi_dot, c, self.T_max, self.n_s, self.n_r,
+        T_s, T_r, P_d, _ = laws.pmg_sine(self.psi(th_s, th_c, th_r), psi_dot, c, self.T_max, self.n_s, self.n_r,
                                                self.damping)
         if self.map is not None:
             ms, mr = self.map(th_s - th_c, th_r - th_c)

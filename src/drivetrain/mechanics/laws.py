@@ -1,8 +1,10 @@
-"""Force laws of driveline components, each returning its force with the partial derivatives.
+"""Force laws of driveline components, written for values only.
 
 Every law is written once in the one-source style of :mod:`drivetrain.jit` (it runs vectorised on
-NumPy arrays and compiles to scalar code under numba), so the right-hand side, the Jacobian, the
-NumPy reference path and the derived outputs of a driveline all come from the same lines. Units are
+NumPy arrays and compiles to scalar code under numba), so the right-hand side, the NumPy reference
+path and the derived outputs of a driveline all come from the same lines, and its partial
+derivatives from the same lines again: :mod:`drivetrain.autodiff` differentiates the network's
+kernels, these laws inlined (no derivative is written by hand). Units are
 SI; "force" means the generalised force of the coordinate (N for translations, N m for rotations).
 The magnetic-gearbox blocks (:mod:`drivetrain.mechanics.blocks`) call the same loss and road-load
 laws as the DCT network.
@@ -15,97 +17,69 @@ from ..jit import jitable, sel
 
 
 @jitable
-def tanh_sech2(x, eps):
-    """tanh(x / eps) and its derivative with respect to x, sech^2(x / eps) / eps, the latter as
-    4 e / (1 + e)^2 with e = exp(-2 |x| / eps): no overflow, and no cancellation where 1 - tanh^2
-    would lose every digit (a slipping clutch's friction derivative)."""
-    a = x / eps
-    e = np.exp(-2.0 * np.abs(a))
-    return np.tanh(a), 4.0 * e / ((1.0 + e) * (1.0 + e)) / eps
-
-
-@jitable
 def deadzone(d, c):
-    """Clearance of total width 2 c: d - c sign(d) outside |d| <= c, 0 inside; and d(dz)/dd (0 or 1)."""
-    dz = sel(d > c, d - c, sel(d < -c, d + c, 0.0))
-    return dz, sel(dz != 0.0, 1.0, 0.0)
+    """Clearance of total width 2 c: d - c sign(d) outside |d| <= c, 0 inside."""
+    return sel(d > c, d - c, sel(d < -c, d + c, 0.0))
 
 
 @jitable
 def coulomb_viscous(w, Tc, c, w_eps):
     """Dissipative torque (or force) T = -(T_c tanh(w / w_eps) + c w) of a bearing, a seal, a brake or
-    gear churning (thesis §3.3.1: constant torque loss; Eq. 7.5/7.6: T_B), and dT/dw. The Coulomb sign
-    is regularised over +-w_eps so a shaft at rest does not chatter."""
-    th, d = tanh_sech2(w, w_eps)
-    return -(Tc * th + c * w), -(Tc * d + c)
+    gear churning (thesis §3.3.1: constant torque loss; Eq. 7.5/7.6: T_B). The Coulomb sign is
+    regularised over +-w_eps so a shaft at rest does not chatter."""
+    return -(Tc * np.tanh(w / w_eps) + c * w)
 
 
 @jitable
 def road_load(v, f_const, f0, f1, f2, v_eps):
-    """Road load F = -(f_const + f0 tanh(v / v_eps) + f1 v + f2 v |v|) and dF/dv.
+    """Road load F = -(f_const + f0 tanh(v / v_eps) + f1 v + f2 v |v|).
 
     DCT vehicle (Eq. 3.1-3.3, coordinate: vehicle speed V): f_const = M g sin(atan(slope / 100)),
     f0 = rolling resistance f_r M g, f1 = viscous c, f2 = rho S C_x / 2 (the thesis prints V, drag goes
     with V^2). Magnetic gearbox (Eq. 5.16, 7.6, coordinate: wheel speed w): f0 + T_BR and
     f2 = rho C_d A_f R^3 / 2."""
-    th, d = tanh_sech2(v, v_eps)
-    return (-(f_const + f0 * th + f1 * v + f2 * v * np.abs(v)),
-            -(f0 * d + f1 + 2.0 * f2 * np.abs(v)))
+    return -(f_const + f0 * np.tanh(v / v_eps) + f1 * v + f2 * v * np.abs(v))
 
 
 @jitable
 def ramp(dz, length):
-    """Contact-damping factor min(|dz| / length, 1) and its derivative with respect to dz: the damping
-    force of a contact starts from zero at first touch, so the contact force is continuous."""
-    a = np.abs(dz) / length
-    inside = a < 1.0
-    return sel(inside, a, 1.0), sel(inside & (dz != 0.0), np.sign(dz) / length, 0.0)
+    """Contact-damping factor min(|dz| / length, 1): the damping force of a contact starts from zero at
+    first touch, so the contact force is continuous."""
+    return np.minimum(np.abs(dz) / length, 1.0)
 
 
 @jitable
 def spring_damper(d, dd, k, c, clearance, ramp_length):
     """Connection with angular or linear clearance: F = k dz + c r(dz) d' with dz the deadzone of d
     (half play ``clearance``) and r the contact-damping ramp; without clearance (clearance <= 0) the
-    damper acts always (r = 1). Returns F, dF/dd, dF/dd', the dissipated power c r d'^2 and the elastic
-    energy k dz^2 / 2."""
-    dz, on = deadzone(d, clearance)
-    r, dr = ramp(dz, ramp_length)
-    loose = clearance > 0.0
-    r = sel(loose, r, 1.0)
-    dr = sel(loose, dr, 0.0)
-    ce = c * r
-    F = k * dz + ce * dd
-    return F, k * on + c * dr * on * dd, ce, ce * dd * dd, 0.5 * k * dz * dz
+    damper acts always (r = 1). Returns F, the dissipated power c r d'^2 and the elastic energy
+    k dz^2 / 2."""
+    dz = deadzone(d, clearance)
+    ce = c * sel(clearance > 0.0, ramp(dz, ramp_length), 1.0)
+    return k * dz + ce * dd, ce * dd * dd, 0.5 * k * dz * dz
 
 
 @jitable
 def penalty_contact(d, dd, k, c, ramp_length):
     """Unilateral contact of penetration d > 0 (gap d < 0): N = k d + c r(d) d' for d > 0, else 0;
-    returns N, dN/dd, dN/dd', the dissipated power and the elastic energy k d^2 / 2."""
+    returns N, the dissipated power and the elastic energy k d^2 / 2."""
     pen = sel(d > 0.0, d, 0.0)
-    on = sel(d > 0.0, 1.0, 0.0)
-    r, dr = ramp(pen, ramp_length)
-    ce = c * r
-    N = k * pen + ce * dd
-    return N, (k + c * dr * dd) * on, ce, ce * dd * dd, 0.5 * k * pen * pen
+    ce = c * ramp(pen, ramp_length)
+    return k * pen + ce * dd, ce * dd * dd, 0.5 * k * pen * pen
 
 
 @jitable
 def regularised_friction(C, slip, w_tol):
     """Dry friction of a clutch or a stuck cone with transmissible torque C >= 0: T = C tanh(slip / w_tol)
-    (bounded by C, zero when open, no chattering at lock-up); returns T, dT/dslip, dT/dC."""
-    th, d = tanh_sech2(slip, w_tol)
-    return C * th, C * d, th
+    (bounded by C, zero when open, no chattering at lock-up)."""
+    return C * np.tanh(slip / w_tol)
 
 
 @jitable
 def magic_formula(kappa, B, C, D, E):
-    """Pacejka longitudinal force F_x = D sin(C atan(B k - E (B k - atan(B k)))) and dF_x/dk."""
+    """Pacejka longitudinal force F_x = D sin(C atan(B k - E (B k - atan(B k))))."""
     Bk = B * kappa
-    phi = Bk - E * (Bk - np.arctan(Bk))
-    dphi = B - E * (B - B / (1.0 + Bk * Bk))
-    Ca = C * np.arctan(phi)
-    return D * np.sin(Ca), D * np.cos(Ca) * C / (1.0 + phi * phi) * dphi
+    return D * np.sin(C * np.arctan(Bk - E * (Bk - np.arctan(Bk))))
 
 
 #: steepness of the tanh S-curve of :func:`shaped_ramp`: 99.5 % of the change within the ramp
@@ -135,28 +109,18 @@ def pid_law(e, integral, e_filt, kp, ki, kd, tf, offset, lo, hi, t_aw):
     (the derivative of the error filtered by e_f' = (e - e_f) / t_f), clipped to u = [lo, hi], and the
     integral I' = e + (u - r) / (Ki T_aw): while the output is saturated the integral is pulled back
     so that it tracks the limit over T_aw (without Ki, no integral: the back-calculation term is 0).
-    Returns u, I', e_f' and the partial derivatives (du/de, du/dI, du/de_f, dI'/de, dI'/dI, dI'/de_f,
-    de_f'/de, de_f'/de_f). A negative gain set (sign flipped) drives a plant of opposite sign."""
-    kdf = kd / tf
-    raw = offset + kp * e + ki * integral + kdf * (e - e_filt)
+    Returns u, I' and e_f'. A negative gain set (sign flipped) drives a plant of opposite sign."""
+    raw = offset + kp * e + ki * integral + kd / tf * (e - e_filt)
     u = np.minimum(np.maximum(raw, lo), hi)
-    live = sel((raw >= lo) & (raw <= hi), 1.0, 0.0)
     kt = ki * t_aw
     aw = sel(kt != 0.0, 1.0 / (kt + sel(kt == 0.0, 1.0, 0.0)), 0.0)
-    rate_i = e + (u - raw) * aw
-    # d(u - raw) = (live - 1) d(raw)
-    da = (live - 1.0) * aw
-    return (u, rate_i, (e - e_filt) / tf,
-            live * (kp + kdf), live * ki, -live * kdf,
-            1.0 + da * (kp + kdf), da * ki, -da * kdf,
-            1.0 / tf, -1.0 / tf)
+    return u, e + (u - raw) * aw, (e - e_filt) / tf
 
 
 @jitable
 def bilinear(x, y, gx, gy, T):
     """Bilinear interpolation of the table T (flattened row-major, T[i * n_y + j] at (gx[i], gy[j]))
-    at (x, y), held at the grid's edges; and its partial derivatives (0 outside the grid). The
-    engine map T(n, TVO) of Eq. 5.15 and, on a grid extended by one period, a PMG torque map."""
+    at (x, y), held at the grid's edges. The engine map T(n, TVO) of Eq. 5.15 and, on a grid extended by one period, a PMG torque map."""
     nx, ny = gx.size, gy.size
     i = np.minimum(np.maximum(np.searchsorted(gx, x, side="right") - 1, 0), nx - 2)
     j = np.minimum(np.maximum(np.searchsorted(gy, y, side="right") - 1, 0), ny - 2)
@@ -165,12 +129,7 @@ def bilinear(x, y, gx, gy, T):
     wy = (np.minimum(np.maximum(y, gy[0]), gy[ny - 1]) - gy[j]) / hy
     t00, t01 = T[i * ny + j], T[i * ny + j + 1]
     t10, t11 = T[(i + 1) * ny + j], T[(i + 1) * ny + j + 1]
-    v = (1.0 - wx) * ((1.0 - wy) * t00 + wy * t01) + wx * ((1.0 - wy) * t10 + wy * t11)
-    in_x = sel((x >= gx[0]) & (x <= gx[nx - 1]), 1.0, 0.0)
-    in_y = sel((y >= gy[0]) & (y <= gy[ny - 1]), 1.0, 0.0)
-    dx = ((1.0 - wy) * (t10 - t00) + wy * (t11 - t01)) / hx * in_x
-    dy = ((1.0 - wx) * (t01 - t00) + wx * (t11 - t10)) / hy * in_y
-    return v, dx, dy
+    return (1.0 - wx) * ((1.0 - wy) * t00 + wy * t01) + wx * ((1.0 - wy) * t10 + wy * t11)
 
 
 @jitable
@@ -179,25 +138,18 @@ def pmg_sine(psi, psi_dot, c, T_max, n_s, n_r, D):
     n_r th_r + phi, coupling energy U = -c (T_max / n_s) cos(psi), Rayleigh damping D psi'^2 / 2:
         T_sun  = -c T_max sin(psi) - n_s c D psi',   T_ring = (n_r / n_s) (-c T_max sin(psi)) - n_r c D psi'
     (c in [0, 1] the engagement of an axially moving carrier, Fig. 7.22). Returns T_sun, T_ring,
-    dT_sun/dpsi, dT_sun/dpsi', the dissipated power c D psi'^2 and U (J); the ring's derivatives are
-    those of the sun times n_r / n_s."""
+    the dissipated power c D psi'^2 and U (J)."""
     s = c * T_max * np.sin(psi)
     d = c * D * psi_dot
-    return (-s - n_s * d, -(n_r / n_s) * s - n_r * d, -c * T_max * np.cos(psi), -n_s * c * D,
-            d * psi_dot, -c * T_max / n_s * np.cos(psi))
+    return -s - n_s * d, -(n_r / n_s) * s - n_r * d, d * psi_dot, -c * T_max / n_s * np.cos(psi)
 
 
 @jitable
 def motor_torque(w, tvo, T0, k):
     """Electric motor characteristic scaled by the throttle (Eq. 7.5): the full-throttle torque
-    T_avail = (T_M0 - k_M w)+ (never braking) and T = clip(TVO, 0, 1) T_avail; returns T, dT/dw,
-    dT/dTVO, T_avail and dT_avail/dw."""
-    raw = T0 - k * w
-    pos = raw > 0.0
-    avail = sel(pos, raw, 0.0)
-    davail = sel(pos, -k, 0.0)
-    tc = np.minimum(np.maximum(tvo, 0.0), 1.0)
-    return tc * avail, tc * davail, sel((tvo > 0.0) & (tvo < 1.0), avail, 0.0), avail, davail
+    T_avail = (T_M0 - k_M w)+ (never braking) and T = clip(TVO, 0, 1) T_avail; returns T and T_avail."""
+    avail = np.maximum(T0 - k * w, 0.0)
+    return np.minimum(np.maximum(tvo, 0.0), 1.0) * avail, avail
 
 
 @jitable
