@@ -45,9 +45,8 @@ def by_hand(p, a, b):
     return dF + dH, d3
 
 
-NS = dict(globals())
-JAC_PY = jacobian_kernel(k_toy, NS, lambda fn: fn, "jac_toy")
-JAC_NB = jacobian_kernel(k_toy, NS, jitable(inline=True), "jac_toy")
+JAC_PY = jacobian_kernel(k_toy, globals(), lambda fn: fn, "jac_toy_py")
+JAC_NB = jacobian_kernel(k_toy, globals(), jitable(inline=True), "jac_toy")
 
 
 @njit

@@ -415,13 +415,13 @@ def jacobian_source(kernel, namespace: dict, name: str | None = None) -> str:
 
 
 def jacobian_kernel(kernel, namespace: dict, decorate, name: str | None = None):
-    """The compiled Jacobian of ``kernel``: :func:`jacobian_source`, executed in ``namespace`` and
-    passed to ``decorate`` (e.g. ``drivetrain.jit.jitable(inline=True)``). The source is kept on the
+    """The compiled Jacobian of ``kernel``: :func:`jacobian_source`, executed in ``namespace`` (the
+    kernel's module globals, where it is defined under ``name``) and passed to ``decorate`` (e.g. ``drivetrain.jit.jitable(inline=True)``). The source is kept on the
     function as ``__source__``."""
     src = jacobian_source(kernel, namespace, name)
     fname = name or "jac_" + getattr(kernel, "__name__", "kernel")
-    ns = dict(namespace)
-    exec(compile(src, f"<drivetrain.autodiff {fname}>", "exec"), ns)
-    fn = ns[fname]
+    # executed in the module's own namespace: numba caches only functions whose globals are a module's
+    exec(compile(src, f"<drivetrain.autodiff {fname}>", "exec"), namespace)
+    fn = namespace[fname]
     fn.__source__ = src
     return decorate(fn)

@@ -118,13 +118,11 @@ def network_guards(t, y, model, z, g):
         C.g_clutch(prow(P_cl, r), irow(I_cl, r), nq, t, y, z, g)
 
 
-@jitable(inline=True)
-def network_rhs(t, y, model, z, f):
-    """f = dy/dt (the outputs into the model's record): the EVAL of :mod:`drivetrain.mechanics.bdf`."""
+@njit
+def EVAL(t, y, model, z, f):
+    """f = dy/dt (the outputs into the model's record) for the compiled integrator
+    (:mod:`drivetrain.mechanics.bdf`)."""
     network_eval(t, y, model, z, f, model[M_REC])
-
-
-EVAL = njit(network_rhs)
 
 
 @njit
@@ -196,7 +194,7 @@ def OUTPUTS(ts, Y, a, b, z, model, REC):
                 REC[j, k0 + i] = Rb[i, j]
 
 
-bdf_start, bdf_advance = bdf.make_integrator("dct", __name__, EVAL, JACOBIAN, GUARDS, eval_inline=network_rhs)
+bdf_start, bdf_advance = bdf.make_integrator("dct", __name__, EVAL, JACOBIAN, GUARDS)
 
 
 # --------------------------------------------------------------------------- the network container

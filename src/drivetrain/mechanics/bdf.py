@@ -500,14 +500,10 @@ def _advance_template(t_bound, y, D, J, R, piv, sf, si, model, z, rtol, rtols, a
             g_old[k] = g_new[k]
 
 
-def make_integrator(name: str, module: str, eval_fn, jac_fn, guards_fn, eval_inline=None):
-    """Compiled (start, advance) of the BDF integrator bound to one system's EVAL, JAC and GUARDS.
-    ``eval_inline``: EVAL for the Newton iteration of ``advance``, where nearly all evaluations happen,
-    e.g. a ``jitable(inline=True)`` version (inlined: no call with the model's arrays to pass and
-    count references of; measured: -13 % run time on the DCT), compiled into it once."""
+def make_integrator(name: str, module: str, eval_fn, jac_fn, guards_fn):
+    """Compiled (start, advance) of the BDF integrator bound to one system's EVAL, JAC and GUARDS."""
     start = specialise(_start_template, f"bdf_start_{name}", module, EVAL=eval_fn, JAC=jac_fn, GUARDS=guards_fn)
-    advance = specialise(_advance_template, f"bdf_advance_{name}", module, EVAL=eval_inline or eval_fn, JAC=jac_fn,
-                         GUARDS=guards_fn)
+    advance = specialise(_advance_template, f"bdf_advance_{name}", module, EVAL=eval_fn, JAC=jac_fn, GUARDS=guards_fn)
     return start, advance
 
 
