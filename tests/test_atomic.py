@@ -122,7 +122,8 @@ def test_ctrl_c_ends_in_one_line(tmp_path):
     from drivetrain.config import dumps_toml, read_toml
 
     data = read_toml(EXAMPLES / "pmg_prototype.toml")
-    data["analysis"]["ripple_points"] = 400      # a run far longer than the 6 s before the signal on any machine
+    # a run far longer than the 6 s before the signal: 16 s on a machine where 400 points at level 3 took 5.8
+    data["analysis"].update(ripple_points=1000, mesh_level=5)
     cfg = tmp_path / "pmg.toml"
     cfg.write_text(dumps_toml(data))
     env = {**ENV, "DRIVETRAIN_CACHE": str(tmp_path / "cache.sqlite")}

@@ -184,6 +184,8 @@ def test_ratio_table_must_match_the_layout():
     (lambda L: L["shafts"]["SI"].update(bearings=["A", "X"]), "layout.bearings", "bearing A is named twice"),
     (lambda L: L["gears"]["7"].update(x_mm=250.0), "layout.gears.7", "outside the bearings"),
     (lambda L: L["gears"]["7"].update(sync=6), "layout.gears", "no gear on sleeve 5"),
+    (lambda L: (L["gears"]["3"].update(sync=3, side=-1), L["gears"]["6"].update(sync=2, side=1)),
+     "layout.gears.3.sync", "gears 2 and 3 are both on sleeve 3"),
     (lambda L: L["differential"].update(angle_deg=30.0), "layout.differential.angle_deg", "leave angle_deg out"),
     (lambda L: L["shafts"].pop("SI") and [g.update(shaft="SS") for g in L["gears"].values()],
      "layout.differential.angle_deg", "give the direction"),

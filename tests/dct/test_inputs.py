@@ -100,13 +100,8 @@ def test_bad_inputs(tmp_path, manoeuvre):
         read_inputs(tmp_path / "run.txt")
     with pytest.raises(InputError, match="manoeuvre.pedal"):
         thesis_manoeuvre(SEDAN, pedal=1.5)
-    # a layout whose consecutive gears share a clutch or a sleeve cannot run the cross-shifts
-    same_clutch = ShiftPlan(tuple((g, f, s, 0) for g, f, s, _ in SEDAN.gears), 4)
-    with pytest.raises(InputError, match="same clutch"):
-        thesis_manoeuvre(same_clutch)
-    same_sleeve = ShiftPlan((("1", 1, 1, 0), ("2", 1, -1, 1), ("3", 2, 1, 0), ("4", 2, -1, 1)), 2)
-    with pytest.raises(InputError, match="share synchroniser 1"):
-        thesis_manoeuvre(same_sleeve)
+    # (a layout whose consecutive gears share a clutch or a sleeve, which could not run the
+    # cross-shifts, is refused at load: tests/dct/test_driveline.py::test_bad_layouts)
     # a file's actuator channels must be those of the layout's sleeves
     with pytest.raises(InputError, match="actuator5") as exc:
         ManoeuvreInputs(inp.t, {**inp.values, "actuator5": inp.values["actuator1"]}, 4)

@@ -342,9 +342,10 @@ def test_campaign_torque_losses_and_side_conversion(campaign):
 
 
 def test_campaign_outputs_are_labelled_and_consistent(campaign):
-    """The Dataset: every variable has units; the induction is the flux over the coil area (radial
-    7.5 x 10 mm^2, tangential 8.25 x 10 mm^2, §8.3.3); the measured flux amplitude matches the
-    simulator's source within 1 % (truth.json); the ratio mean is -n_r/n_s."""
+    """The Dataset: every variable has units; the induction is the flux over the coil area (§8.3.3:
+    radial the pole arc at mid radius x L, 0.5 x 2 pi x 42.875 mm / 18 x 10 mm for Table 7.7 (see
+    test_coil_areas_follow_the_gear_design_unless_given), tangential 8.25 x 10 mm^2); the measured
+    flux amplitude matches the simulator's source within 1 % (truth.json); the ratio mean is -n_r/n_s."""
     import xarray as xr
 
     ds = xr.open_dataset(campaign / "out" / "rig.nc")
@@ -353,7 +354,7 @@ def test_campaign_outputs_are_labelled_and_consistent(campaign):
     s = json.loads((campaign / "out" / "summary.json").read_text())
     truth = json.loads((campaign / "rigdata" / "data" / "truth.json").read_text())
     for name, phi in s["flux_max_Wb"].items():
-        area = (7.5 if name.endswith("radial") else 8.25) * 10 * 1e-6
+        area = (0.5 * 2 * math.pi * 42.875 / 18 if name.endswith("radial") else 8.25) * 10 * 1e-6
         assert s["induction_max_T"][name] == pytest.approx(phi / area, rel=1e-12)
         src = max(a["flux_max_Wb"][name] for a in truth["acquisitions"])
         assert phi == pytest.approx(src, rel=0.01)
@@ -537,3 +538,21 @@ def test_fem_overlay_with_the_3d_coil_flux():
         f = float(ds[f"coil_flux_factor_{kind}"])
         assert k < f < 1.0, kind
         np.testing.assert_allclose(ds[f"fem_flux_3d_{kind}"].values, f * ds[f"fem_flux_{kind}"].values)
+
+
+def test_coil_areas_follow_the_gear_design_unless_given():
+    """The rig's coils are on the carrier poles of its one gear design: by default the radial coil
+    spans the pole arc at mid radius, pole_arc_ratio 2 pi r_m / q x L, and the tangential coil the pole
+    thickness x L. Table 7.7: R_ext 62.5 mm, stack 6 + 6.75 + 2 + 8.25 + 2 + 5 + 8.5 = 38.5 mm, so the
+    poles span r = 38.75..47 mm, r_m = 42.875 mm; with L = 10 mm the radial area is
+    0.5 x 2 pi x 42.875 / 18 x 10 mm^2 = 74.83 mm^2 and the tangential 82.5 mm^2 (by hand)."""
+    from drivetrain.testrig.config import GearConfig
+
+    g = GearConfig()
+    assert g.coil_area("radial") == pytest.approx(0.5 * 2 * math.pi * 42.875 / 18 * 10 * 1e-6, rel=1e-12)
+    assert g.coil_area("tangential") == pytest.approx(8.25 * 10 * 1e-6, rel=1e-12)
+    g2 = GearConfig(pole_width_mm=7.0, pole_thickness_mm=9.0, L_mm=12.0)
+    assert g2.coil_area("radial") == pytest.approx(7.0 * 12.0 * 1e-6, rel=1e-12)
+    assert g2.coil_area("tangential") == pytest.approx(9.0 * 12.0 * 1e-6, rel=1e-12)
+    with pytest.raises(Exception, match="pole_width_mm"):
+        GearConfig(pole_width_mm=-1.0)

@@ -161,6 +161,9 @@ class LayoutConfig(StrictModel):
             if self.primary(a) == self.primary(b):
                 raise InputError(f"gears.{b}.input", f"gears {a} and {b} are both on {self.primary(a)}: a DCT "
                                  "puts consecutive gears on different clutches (§3.2)")
+            if self.gears[a].sync == self.gears[b].sync:
+                raise InputError(f"gears.{b}.sync", f"gears {a} and {b} are both on sleeve {self.gears[a].sync}: "
+                                 "the next gear is pre-selected while the last one still carries the drive (§3.2)")
         self.geometry()               # the bearing geometry's checks (gears inside the bearings, the crown fits)
         return self
 

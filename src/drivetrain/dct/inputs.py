@@ -208,13 +208,8 @@ def thesis_manoeuvre(plan: ShiftPlan, *, pedal: float = 0.2, engine_torque_max: 
         # pre-select the on-coming gear on the idle primary shaft, then cross-shift the clutches
         f_to, s_to = plan.of(g_to)
         forks[f_to] += s_to * stroke_mm * ramp(ts - preselect_lead, ts - preselect_lead + 0.15)
+        # (consecutive gears are on different clutches and sleeves: LayoutConfig refuses any other layout)
         c_from, c_to = plan.clutch(g_from), plan.clutch(g_to)
-        if c_from == c_to:
-            raise InputError("layout.gears", f"gears {g_from} and {g_to} are on the same clutch: the cross-shift "
-                             "of the manoeuvre needs consecutive gears on different primary shafts")
-        if f_to == plan.of(g_from)[0]:
-            raise InputError("layout.gears", f"gears {g_from} and {g_to} share synchroniser {f_to}: the next gear "
-                             "cannot be pre-selected while the last one carries the drive")
         k[c_to] += cap * ramp(ts, ts + cross_shift)
         k[c_from] -= cap * ramp(ts, ts + cross_shift)
         # disengage the off-going gear after the cross-shift

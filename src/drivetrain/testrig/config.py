@@ -16,6 +16,7 @@ from pydantic import Field, model_validator
 from ..config import ConfigPath, InputPath, StrictModel
 from ..planetary import PoleCounts
 from ..errors import InputError
+from ..magnetics.geometry import LengthMm, ThicknessMm
 from ..magnetics.study import DesignConfig
 
 ROTORS = ("sun", "ring")
@@ -46,9 +47,11 @@ class EncodersConfig(StrictModel):
 class GearConfig(PoleCounts):
     """The rig's gear and its pole coils (pole counts from planetary.PoleCounts; Table 7.7 by default)."""
 
-    L_mm: float = Field(10.0, gt=0, le=2000)
-    pole_width_mm: float = Field(7.5, gt=0, le=1000, description="radial coil area = pole_width x L")
-    pole_thickness_mm: float = Field(8.25, gt=0, le=1000, description="tangential coil area = pole_thickness x L")
+    L_mm: LengthMm = Field(10.0, description="active length")
+    pole_width_mm: ThicknessMm | None = Field(None, description="width of a wound pole: radial coil area = "
+                                              "pole_width x L (default: the design's pole arc at mid radius)")
+    pole_thickness_mm: ThicknessMm | None = Field(None, description="radial thickness of a wound pole: tangential "
+                                                  "coil area = pole_thickness x L (default: the design's th_poles_mm)")
     coil_turns: int = Field(100, ge=1, le=100_000)
     coil_angle_deg: float = Field(0.0, ge=-360, le=360, description="coil (pole 1) angle in the ring encoder's "
                                   "frame at its index pulse")
@@ -89,9 +92,17 @@ class GearConfig(PoleCounts):
         return self.design_config().design()
 
     def coil_area(self, kind: str) -> float:
-        """Coil section (m^2): radial coil pole_width x L, tangential pole_thickness x L (§8.3.3, Fig. 8.21)."""
-        w = self.pole_width_mm if kind == "radial" else self.pole_thickness_mm
-        return w * self.L_mm * 1e-6
+        """Coil section (m^2): radial coil pole_width x L, tangential pole_thickness x L (§8.3.3, Fig. 8.21).
+        Unless given, the pole's section comes from the gear's design: its arc pole_arc_ratio 2 pi r_m / q
+        at the mid radius r_m of the pole layer, and th_poles."""
+        d = self.pmg_design()
+        if kind == "radial":
+            r_mid = 0.5 * (d.R[3] + d.R[4])
+            w = (self.pole_width_mm * 1e-3 if self.pole_width_mm is not None
+                 else d.pole_arc_ratio * 2.0 * math.pi * r_mid / d.q)
+        else:
+            w = self.pole_thickness_mm * 1e-3 if self.pole_thickness_mm is not None else d.th_poles
+        return w * d.L
 
     def coil_angle(self, k: int) -> float:
         """Angle (rad, ring encoder frame) of the k-th coil pole (k = 1..len(coil_poles))."""
