@@ -43,6 +43,8 @@ def _two_bodies() -> Network:
     (([1.0, 1.0, 10.0], [0, 1, 0, 0, 1, 0]), "expected 7 parameters"),
     (([1.0] * 7, [0, 5, 0, 0, 1, 0]), "index 'b' \\(body\\) is 5, outside 0..1"),
     (([1.0] * 7, [0, 1, 0, 0, 9, 0]), "index 'energy' \\(rec\\) is 9"),
+    (([1.0, 1.0, -10.0, 0.1, 0.0, 1e-3, 0.0], [0, 1, 0, 0, 1, 0]), "parameter 'k' is -10, outside its range >= 0"),
+    (([1.0, 1.0, 10.0, np.nan, 0.0, 1e-3, 0.0], [0, 1, 0, 0, 1, 0]), "parameter 'c' is nan"),
 ])
 def test_a_row_that_does_not_fit_its_declaration_is_refused(row, match):
     net = _two_bodies()
