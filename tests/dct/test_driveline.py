@@ -151,6 +151,8 @@ def test_friction_regularisation_converges():
     ("stiffness", {"mesh": 0.0}, "stiffness.mesh"),
     ("synchroniser", {"x_dog": 2e-3}, "synchroniser.x_dog"),
     ("solver", {"sample_ms": 0.01}, "solver.sample_ms"),
+    ("tyre", {"E": [1.5, 0.0, 0.0]}, "tyre.E"),           # Pacejka's E <= 1: refused at load, not at the build
+    ("tyre", {"D": [-1.0, 0.0]}, "tyre"),
     ("output", {"windows": [[2.0, 1.0]]}, "output.windows"),
 ])
 def test_bad_parameters(section, values, field):

@@ -276,6 +276,11 @@ class VehicleConfig(StrictModel):
     slope_percent: float = Field(0.0, ge=-30, le=30)
     front_load_share: float = Field(0.6, gt=0, lt=1)
 
+    @property
+    def driven_load(self) -> float:
+        """N, the load on the two driven (front) wheels together."""
+        return self.front_load_share * self.mass * 9.81
+
 
 class TyreConfig(StrictModel):
     C: float = Field(1.685, gt=0, le=3, description="Pacejka shape factor (about 1.3-1.9)")
@@ -283,6 +288,23 @@ class TyreConfig(StrictModel):
     BCD: tuple[float, float, float] = (21.51, -0.163, 0.245)
     E: tuple[float, float, float] = (0.344, 0.095, -0.02)
     relaxation_length: float = Field(0.2, ge=0.01, le=5, description="m")
+
+    def coefficients(self, Fz: float) -> tuple[float, float, float, float]:
+        """Pacejka's B, C, D (N) and E of the driven axle at its load Fz (N, two wheels): the '89 forms
+        mu = D1 + D2 fz, BCD = 2 (B1 fz + B2 fz^2) exp(-B3 fz) kN, E = E1 + E2 fz + E3 fz^2 (fz in kN per
+        wheel). Refused (at load: DCTStudy checks it) unless D > 0, BCD > 0 and E <= 1 (above 1 the
+        force would turn back before its peak)."""
+        fz = Fz / 2 / 1000.0
+        D = (self.D[0] + self.D[1] * fz) * Fz
+        BCD = 2 * 1000.0 * (self.BCD[0] * fz + self.BCD[1] * fz ** 2) * math.exp(-self.BCD[2] * fz)
+        E = self.E[0] + self.E[1] * fz + self.E[2] * fz ** 2
+        if not (D > 0 and BCD > 0):
+            raise InputError("tyre", f"the Pacejka coefficients give a non-positive peak force or slip stiffness "
+                             f"at the wheel load ({D:.4g} N, {BCD:.4g} N)")
+        if E > 1.0:
+            raise InputError("tyre.E", f"gives a curvature factor E = {E:.4g} at the wheel load; Pacejka's E must "
+                             "be at most 1")
+        return BCD / (self.C * D), self.C, D, E
 
 
 class BrakeConfig(StrictModel):
@@ -383,6 +405,7 @@ class DCTStudy(StrictModel):
 
     @model_validator(mode="after")
     def _variants(self):
+        self.tyre.coefficients(self.vehicle.driven_load)
         if self.manoeuvre.inputs is None:
             missing = [g for g in ("1", "2", "3", "4") if g not in self.layout.gears]
             if missing:

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
 from .config import DCTStudy, LayoutConfig
 from .control import plan_shifts
 from .driveline import G0, P1, P2, Layout, Params
@@ -40,15 +39,8 @@ def build_params(cfg: DCTStudy) -> Params:
     J[lay.DIFF], J[lay.WHEEL] = I.differential, I.wheels
     loss = np.zeros(lay.NB)
     loss[[P1, P2, *range(lay.OUT0, lay.DIFF + 1)]] = cfg.losses.bearing_torque
-    Fz = V.front_load_share * V.mass * 9.81           # two driven wheels
-    fz = Fz / 2 / 1000.0                               # kN per wheel (Pacejka '89 units)
-    mu = T.D[0] + T.D[1] * fz
-    D2 = mu * Fz
-    BCD = 2 * 1000.0 * (T.BCD[0] * fz + T.BCD[1] * fz ** 2) * math.exp(-T.BCD[2] * fz)
-    E_ = T.E[0] + T.E[1] * fz + T.E[2] * fz ** 2
-    if not (D2 > 0 and BCD > 0):
-        raise InputError("tyre", f"the Pacejka coefficients give a non-positive peak force or slip stiffness "
-                         f"at the wheel load ({D2:.4g} N, {BCD:.4g} N)")
+    Fz = V.driven_load
+    tB, tC, tD, tE = T.coefficients(Fz)
     B = cfg.brakes
     return Params(
         J=J, layout=lay, dmf_k0=math.degrees(S.dmf_Nm_per_deg), dmf_k_speed=S.dmf_speed_stiffening,
@@ -59,7 +51,7 @@ def build_params(cfg: DCTStudy) -> Params:
         bearing_loss=loss, gear_drag=cfg.losses.gear_drag, gear_drag_torque=cfg.losses.gear_drag_torque,
         clutch_drag=cfg.losses.clutch_drag,
         sync=cfg.synchroniser.build(), dog_k=S.dog, dog_c=S.dog_damping, mass=V.mass, wheel_radius=V.wheel_radius,
-        Fz_driven=Fz, tyre_B=BCD / (T.C * D2), tyre_C=T.C, tyre_D=D2, tyre_E=E_, relaxation_length=T.relaxation_length,
+        Fz_driven=Fz, tyre_B=tB, tyre_C=tC, tyre_D=tD, tyre_E=tE, relaxation_length=T.relaxation_length,
         rolling_resistance=V.rolling_resistance, rho_air=V.rho_air, frontal_area=V.frontal_area, cx=V.cx,
         viscous=V.viscous, slope_percent=V.slope_percent, brake_gain=B.gain,
         brake_k_front=2 * B.mu * B.surfaces * B.piston_area_front_m2 * B.radius_front,
