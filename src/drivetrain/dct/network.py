@@ -68,16 +68,22 @@ def interp(t, tt, tab):
 
 
 @jitable(inline=True)
+def tables(model):
+    """The parameter and index table of every component type, in TYPES order."""
+    return (model[M_SPRING], model[M_SPRING_I], model[M_LOSS], model[M_LOSS_I], model[M_ENGINE], model[M_ENGINE_I],
+            model[M_TYRE], model[M_TYRE_I], model[M_ROAD], model[M_ROAD_I], model[M_FORK], model[M_FORK_I],
+            model[M_SYNC], model[M_SYNC_I], model[M_CLUTCH], model[M_CLUTCH_I], model[M_PMG], model[M_PMG_I],
+            model[M_DRIVE], model[M_DRIVE_I])
+
+
+@jitable(inline=True)
 def network_eval(t, y, model, z, f, rec, over_time=False):
     """f = dy/dt of the network; component outputs into ``rec``."""
     nq = model[0]
     minv = model[1]
     u, du = interp(t, model[2], model[3])
-    P_sp, I_sp, P_lo, I_lo = model[M_SPRING], model[M_SPRING_I], model[M_LOSS], model[M_LOSS_I]
-    P_en, I_en, P_ty, I_ty = model[M_ENGINE], model[M_ENGINE_I], model[M_TYRE], model[M_TYRE_I]
-    P_ro, I_ro, P_fo, I_fo = model[M_ROAD], model[M_ROAD_I], model[M_FORK], model[M_FORK_I]
-    P_sy, I_sy, P_cl, I_cl = model[M_SYNC], model[M_SYNC_I], model[M_CLUTCH], model[M_CLUTCH_I]
-    P_pm, I_pm, P_dr, I_dr = model[M_PMG], model[M_PMG_I], model[M_DRIVE], model[M_DRIVE_I]
+    (P_sp, I_sp, P_lo, I_lo, P_en, I_en, P_ty, I_ty, P_ro, I_ro, P_fo, I_fo, P_sy, I_sy, P_cl, I_cl, P_pm, I_pm, P_dr,
+     I_dr) = tables(model)
     if not over_time:
         f[:] = 0.0
     for r in rows(P_sp, over_time):
@@ -133,11 +139,8 @@ def JACOBIAN(t, y, model, z, J):
     nq = model[0]
     minv = model[1]
     u, du = interp(t, model[2], model[3])
-    P_sp, I_sp, P_lo, I_lo = model[M_SPRING], model[M_SPRING_I], model[M_LOSS], model[M_LOSS_I]
-    P_en, I_en, P_ty, I_ty = model[M_ENGINE], model[M_ENGINE_I], model[M_TYRE], model[M_TYRE_I]
-    P_ro, I_ro, P_fo, I_fo = model[M_ROAD], model[M_ROAD_I], model[M_FORK], model[M_FORK_I]
-    P_sy, I_sy, P_cl, I_cl = model[M_SYNC], model[M_SYNC_I], model[M_CLUTCH], model[M_CLUTCH_I]
-    P_pm, I_pm, P_dr, I_dr = model[M_PMG], model[M_PMG_I], model[M_DRIVE], model[M_DRIVE_I]
+    (P_sp, I_sp, P_lo, I_lo, P_en, I_en, P_ty, I_ty, P_ro, I_ro, P_fo, I_fo, P_sy, I_sy, P_cl, I_cl, P_pm, I_pm, P_dr,
+     I_dr) = tables(model)
     lim = model[M_LIM]
     J[:] = 0.0
     for r in range(P_sp.shape[0]):
