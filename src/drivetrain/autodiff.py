@@ -37,8 +37,10 @@ from dataclasses import dataclass, field
 
 #: NumPy functions whose result is piecewise constant in their arguments (derivative 0)
 CONSTANT_CALLS = {"sign", "floor", "ceil", "searchsorted", "int", "float", "isfinite", "round"}
-#: the array of states whose reads are the directions, the force array and the outputs
+#: the array of states whose reads are the directions, the force array and the outputs; the Jacobian
+#: and its row limit, which take the places of f and rec in the generated function's parameters
 STATE, FORCE, RECORD = "y", "f", "rec"
+JAC, LIMIT = "J", "lim"
 
 
 class DifferentiationError(ValueError):
@@ -85,9 +87,8 @@ def _function_ast(fn) -> ast.FunctionDef:
 class _Transformer:
     """Writes the Jacobian of one kernel, statement by statement (see the module docstring)."""
 
-    def __init__(self, namespace: dict, lim: str):
+    def __init__(self, namespace: dict):
         self.ns = namespace
-        self.lim = lim
         self.lines: list[str] = []
         self.depth = 1
         self.tan: dict[str, set] = {}       # active variable -> its directions
@@ -113,6 +114,19 @@ class _Transformer:
         name = self.tmp()
         self.bind(name, _Val(value, d))
         return _Val(name, {k: f"{name}__d{k}" for k in d})
+
+    def tangents(self, v: _Val, d: dict) -> _Val:
+        """The tangents ``d`` of the temporary ``v`` (bound without any), once its value is known."""
+        for k, e in sorted(d.items()):
+            self.emit(f"{v.v}__d{k} = {e}")
+        self.tan[v.v] = set(d)
+        return _Val(v.v, {k: f"{v.v}__d{k}" for k in d})
+
+    def modulus(self, a: _Val, b: _Val, node: ast.AST) -> _Val:
+        """a mod b (b constant in y): the derivative of a."""
+        if b.d:
+            raise DifferentiationError(f"a modulus depending on y: {ast.unparse(node)}")
+        return self.temp(f"np.mod({a.v}, {b.v})", dict(a.d))
 
     # ------------------------------------------------------------------ activity
     def active(self, node: ast.AST) -> bool:
@@ -202,13 +216,11 @@ class _Transformer:
             return self.temp(value, d)
         if isinstance(op, ast.Div):
             q = self.temp(value, {})
-            d = {k: (f"({a.d[k]} - ({q.v}) * {b.d[k]}) / ({b.v})" if k in b.d and k in a.d else
-                     f"-({q.v}) * {b.d[k]} / ({b.v})" if k in b.d else f"{a.d[k]} / ({b.v})") for k in keys}
-            return self.temp(q.v, d)
+            return self.tangents(q, {k: (f"({a.d[k]} - ({q.v}) * {b.d[k]}) / ({b.v})" if k in b.d and k in a.d else
+                                         f"-({q.v}) * {b.d[k]} / ({b.v})" if k in b.d else f"{a.d[k]} / ({b.v})")
+                                     for k in keys})
         if isinstance(op, ast.Mod):
-            if b.d:
-                raise DifferentiationError(f"a modulus depending on y: {ast.unparse(node)}")
-            return self.temp(value, dict(a.d))
+            return self.modulus(a, b, node)
         if b.d:
             raise DifferentiationError(f"an exponent depending on y: {ast.unparse(node)}")
         return self.temp(value, {k: f"({b.v}) * ({a.v}) ** (({b.v}) - 1) * {e}" for k, e in a.d.items()})
@@ -236,9 +248,7 @@ class _Transformer:
             cmp = "<=" if name == "minimum" else ">="
             return self.select(f"({a.v}) {cmp} ({b.v})", a, b)
         if name == "mod":
-            if args[1].d:
-                raise DifferentiationError(f"a modulus depending on y: {ast.unparse(node)}")
-            return self.temp(f"np.mod({args[0].v}, {args[1].v})", dict(args[0].d))
+            return self.modulus(*args, node)
         if len(args) != 1:
             raise DifferentiationError(f"cannot differentiate np.{name} of {len(args)} arguments")
         x = args[0]
@@ -261,7 +271,7 @@ class _Transformer:
         else:
             raise DifferentiationError(f"no derivative rule for np.{name}")
         gv = self.temp(g, {})
-        return self.temp(v.v, {k: f"{gv.v} * {e}" for k, e in x.d.items()})
+        return self.tangents(v, {k: f"{gv.v} * {e}" for k, e in x.d.items()})
 
     # ------------------------------------------------------------------ inlining a law or helper
     def inline(self, fn, arg_nodes: list[ast.AST]):
@@ -346,9 +356,9 @@ class _Transformer:
                 if val.d:
                     r = self.tmp("r")
                     self.emit(f"{r} = {ast.unparse(row)}")
-                    self.emit(f"if {r} < {self.lim}:")
+                    self.emit(f"if {r} < {LIMIT}:")
                     for k, e in sorted(val.d.items()):
-                        self.emit(f"    J[{r}, {self.cols[k]}] += {e}")
+                        self.emit(f"    {JAC}[{r}, {self.cols[k]}] += {e}")
                 return
             if mod is None and name in self.ns and callable(self.ns[name]):
                 self.inline(self.ns[name], s.value.args)
@@ -395,7 +405,7 @@ class _Transformer:
         self.tan = merged
 
 
-def jacobian_source(kernel, namespace: dict, name: str | None = None) -> str:
+def jacobian_source(kernel, namespace: dict, name: str = "") -> str:
     """The source of the Jacobian of ``kernel`` (see the module docstring): the same parameters with
     ``f`` replaced by ``J`` (the Jacobian, rows and columns in y indexing, added to) and ``rec`` by
     ``lim`` (rows from ``lim`` on, the accumulators, are not written). ``namespace``: the globals
@@ -404,24 +414,23 @@ def jacobian_source(kernel, namespace: dict, name: str | None = None) -> str:
     params = [a.arg for a in fdef.args.args]
     if FORCE not in params or RECORD not in params:
         raise DifferentiationError(f"{fdef.name}: a kernel takes {FORCE} and {RECORD}")
-    tr = _Transformer(namespace, "lim")
+    tr = _Transformer(namespace)
     for s in fdef.body:
         tr.stmt(s)
-    head = ", ".join("J" if p == FORCE else "lim" if p == RECORD else p for p in params)
+    head = ", ".join(JAC if p == FORCE else LIMIT if p == RECORD else p for p in params)
     # a direction first read inside a branch has a column on every path (its tangents are 0 there)
     init = ["    " + f"{c} = 0" for c in tr.cols]
     doc = f'    """d(f)/d(y) of :func:`{fdef.name}`, generated by drivetrain.autodiff."""'
     return "\n".join([f"def {name or 'jac_' + fdef.name}({head}):", doc, *init, *tr.lines]) + "\n"
 
 
-def jacobian_kernel(kernel, namespace: dict, decorate, name: str | None = None):
+def jacobian_kernel(kernel, namespace: dict, decorate, name: str):
     """The compiled Jacobian of ``kernel``: :func:`jacobian_source`, executed in ``namespace`` (the
-    kernel's module globals, where it is defined under ``name``) and passed to ``decorate`` (e.g. ``drivetrain.jit.jitable(inline=True)``). The source is kept on the
-    function as ``__source__``."""
+    kernel's module globals, where it is defined as ``name``) and passed to ``decorate`` (e.g.
+    ``drivetrain.jit.jitable(inline=True)``). The source is kept on the function as ``__source__``."""
     src = jacobian_source(kernel, namespace, name)
-    fname = name or "jac_" + getattr(kernel, "__name__", "kernel")
     # executed in the module's own namespace: numba caches only functions whose globals are a module's
-    exec(compile(src, f"<drivetrain.autodiff {fname}>", "exec"), namespace)
-    fn = namespace[fname]
+    exec(compile(src, f"<drivetrain.autodiff {name}>", "exec"), namespace)
+    fn = namespace[name]
     fn.__source__ = src
     return decorate(fn)

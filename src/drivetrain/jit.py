@@ -10,7 +10,6 @@ Python and a scalar meaning under numba (``numba.extending.overload``):
     sel(c, a, b)          np.where(c, a, b)       |  a if c else b
     add_at(f, i, v)       np.add.at(f, i, v)      |  f[i] += v
     pick(y, i)            y[i] (per sample over time) | y[i]
-    add_at2(J, i, j, v)   np.add.at(J, (i, j), v) |  J[i, j] += v
     rows(P, vt)           one vectorised pass     |  range(P.shape[0])
     each(P, vt)           a pass per instance     |  range(P.shape[0])
     prow(P, r) / irow(I, r)  P.T (P.T[..., None] over time) | P[r]
@@ -162,18 +161,6 @@ def add_at(f, i, v):
 def _add_at(f, i, v):
     def impl(f, i, v):
         f[i] += v
-    return impl
-
-
-def add_at2(J, i, j, v):
-    """J[i, j] += v with repeated index pairs accumulated."""
-    np.add.at(J, (i, j), v)
-
-
-@overload(add_at2)
-def _add_at2(J, i, j, v):
-    def impl(J, i, j, v):
-        J[i, j] += v
     return impl
 
 

@@ -29,6 +29,7 @@ from ..errors import SolverError
 from ..jit import each, irow, jitable, njit, prow, rows, sel
 from ..mechanics import bdf
 from . import components as C
+from .declaration import ACC, BODY, CHANNEL, GUARD, REC, STATE, ZSLOT
 
 # the component types and their table widths, from their declarations (dct.components.COMPONENTS)
 TYPES = tuple(C.COMPONENTS)
@@ -282,9 +283,8 @@ class Network:
 
     def model(self) -> tuple:
         """The tuple of arrays the kernels read (slots M_*: see network_eval), every row checked against
-        its type's declaration (counts, and each index inside the range of its kind)."""
-        from .declaration import ACC, BODY, CHANNEL, GUARD, REC, STATE, ZSLOT
-
+        its type's declaration (counts, each index inside the range of its kind, each parameter inside
+        its declared range)."""
         sizes = {BODY: self.nq, STATE: self.ns, CHANNEL: len(self.channels) + 1, ZSLOT: len(self.z0),
                  ACC: len(self.acc_names), REC: len(self.rec_names), GUARD: len(self.guard_names)}
         offsets = {ACC: 2 * self.nq + self.ns}
@@ -342,15 +342,16 @@ def rhs(net_model: tuple, t: float, y: np.ndarray, z: np.ndarray, jac: bool = Fa
     one (:func:`JACOBIAN`): in the NumPy reference it is only the Newton matrix of SciPy's BDF."""
     n = y.size
     f = np.zeros(n)
-    J = np.zeros((n, n)) if jac else np.zeros((1, 1))
     if compiled:
         EVAL(float(t), np.ascontiguousarray(y, float), net_model, np.asarray(z, float), f)
     else:
         with np.errstate(all="ignore"):
             network_eval(float(t), np.asarray(y, float), net_model, np.asarray(z, float), f, net_model[M_REC])
-    if jac:
-        JACOBIAN(float(t), np.ascontiguousarray(y, float), net_model, np.asarray(z, float), J)
-    return (f, J) if jac else f
+    if not jac:
+        return f
+    J = np.zeros((n, n))
+    JACOBIAN(float(t), np.ascontiguousarray(y, float), net_model, np.asarray(z, float), J)
+    return f, J
 
 
 def guards(net_model: tuple, n_guards: int, t: float, y: np.ndarray, z: np.ndarray, compiled: bool = True) -> np.ndarray:
